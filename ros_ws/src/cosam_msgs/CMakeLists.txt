@@ -1,0 +1,26 @@
+cmake_minimum_required(VERSION 3.8)
+project(cosam_msgs)
+
+find_package(ament_cmake REQUIRED)
+find_package(rosidl_default_generators REQUIRED)
+find_package(builtin_interfaces REQUIRED)
+find_package(std_msgs REQUIRED)
+find_package(geometry_msgs REQUIRED)
+find_package(action_msgs REQUIRED)
+
+rosidl_generate_interfaces(${PROJECT_NAME}
+  "msg/Contact.msg"
+  "msg/ContactArray.msg"
+  "msg/ContactVelocity.msg"
+  "msg/ContactVelocities.msg"
+  "msg/GraspForces.msg"
+  "msg/GraspConfiguration.msg"
+  "msg/GraspPath.msg"
+  "msg/ManipulationStatus.msg"
+  "srv/ResetGrasp.srv"
+  "action/Manipulate.action"
+  DEPENDENCIES builtin_interfaces std_msgs geometry_msgs action_msgs
+)
+
+ament_export_dependencies(rosidl_default_runtime)
+ament_package()
