@@ -77,7 +77,7 @@ def messages_equal(a, b) -> bool:
                 isinstance(va, str):
             if len(va) != len(vb):
                 return False
-            for ea, eb in zip(va, vb):
+            for ea, eb in zip(va, vb, strict=True):
                 if hasattr(ea, 'get_fields_and_field_types'):
                     if not messages_equal(ea, eb):
                         return False
