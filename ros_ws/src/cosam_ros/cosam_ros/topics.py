@@ -1,0 +1,53 @@
+"""Every topic, service and action name of the CoSAM² graph, with its named QoS profile.
+
+One place, so publishers and subscribers cannot drift apart (remap at launch as usual).
+Sensor data and commands are published reliable (a consumer may subscribe best effort, which
+is compatible); the planned path is latched: transient local, depth 1 (REP 2003 style).
+"""
+
+from rclpy.qos import (
+                       DurabilityPolicy,
+                       HistoryPolicy,
+                       QoSProfile,
+                       ReliabilityPolicy,
+                       qos_profile_sensor_data,
+)
+
+WORLD_FRAME = 'world'     # the palm frame: z up, palm plane z = 0 (REP 103)
+OBJECT_FRAME = 'ball'     # body frame of the grasped object
+
+# Simulator (or a real hand's drivers).
+CLOCK = '/clock'
+JOINT_STATES = '/hand/joint_states'
+JOINT_COMMANDS = '/hand/joint_commands'
+CONTACTS = '/hand/contacts'
+OBJECT_POSE = '/object/pose'
+GROUND_TRUTH_OBJECT_POSE = '/sim/ground_truth/object_pose'
+GROUND_TRUTH_CONTACTS = '/sim/ground_truth/contacts'
+RESET_GRASP = '/sim/reset_grasp'
+
+# Controller blocks (paper §4, figure 5).
+OBJECT_TWIST = '/cosam/object_twist'
+CONTACT_VELOCITIES = '/cosam/contact_velocities'
+GRASP_FORCES = '/cosam/grasp_forces'
+STATUS = '/cosam/status'
+
+# Planner (paper §3).
+PATH = '/cosam/path'
+GOAL_POSE = '/cosam/goal_pose'
+OBSTACLES = '/cosam/obstacles'
+MANIPULATE_ACTION = '/cosam/manipulate'
+
+SENSOR_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=10,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+COMMAND_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=10,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+CLOCK_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=10,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+LATCHED_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+SENSOR_DATA_QOS = qos_profile_sensor_data  # best effort, for consumers that prefer it

@@ -1,0 +1,395 @@
+"""The simulated hand, ball and sensors over MuJoCo, free of ROS.
+
+`HandSimulation` owns one MuJoCo model compiled from a scene of cosam_description (the same
+hand MJCF that Pinocchio loads), with the ball's radius, mass and friction set from the
+configuration. It advances physics under joint position targets (the hand's servos) and reads
+what a real hand's sensors would give: joint states, the object pose (as vision sees it, with
+optional noise) and tactile contacts (point, normal, force in the contact frame, contact
+coordinates η of eq. (8)–(9), friction use and slip), with optional noise.
+
+Everything random comes from one seeded generator, so equal seeds and commands give equal
+states, bit for bit.
+"""
+
+from dataclasses import dataclass, field
+import hashlib
+from typing import Optional
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+
+from cosam_core.contact_kinematics import contact_coordinates_from_poses
+from cosam_core.exceptions import InvalidInputError, KinematicsError
+from cosam_core.grasp_map import contact_frame
+from cosam_core.hand_model import HandModel, load_hand_model
+from cosam_core.inverse_kinematics import grasp_configuration
+from cosam_description import HAND_MJCF, scene_path
+
+FINGERS = (1, 2, 3)
+JOINTS_PER_FINGER = ('abduction', 'proximal', 'distal', 'spin')
+BALL_BODY = 'ball'
+BALL_GEOM = 'ball_geom'
+BALL_JOINT = 'ball_joint'
+
+# The paper's §5 initial grasp: η_i = (α_o (lat, lon), ψ, α_f (lat, lon)) [rad].
+PAPER_INITIAL_CONTACTS = np.array([
+    [0.0, np.deg2rad(170.0), np.pi, 0.0, 0.0],
+    [0.0, np.deg2rad(-50.0), np.pi, 0.0, 0.0],
+    [0.0, np.deg2rad(20.0), np.pi, 0.0, 0.0],
+])
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    """What the simulated world is made of; every field in SI units."""
+
+    scene: str = 'scene'                  # scene MJCF in cosam_description (without .xml)
+    timestep: float = 0.001               # physics step [s]
+    ball_radius: float = 0.035            # [m]
+    ball_mass: float = 0.08               # [kg]
+    friction: float = 0.9                 # sliding friction coefficient μ of ball and tips [-]
+    lock_spin_joints: bool = False        # hold the distal spin joints fixed (3-joint fingers)
+    seed: int = 0                         # seed of every noise source
+    vision_position_noise: float = 0.0    # σ of the object position seen by vision [m]
+    vision_orientation_noise: float = 0.0  # σ of the object rotation seen by vision [rad]
+    tactile_force_noise: float = 0.0      # σ of tactile force, relative to its magnitude [-]
+    tactile_position_noise: float = 0.0   # σ of the tactile contact point [m]
+    contact_force_threshold: float = 1e-3  # normal force above which a tip is in contact [N]
+
+    def validate(self) -> None:
+        """Raise InvalidInputError naming the first value out of its physical range."""
+        checks = [
+            ('timestep', 1e-5 <= self.timestep <= 1e-2),
+            ('ball_radius', 0.005 <= self.ball_radius <= 0.1),
+            ('ball_mass', 1e-3 <= self.ball_mass <= 2.0),
+            ('friction', 0.05 <= self.friction <= 3.0),
+            ('vision_position_noise', 0.0 <= self.vision_position_noise <= 0.1),
+            ('vision_orientation_noise', 0.0 <= self.vision_orientation_noise <= 1.0),
+            ('tactile_force_noise', 0.0 <= self.tactile_force_noise <= 1.0),
+            ('tactile_position_noise', 0.0 <= self.tactile_position_noise <= 0.01),
+            ('contact_force_threshold', 0.0 <= self.contact_force_threshold <= 1.0),
+        ]
+        for name, ok in checks:
+            value = getattr(self, name)
+            if not (ok and np.isfinite(value)):
+                raise InvalidInputError(f'simulation parameter {name}={value!r} is out of range',
+                                        value)
+
+
+@dataclass
+class TactileContact:
+    """One fingertip's contact as its tactile sensor reports it (all in SI units).
+
+    The contact frame has z along the inward normal (into the object) and x, y tangent, built
+    by cosam_core.grasp_map.contact_frame from the world-frame normal.
+    """
+
+    finger: int
+    in_contact: bool
+    point_world: np.ndarray = field(default_factory=lambda: np.zeros(3))       # [m]
+    normal_world: np.ndarray = field(default_factory=lambda: np.zeros(3))      # unit, inward
+    point_fingertip: np.ndarray = field(default_factory=lambda: np.zeros(3))   # [m], tip frame
+    normal_fingertip: np.ndarray = field(default_factory=lambda: np.zeros(3))  # unit, tip frame
+    force_contact: np.ndarray = field(default_factory=lambda: np.zeros(3))     # [N], contact fr.
+    contact_coordinates: np.ndarray = field(default_factory=lambda: np.zeros(5))  # η [rad]
+    friction_use: float = 0.0   # ||f_t|| / (μ f_n) [-]
+    slip_speed: float = 0.0     # tangential speed of tip over object at the contact [m/s]
+
+
+class HandSimulation:
+    """MuJoCo hand-and-ball world driven by joint position targets."""
+
+    def __init__(self, config: SimulationConfig, hand: Optional[HandModel] = None):
+        config.validate()
+        self.config = config
+        self.hand = hand if hand is not None else load_hand_model(HAND_MJCF)
+        self.model = self._compile(config)
+        self.data = mujoco.MjData(self.model)
+        self._rng = np.random.default_rng(config.seed)
+        self.joint_names = [f'finger{i}_{j}' for i in FINGERS for j in JOINTS_PER_FINGER]
+        self._qpos_adr = np.array([self.model.joint(n).qposadr[0] for n in self.joint_names])
+        self._qvel_adr = np.array([self.model.joint(n).dofadr[0] for n in self.joint_names])
+        self._actuator_ids = np.array([self.model.actuator(n).id for n in self.joint_names])
+        self.ctrl_range = self.model.actuator_ctrlrange[self._actuator_ids].copy()
+        ball_joint = self.model.joint(BALL_JOINT)
+        self._ball_qpos = int(ball_joint.qposadr[0])
+        self._ball_qvel = int(ball_joint.dofadr[0])
+        self._ball_body = self.model.body(BALL_BODY).id
+        self._ball_geom = self.model.geom(BALL_GEOM).id
+        self._tip_geoms = [self.model.geom(f'finger{i}_tip_collision').id for i in FINGERS]
+        self._tip_bodies = [int(self.model.geom_bodyid[g]) for g in self._tip_geoms]
+        self._tip_sites = [self.model.site(f'finger{i}_tip').id for i in FINGERS]
+        self._finger_bodies = [self._bodies_of_finger(i) for i in FINGERS]
+        self._spin_locks = [self.model.equality(f'finger{i}_spin_lock').id for i in FINGERS]
+        self.tip_radius = float(self.model.geom_size[self._tip_geoms[0], 0])
+        self.targets = self.joint_positions().copy()
+        self._apply_spin_locks()
+        mujoco.mj_forward(self.model, self.data)
+
+    # -- construction --------------------------------------------------------------------
+
+    @staticmethod
+    def _compile(config: SimulationConfig) -> mujoco.MjModel:
+        spec = mujoco.MjSpec.from_file(str(scene_path(config.scene)))
+        spec.option.timestep = config.timestep
+        ball = spec.geom(BALL_GEOM)
+        ball.size[0] = config.ball_radius
+        ball.mass = config.ball_mass
+        ball.friction[0] = config.friction
+        for i in FINGERS:
+            spec.geom(f'finger{i}_tip_collision').friction[0] = config.friction
+        return spec.compile()
+
+    def _bodies_of_finger(self, finger: int) -> set:
+        prefix = f'finger{finger}_'
+        return {b for b in range(self.model.nbody) if self.model.body(b).name.startswith(prefix)}
+
+    # -- commanding and stepping ---------------------------------------------------------
+
+    @property
+    def time(self) -> float:
+        """Simulated time [s]."""
+        return float(self.data.time)
+
+    def set_joint_targets(self, q_target: np.ndarray) -> np.ndarray:
+        """Set the servo targets [rad] (joint order `joint_names`), clipped to their ranges.
+
+        Returns the targets actually applied. Non-finite targets are rejected, keeping the
+        previous ones (a servo never receives NaN).
+        """
+        q_target = np.asarray(q_target, dtype=float)
+        if q_target.shape != (len(self.joint_names),) or not np.all(np.isfinite(q_target)):
+            raise InvalidInputError(
+                f'joint targets must be {len(self.joint_names)} finite values [rad]', q_target)
+        self.targets = np.clip(q_target, self.ctrl_range[:, 0], self.ctrl_range[:, 1])
+        self.data.ctrl[self._actuator_ids] = self.targets
+        return self.targets
+
+    def step(self, n_steps: int = 1) -> None:
+        """Advance physics by `n_steps` timesteps under the current targets."""
+        for _ in range(n_steps):
+            mujoco.mj_step(self.model, self.data)
+
+    def _apply_spin_locks(self) -> None:
+        """Activate the spin-lock equalities (mj_resetData restores their default, off)."""
+        for lock in self._spin_locks:
+            self.data.eq_active[lock] = int(self.config.lock_spin_joints)
+
+    # -- initial grasp -------------------------------------------------------------------
+
+    def reset_grasp(
+        self,
+        contact_coordinates: np.ndarray = PAPER_INITIAL_CONTACTS,
+        ball_center: Optional[np.ndarray] = None,
+        normal_force: float = 1.5,
+        settle_time: float = 0.3,
+    ) -> np.ndarray:
+        """Place the hand in a grasp of the ball at contact coordinates η and squeeze.
+
+        contact_coordinates: (3, 5) η per finger [rad]; ball_center: (3,) [m], world frame
+        (default: the scene's keyframe `home`); normal_force: squeeze per contact [N], realised
+        by aiming each servo target a depth f_n / k_n inside the ball, with k_n the tip's
+        stiffness along the normal from the servo gains; settle_time: physics run holding the
+        targets before returning [s]. Returns the joint targets [rad].
+        Raises KinematicsError when the grasp is out of reach.
+        """
+        eta = np.asarray(contact_coordinates, dtype=float).reshape(len(FINGERS), 5)
+        if not np.all(np.isfinite(eta)):
+            raise InvalidInputError('contact coordinates must be finite', eta)
+        if not (0.0 < normal_force <= 20.0):
+            raise InvalidInputError(f'normal force {normal_force} N out of (0, 20]', normal_force)
+        key = self.model.key('home').id
+        mujoco.mj_resetDataKeyframe(self.model, self.data, key)
+        if ball_center is None:
+            ball_center = self.data.qpos[self._ball_qpos:self._ball_qpos + 3].copy()
+        ball_center = np.asarray(ball_center, dtype=float)
+        if ball_center.shape != (3,) or not np.all(np.isfinite(ball_center)):
+            raise InvalidInputError('ball centre must be 3 finite values [m]', ball_center)
+        R = self.config.ball_radius
+        q_touch = grasp_configuration(self.hand, ball_center, R, eta, penetration=0.0)
+        depth = self._squeeze_depth(q_touch, ball_center, normal_force)
+        q_target = grasp_configuration(self.hand, ball_center, R, eta, penetration=depth)
+        self.data.qpos[self._qpos_adr] = q_touch
+        self.data.qvel[:] = 0.0
+        self.data.qpos[self._ball_qpos:self._ball_qpos + 3] = ball_center
+        self.data.qpos[self._ball_qpos + 3:self._ball_qpos + 7] = [1.0, 0.0, 0.0, 0.0]
+        for i, lock in enumerate(self._spin_locks):
+            self.model.eq_data[lock, 0] = q_touch[4 * i + 3]
+        self._apply_spin_locks()
+        self.set_joint_targets(q_target)
+        mujoco.mj_forward(self.model, self.data)
+        self.step(int(round(settle_time / self.config.timestep)))
+        if not all(c.in_contact for c in self.contacts(noisy=False)):
+            raise KinematicsError('a fingertip lost the ball while settling the initial grasp',
+                                  eta)
+        return self.targets.copy()
+
+    def _squeeze_depth(self, q: np.ndarray, ball_center: np.ndarray, force: float) -> float:
+        """Depth [m] to aim inside the ball so that each servo pushes about `force` [N].
+
+        The tip's stiffness along the normal n is k = 1 / (nᵀ J K_p⁻¹ Jᵀ n), with J the
+        tip-centre Jacobian of the finger and K_p the servo gains [N·m/rad]; the smallest k
+        over the fingers decides, so no finger pushes more than asked.
+        """
+        kp = self.model.actuator_gainprm[self._actuator_ids, 0]
+        depths = []
+        data = mujoco.MjData(self.model)
+        data.qpos[self._qpos_adr] = q
+        mujoco.mj_forward(self.model, data)
+        for i, site in enumerate(self._tip_sites):
+            jacp = np.zeros((3, self.model.nv))
+            mujoco.mj_jacSite(self.model, data, jacp, None, site)
+            J = jacp[:, self._qvel_adr[4 * i:4 * i + 4]]
+            n = ball_center - data.site_xpos[site]
+            n /= np.linalg.norm(n)
+            compliance = n @ J @ np.diag(1.0 / kp[4 * i:4 * i + 4]) @ J.T @ n
+            depths.append(force * compliance)
+        return float(max(depths))
+
+    # -- sensors -------------------------------------------------------------------------
+
+    def joint_positions(self) -> np.ndarray:
+        """Joint angles [rad], order `joint_names`."""
+        return self.data.qpos[self._qpos_adr].copy()
+
+    def joint_state(self) -> tuple:
+        """(positions [rad], velocities [rad/s], efforts [N·m]) of the twelve joints."""
+        q = self.data.qpos[self._qpos_adr].copy()
+        v = self.data.qvel[self._qvel_adr].copy()
+        tau = self.data.actuator_force[self._actuator_ids].copy()
+        return q, v, tau
+
+    def object_pose(self, noisy: bool = True) -> tuple:
+        """Ball pose (position [m], quaternion (x, y, z, w)) in the world frame.
+
+        With noisy=True, Gaussian vision noise of the configured σ is added (the rotation noise
+        as a random rotation vector of σ per axis).
+        """
+        p = self.data.xpos[self._ball_body].copy()
+        quat_wxyz = self.data.xquat[self._ball_body].copy()
+        if noisy and self.config.vision_position_noise > 0.0:
+            p = p + self._rng.normal(0.0, self.config.vision_position_noise, 3)
+        if noisy and self.config.vision_orientation_noise > 0.0:
+            rotvec = self._rng.normal(0.0, self.config.vision_orientation_noise, 3)
+            mujoco.mju_quatIntegrate(quat_wxyz, rotvec, 1.0)
+        quat_wxyz /= np.linalg.norm(quat_wxyz)
+        return p, np.array([quat_wxyz[1], quat_wxyz[2], quat_wxyz[3], quat_wxyz[0]])
+
+    def object_velocity(self) -> np.ndarray:
+        """Ball velocity (linear [m/s], angular [rad/s]) of its centre, world frame."""
+        v = self.data.qvel[self._ball_qvel:self._ball_qvel + 6]
+        return np.concatenate([v[:3], v[3:]]).copy()
+
+    def ball_contact_forces_world(self) -> list:
+        """Per finger, the total force its tip applies to the ball [N], world frame."""
+        forces = [np.zeros(3) for _ in FINGERS]
+        wrench = np.zeros(6)
+        for c in range(self.data.ncon):
+            contact = self.data.contact[c]
+            pair = (int(contact.geom1), int(contact.geom2))
+            if self._ball_geom not in pair:
+                continue
+            other = pair[0] if pair[1] == self._ball_geom else pair[1]
+            if other not in self._tip_geoms:
+                continue
+            mujoco.mj_contactForce(self.model, self.data, c, wrench)
+            frame = contact.frame.reshape(3, 3)
+            # Force of geom1 on geom2, in the contact frame (normal from geom1 to geom2).
+            f_world = frame.T @ wrench[:3]
+            if pair[0] == self._ball_geom:
+                f_world = -f_world
+            forces[self._tip_geoms.index(other)] += f_world
+        return forces
+
+    def non_tip_ball_contacts(self) -> list:
+        """Names of hand geoms other than the tip hemispheres that touch the ball."""
+        names = []
+        for c in range(self.data.ncon):
+            contact = self.data.contact[c]
+            pair = (int(contact.geom1), int(contact.geom2))
+            if self._ball_geom not in pair:
+                continue
+            other = pair[0] if pair[1] == self._ball_geom else pair[1]
+            if other not in self._tip_geoms and int(self.model.geom_bodyid[other]) != 0:
+                names.append(self.model.geom(other).name)
+        return names
+
+    def contacts(self, noisy: bool = True) -> list:
+        """The three fingertips' tactile contacts (TactileContact), in finger order."""
+        forces = self.ball_contact_forces_world()
+        R = self.config.ball_radius
+        r = self.tip_radius
+        ball_center = self.data.xpos[self._ball_body].copy()
+        T_world_object = pin.SE3(self.data.xmat[self._ball_body].reshape(3, 3).copy(),
+                                 ball_center)
+        result = []
+        for i, finger in enumerate(FINGERS):
+            site = self._tip_sites[i]
+            tip_center = self.data.site_xpos[site].copy()
+            R_world_tip = self.data.site_xmat[site].reshape(3, 3).copy()
+            T_world_tip = pin.SE3(R_world_tip, tip_center)
+            normal = ball_center - tip_center
+            normal /= np.linalg.norm(normal)
+            # Where the two spheres touch: on the line of centres, r from the tip centre.
+            point = tip_center + r * normal
+            f_world = forces[i]
+            _, R_world_contact = contact_frame(point, normal)
+            f_contact = R_world_contact.T @ f_world
+            in_contact = bool(f_contact[2] > self.config.contact_force_threshold)
+            if noisy and self.config.tactile_force_noise > 0.0:
+                sigma = self.config.tactile_force_noise * np.linalg.norm(f_contact)
+                f_contact = f_contact + self._rng.normal(0.0, sigma, 3)
+            if noisy and self.config.tactile_position_noise > 0.0:
+                point = point + self._rng.normal(0.0, self.config.tactile_position_noise, 3)
+            f_n = f_contact[2]
+            f_t = np.linalg.norm(f_contact[:2])
+            friction_use = float(f_t / (self.config.friction * f_n)) if f_n > 1e-9 else 0.0
+            eta = contact_coordinates_from_poses(T_world_tip, T_world_object, R, r)
+            result.append(TactileContact(
+                finger=finger,
+                in_contact=in_contact,
+                point_world=point,
+                normal_world=normal,
+                point_fingertip=R_world_tip.T @ (point - tip_center),
+                normal_fingertip=R_world_tip.T @ normal,
+                force_contact=f_contact if in_contact else np.zeros(3),
+                contact_coordinates=np.asarray(eta, dtype=float),
+                friction_use=friction_use if in_contact else 0.0,
+                slip_speed=self._slip_speed(point, normal, self._tip_bodies[i]),
+            ))
+        return result
+
+    def _slip_speed(self, point: np.ndarray, normal: np.ndarray, tip_body: int) -> float:
+        """Tangential speed [m/s] of the tip's material point at `point` over the ball's."""
+        velocities = []
+        for body in (tip_body, self._ball_body):
+            jacp = np.zeros((3, self.model.nv))
+            mujoco.mj_jac(self.model, self.data, jacp, None, point, body)
+            velocities.append(jacp @ self.data.qvel)
+        relative = velocities[0] - velocities[1]
+        tangential = relative - (relative @ normal) * normal
+        return float(np.linalg.norm(tangential))
+
+    # -- checks --------------------------------------------------------------------------
+
+    def ball_dropped(self, height_below_tips: float = 0.0) -> bool:
+        """True when the ball has fallen below every fingertip centre or lies on the palm."""
+        z_ball = self.data.xpos[self._ball_body][2]
+        z_tips = min(self.data.site_xpos[s][2] for s in self._tip_sites)
+        return bool(z_ball < z_tips - height_below_tips - self.config.ball_radius
+                    or z_ball < self.config.ball_radius + 1e-3)
+
+    def state_digest(self) -> str:
+        """SHA-256 of the full physical state (time, qpos, qvel, act): equal iff bit-equal."""
+        h = hashlib.sha256()
+        for array in (np.array([self.data.time]), self.data.qpos, self.data.qvel,
+                      self.data.act, self.data.ctrl):
+            h.update(np.ascontiguousarray(array, dtype=np.float64).tobytes())
+        return h.hexdigest()
+
+    def warnings(self) -> dict:
+        """MuJoCo warnings raised so far: {name: count}, only non-zero ones."""
+        names = [w.name for w in mujoco.mjtWarning if w.name != 'mjNWARNING']
+        return {n: int(self.data.warning[i].number) for i, n in enumerate(names)
+                if i < len(self.data.warning) and self.data.warning[i].number > 0}

@@ -1,0 +1,290 @@
+"""The simulator node: the hand, ball and sensors of `simulation`, on ROS topics.
+
+Publishes, at every control sample k (stamp t_k = k T0): /clock, joint states, tactile
+contacts, ground truth, and the object pose at the vision rate (with optional latency and
+noise). Takes joint position commands (sensor_msgs/JointState, positions by name) and holds
+the last one while none arrive.
+
+Clock modes:
+- realtime: a wall-clock timer advances T0 per tick whatever the controllers do;
+- lockstep: physics advances T0 only when the command stamped t_k has arrived, so a run is
+  deterministic and as fast as the graph goes. While waiting, the state of sample k is
+  re-published every `lockstep_republish_period` (idempotent: consumers key on k), so start-up
+  order and a lost message cannot dead-lock the loop; after `lockstep_timeout` without a
+  command the simulator advances holding the last command and says so (0: wait forever).
+"""
+
+from collections import deque
+import time
+
+from geometry_msgs.msg import PoseStamped
+import numpy as np
+import pinocchio as pin
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from cosam_core.exceptions import CosamError
+from cosam_msgs.msg import ContactArray
+from cosam_msgs.srv import ResetGrasp
+from cosam_ros import topics
+from cosam_ros.conversions import contact_message, nanoseconds, pose_stamped, time_from_sample
+from cosam_ros.parameters import ParameterError, ParameterSpec, declare_parameters
+from cosam_sim.simulation import HandSimulation, SimulationConfig
+
+PARAMETERS = [
+    ParameterSpec('scene', 'scene', 'scene MJCF of cosam_description (without .xml)',
+                  choices=('scene', 'scene_obstacle')),
+    ParameterSpec('clock_mode', 'lockstep', 'realtime: paced by the wall clock; lockstep: '
+                  'advance when the command of the sample has arrived',
+                  choices=('realtime', 'lockstep')),
+    ParameterSpec('control_period', 0.002, 'T0, the control sampling period [s]', 1e-4, 0.1),
+    ParameterSpec('timestep', 0.001, 'physics timestep [s]; T0 must be a multiple of it',
+                  1e-5, 1e-2),
+    ParameterSpec('lockstep_timeout', 5.0, 'lockstep: advance holding the last command after '
+                  'this long without one [s, wall]; 0 waits forever', 0.0, 3600.0),
+    ParameterSpec('lockstep_republish_period', 0.5, 'lockstep: re-publish the waiting sample '
+                  'this often [s, wall]', 0.01, 60.0),
+    ParameterSpec('vision_rate', 500.0, 'object pose rate [Hz]; capped at 1/T0', 1.0, 10000.0),
+    ParameterSpec('vision_latency', 0.0, 'object pose latency [s] (a multiple of T0)', 0.0,
+                  1.0),
+    ParameterSpec('vision_position_noise', 0.0, 'σ of the seen object position [m]', 0.0, 0.1),
+    ParameterSpec('vision_orientation_noise', 0.0, 'σ of the seen object rotation [rad]', 0.0,
+                  1.0),
+    ParameterSpec('tactile_force_noise', 0.0, 'σ of tactile forces, relative [-]', 0.0, 1.0),
+    ParameterSpec('tactile_position_noise', 0.0, 'σ of tactile contact points [m]', 0.0, 0.01),
+    ParameterSpec('ball_radius', 0.035, 'ball radius [m]', 0.005, 0.1),
+    ParameterSpec('ball_mass', 0.08, 'ball mass [kg]', 0.001, 2.0),
+    ParameterSpec('friction', 0.9, 'friction coefficient μ of ball and fingertips [-]', 0.05,
+                  3.0),
+    ParameterSpec('lock_spin_joints', False, 'hold the distal spin joints fixed'),
+    ParameterSpec('seed', 0, 'seed of every noise source', 0, 2**31 - 1),
+    ParameterSpec('initial_contact_coordinates',
+                  [0.0, 2.9670597283903604, 3.141592653589793, 0.0, 0.0,
+                   0.0, -0.8726646259971648, 3.141592653589793, 0.0, 0.0,
+                   0.0, 0.3490658503988659, 3.141592653589793, 0.0, 0.0],
+                  'η of the initial grasp, 5 per finger [rad] (default: the paper §5)',
+                  -7.0, 7.0, length=15),
+    ParameterSpec('initial_object_position', [0.0, 0.0, 0.0],
+                  'ball centre of the initial grasp [m], world; all zero: the scene keyframe',
+                  -1.0, 1.0, length=3),
+    ParameterSpec('grasp_normal_force', 1.5, 'squeeze per contact of the initial grasp [N]',
+                  0.01, 20.0),
+    ParameterSpec('settle_time', 0.3, 'physics run holding the initial grasp before k = 0 [s]',
+                  0.0, 10.0),
+    ParameterSpec('publish_ground_truth', True, 'publish noise-free pose and contacts'),
+]
+
+
+class SimulatorNode(Node):
+    """MuJoCo hand simulator on ROS topics (see the module docstring)."""
+
+    def __init__(self):
+        super().__init__('simulator')
+        p = declare_parameters(self, PARAMETERS)
+        self.period_ns = int(round(p['control_period'] * 1e9))
+        steps = p['control_period'] / p['timestep']
+        if abs(steps - round(steps)) > 1e-9 or round(steps) < 1:
+            raise ParameterError(f'control_period {p["control_period"]} s is not a multiple '
+                                 f'of timestep {p["timestep"]} s')
+        self.physics_steps = int(round(steps))
+        self.vision_every = max(1, int(round(1.0 / (p['vision_rate'] * p['control_period']))))
+        self.vision_delay = int(round(p['vision_latency'] / p['control_period']))
+        self.lockstep = p['clock_mode'] == 'lockstep'
+        self.lockstep_timeout = p['lockstep_timeout']
+        self.publish_ground_truth = p['publish_ground_truth']
+        self.reset_defaults = p
+        config = SimulationConfig(
+            scene=p['scene'], timestep=p['timestep'], ball_radius=p['ball_radius'],
+            ball_mass=p['ball_mass'], friction=p['friction'],
+            lock_spin_joints=p['lock_spin_joints'], seed=p['seed'],
+            vision_position_noise=p['vision_position_noise'],
+            vision_orientation_noise=p['vision_orientation_noise'],
+            tactile_force_noise=p['tactile_force_noise'],
+            tactile_position_noise=p['tactile_position_noise'])
+        self.sim = HandSimulation(config)
+        self._joint_index = {n: i for i, n in enumerate(self.sim.joint_names)}
+        self._reset_to_default_grasp()
+
+        self.sample = 0
+        self._last_command_wall = time.monotonic()
+        self._vision_queue = deque()
+        self.clock_pub = self.create_publisher(Clock, topics.CLOCK, topics.CLOCK_QOS)
+        self.joint_pub = self.create_publisher(JointState, topics.JOINT_STATES,
+                                               topics.SENSOR_QOS)
+        self.contacts_pub = self.create_publisher(ContactArray, topics.CONTACTS,
+                                                  topics.SENSOR_QOS)
+        self._last_vision = None
+        self.pose_pub = self.create_publisher(PoseStamped, topics.OBJECT_POSE,
+                                              topics.SENSOR_QOS)
+        self.truth_pose_pub = self.create_publisher(PoseStamped,
+                                                    topics.GROUND_TRUTH_OBJECT_POSE,
+                                                    topics.SENSOR_QOS)
+        self.truth_contacts_pub = self.create_publisher(
+            ContactArray, topics.GROUND_TRUTH_CONTACTS, topics.SENSOR_QOS)
+        self.create_subscription(JointState, topics.JOINT_COMMANDS, self._on_command,
+                                 topics.COMMAND_QOS)
+        self.create_service(ResetGrasp, topics.RESET_GRASP, self._on_reset)
+        if self.lockstep:
+            self.create_timer(p['lockstep_republish_period'], self._on_lockstep_wait)
+        else:
+            self.create_timer(p['control_period'], self._on_realtime_tick)
+        self._publish_state()
+        self.get_logger().info(
+            f'simulating {p["scene"]} in {p["clock_mode"]} mode, T0 = {p["control_period"]} s '
+            f'({self.physics_steps} physics steps), vision every {self.vision_every} samples')
+
+    # -- stepping ------------------------------------------------------------------------
+
+    def _on_command(self, msg: JointState) -> None:
+        try:
+            targets = self._targets_from_command(msg)
+        except ValueError as error:
+            self.get_logger().warn(f'joint command rejected: {error}', throttle_duration_sec=1.0)
+            return
+        self.sim.set_joint_targets(targets)
+        if not self.lockstep:
+            return
+        if nanoseconds(msg.header.stamp) != self.sample * self.period_ns:
+            return  # a duplicate of an older sample, or ahead of us: not the step we wait for
+        self._advance()
+
+    def _targets_from_command(self, msg: JointState) -> np.ndarray:
+        if len(msg.name) != len(msg.position):
+            raise ValueError(f'{len(msg.name)} names but {len(msg.position)} positions')
+        targets = self.sim.targets.copy()
+        for name, position in zip(msg.name, msg.position, strict=True):
+            if name not in self._joint_index:
+                raise ValueError(f'unknown joint {name!r}')
+            if not np.isfinite(position):
+                raise ValueError(f'joint {name!r} position {position} is not finite')
+            targets[self._joint_index[name]] = position
+        return targets
+
+    def _advance(self) -> None:
+        self.sim.step(self.physics_steps)
+        self.sample += 1
+        self._last_command_wall = time.monotonic()
+        self._publish_state()
+
+    def _on_realtime_tick(self) -> None:
+        self._advance()
+
+    def _on_lockstep_wait(self) -> None:
+        waited = time.monotonic() - self._last_command_wall
+        if self.lockstep_timeout > 0.0 and waited > self.lockstep_timeout:
+            self.get_logger().warn(
+                f'no command for sample {self.sample} in {waited:.1f} s: advancing, holding '
+                'the last command', throttle_duration_sec=5.0)
+            self._advance()
+        else:
+            self._publish_state(republish=True)
+
+    # -- publishing ----------------------------------------------------------------------
+
+    def _publish_state(self, republish: bool = False) -> None:
+        """Publish the state of the current sample (again, when `republish`)."""
+        stamp = time_from_sample(self.sample, self.period_ns)
+        self.clock_pub.publish(Clock(clock=stamp))
+        q, v, tau = self.sim.joint_state()
+        joint_state = JointState(name=self.sim.joint_names, position=q.tolist(),
+                                 velocity=v.tolist(), effort=tau.tolist())
+        joint_state.header.stamp = stamp
+        joint_state.header.frame_id = topics.WORLD_FRAME
+        self.joint_pub.publish(joint_state)
+        self.contacts_pub.publish(self._contact_array(self.sim.contacts(noisy=True), stamp))
+        if republish:
+            if self._last_vision is not None:
+                self.pose_pub.publish(self._last_vision)
+        else:
+            self._publish_vision(stamp)
+        if self.publish_ground_truth:
+            position, quat = self.sim.object_pose(noisy=False)
+            self.truth_pose_pub.publish(pose_stamped(_se3(position, quat), stamp,
+                                                     topics.WORLD_FRAME))
+            self.truth_contacts_pub.publish(
+                self._contact_array(self.sim.contacts(noisy=False), stamp))
+
+    def _publish_vision(self, stamp) -> None:
+        if self.sample % self.vision_every == 0 and (
+                not self._vision_queue or self._vision_queue[-1][0] != self.sample):
+            position, quat = self.sim.object_pose(noisy=True)
+            self._vision_queue.append(
+                (self.sample, pose_stamped(_se3(position, quat), stamp, topics.WORLD_FRAME)))
+        # A pose is published `vision_delay` samples after it was seen, stamped when seen.
+        while self._vision_queue and self._vision_queue[0][0] + self.vision_delay <= self.sample:
+            self._last_vision = self._vision_queue.popleft()[1]
+            self.pose_pub.publish(self._last_vision)
+
+    def _contact_array(self, contacts: list, stamp) -> ContactArray:
+        msg = ContactArray(sample=self.sample, contacts=[contact_message(c) for c in contacts])
+        msg.header.stamp = stamp
+        msg.header.frame_id = topics.WORLD_FRAME
+        return msg
+
+    # -- reset ---------------------------------------------------------------------------
+
+    def _reset_to_default_grasp(self) -> None:
+        p = self.reset_defaults
+        center = np.array(p['initial_object_position'])
+        self.sim.reset_grasp(np.array(p['initial_contact_coordinates']).reshape(3, 5),
+                             None if not np.any(center) else center,
+                             normal_force=p['grasp_normal_force'], settle_time=p['settle_time'])
+
+    def _on_reset(self, request: ResetGrasp.Request, response: ResetGrasp.Response):
+        p = self.reset_defaults
+        eta = (np.array(request.contact_coordinates) if len(request.contact_coordinates)
+               else np.array(p['initial_contact_coordinates']))
+        center = None
+        if not request.use_default_position:
+            pos = request.object_position
+            center = np.array([pos.x, pos.y, pos.z])
+        elif np.any(p['initial_object_position']):
+            center = np.array(p['initial_object_position'])
+        try:
+            if eta.size != 15:
+                raise ValueError(f'need 15 contact coordinates (5 per finger), got {eta.size}')
+            targets = self.sim.reset_grasp(eta.reshape(3, 5), center,
+                                           normal_force=p['grasp_normal_force'],
+                                           settle_time=p['settle_time'])
+        except (CosamError, ValueError) as error:
+            response.success = False
+            response.message = str(error)
+            self.get_logger().warn(f'reset rejected: {error}')
+            self._reset_to_default_grasp()
+            return response
+        response.success = True
+        response.message = 'grasp placed'
+        response.joint_positions = targets.tolist()
+        self._publish_state()
+        return response
+
+
+def _se3(position: np.ndarray, quat_xyzw: np.ndarray) -> pin.SE3:
+    rotation = pin.Quaternion(quat_xyzw[3], quat_xyzw[0], quat_xyzw[1],
+                              quat_xyzw[2]).toRotationMatrix()
+    return pin.SE3(rotation, position)
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = SimulatorNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ParameterError, CosamError) as error:
+        # A bad parameter or scene: say which, and refuse to start.
+        print(f'[simulator] cannot start: {error}', flush=True)
+        raise SystemExit(2) from error
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

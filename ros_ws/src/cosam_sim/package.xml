@@ -1,0 +1,31 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>cosam_sim</name>
+  <version>0.1.0</version>
+  <description>
+    MuJoCo simulator of the three-fingered hand and a ball: joint states, object pose as a
+    vision sensor sees it, simulated tactile contacts and /clock; takes joint position commands.
+    Real-time or lockstep with the controllers.
+  </description>
+  <maintainer email="cosam2@example.org">CoSAM2 developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>cosam_msgs</exec_depend>
+  <exec_depend>cosam_ros</exec_depend>
+  <exec_depend>cosam_core</exec_depend>
+  <exec_depend>cosam_description</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
