@@ -1,0 +1,30 @@
+# Parameters of the cosam_sim simulator node (descriptions and ranges: `cosam_sim/simulator_node.py`,
+# PARAMETERS). Units: SI, angles in radians.
+simulator:
+  ros__parameters:
+    scene: scene                   # scene MJCF of cosam_description
+    clock_mode: lockstep           # realtime | lockstep
+    control_period: 0.002          # T0 [s]
+    timestep: 0.001                # physics step [s]; T0 is a multiple of it
+    lockstep_timeout: 5.0          # [s, wall]; 0 waits forever
+    lockstep_republish_period: 0.5  # [s, wall]
+    vision_rate: 500.0             # [Hz]
+    vision_latency: 0.0            # [s]
+    vision_position_noise: 0.0     # σ [m]
+    vision_orientation_noise: 0.0  # σ [rad]
+    tactile_force_noise: 0.0       # σ, relative [-]
+    tactile_position_noise: 0.0    # σ [m]
+    ball_radius: 0.035             # [m]
+    ball_mass: 0.08                # [kg]
+    friction: 0.9                  # μ [-]
+    lock_spin_joints: false
+    seed: 0
+    # η = (latitude, longitude on the ball, ψ, latitude, longitude on the tip) per finger [rad]:
+    # the paper's §5 grasp η1 = (0, 170°, 180°, 0, 0), η2 = (0, -50°, ...), η3 = (0, 20°, ...).
+    initial_contact_coordinates: [0.0, 2.9670597283903604, 3.141592653589793, 0.0, 0.0,
+                                  0.0, -0.8726646259971648, 3.141592653589793, 0.0, 0.0,
+                                  0.0, 0.3490658503988659, 3.141592653589793, 0.0, 0.0]
+    initial_object_position: [0.0, 0.0, 0.0]   # all zero: the scene's home keyframe
+    grasp_normal_force: 1.5        # [N]
+    settle_time: 0.3               # [s]
+    publish_ground_truth: true
