@@ -1,0 +1,115 @@
+"""The grasp map G of eq. (1), F = G x, and contact frames from points and inward normals.
+
+G = [G_1 ... G_k] with G_i = Ad^T_{g_oc_i^{-1}} B_i (Murray, Li & Sastry eq. (5.14)): B_i maps
+the contact force components x_i to a wrench [f; tau] in contact frame C_i, and the transposed
+adjoint of the inverse contact pose g_oc_i = (R_oc_i, p_oc_i) carries that wrench to the object
+frame O: f_o = R f, tau_o = p × (R f) + R tau (Pinocchio's `SE3.act` on a `Force`).
+"""
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from cosam_core.contact_models import ContactModel
+from cosam_core.exceptions import InvalidInputError
+
+
+def _as_finite_array(value: object, name: str, shape: tuple[int, ...]) -> np.ndarray:
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as error:
+        raise InvalidInputError(f'{name} must be a numeric array: {error}', value) from None
+    if array.shape != shape:
+        raise InvalidInputError(f'{name} must have shape {shape}, got {array.shape}', value)
+    if not np.all(np.isfinite(array)):
+        raise InvalidInputError(f'{name} contains NaN or infinity', value)
+    return array
+
+
+def wrench_transform(R_oc: np.ndarray, p_oc: np.ndarray) -> np.ndarray:
+    """Ad^T_{g_oc^{-1}} (6 × 6): a wrench [f; tau] in contact frame C to the object frame O.
+
+    R_oc: (3, 3) rotation of C in O; p_oc: (3,) origin of C in O [m].
+    """
+    transform = np.zeros((6, 6))
+    transform[:3, :3] = R_oc
+    transform[3:, 3:] = R_oc
+    px, py, pz = p_oc
+    p_hat = np.array([[0.0, -pz, py], [pz, 0.0, -px], [-py, px, 0.0]])
+    transform[3:, :3] = p_hat @ R_oc
+    return transform
+
+
+def grasp_map(
+    p_oc: np.ndarray,
+    R_oc: np.ndarray,
+    models: Sequence[ContactModel],
+    rotation_tolerance: float = 1e-6,
+) -> np.ndarray:
+    """The grasp map G ∈ R^{6×m} of eq. (1), m = Σ m_i, columns ordered contact by contact.
+
+    G_i = Ad^T_{g_oc_i^{-1}} B_i: contact force components x_i [N, N·m] in contact frame C_i
+    to the object wrench [f; tau] [N, N·m] in the object frame O.
+
+    p_oc: (k, 3) contact points in O [m]; R_oc: (k, 3, 3) contact frame rotations in O (z =
+    inward normal); models: k contact models; rotation_tolerance: largest accepted
+    ||R^T R - I||, rotations are checked, not repaired.
+    """
+    models = [ContactModel.from_name(model) for model in models]
+    k = len(models)
+    p_oc = _as_finite_array(p_oc, 'p_oc', (k, 3))
+    R_oc = _as_finite_array(R_oc, 'R_oc', (k, 3, 3))
+    blocks = []
+    for index, model in enumerate(models):
+        rotation = R_oc[index]
+        if (
+            np.linalg.norm(rotation.T @ rotation - np.eye(3)) > rotation_tolerance
+            or np.linalg.det(rotation) < 0.0
+        ):
+            raise InvalidInputError(f'R_oc[{index}] is not a rotation matrix', rotation)
+        blocks.append(wrench_transform(rotation, p_oc[index]) @ model.wrench_basis)
+    if not blocks:
+        raise InvalidInputError('a grasp needs at least one contact', models)
+    return np.hstack(blocks)
+
+
+def contact_frame(point: np.ndarray, inward_normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Contact frame (p_oc, R_oc) at a point with a given inward normal, both in the object frame.
+
+    z = inward_normal / ||inward_normal|| (into the object). The tangent x is deterministic:
+    x = normalise(e × z), with helper axis e = e_z of the object frame, or e_x when z is within
+    ~25° of ±e_z (|z_z| > 0.9) so the cross product stays well conditioned; y = z × x.
+
+    point: (3,) contact point [m]; inward_normal: (3,) any non-zero length.
+    Returns p_oc (3,) [m] and R_oc (3, 3) whose columns are x, y, z.
+    """
+    point = _as_finite_array(point, 'point', (3,))
+    normal = _as_finite_array(inward_normal, 'inward_normal', (3,))
+    length = float(np.linalg.norm(normal))
+    if length < 1e-12:
+        raise InvalidInputError('inward_normal must be non-zero', inward_normal)
+    z_axis = normal / length
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z_axis[2]) > 0.9 else np.array([0.0, 0.0, 1.0])
+    x_axis = np.cross(helper, z_axis)
+    x_axis /= np.linalg.norm(x_axis)
+    y_axis = np.cross(z_axis, x_axis)
+    return point.copy(), np.column_stack([x_axis, y_axis, z_axis])
+
+
+def contact_frames(
+    points: np.ndarray, inward_normals: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """`contact_frame` for k contacts: points (k, 3) [m], inward_normals (k, 3).
+
+    Returns p_oc (k, 3) [m] and R_oc (k, 3, 3).
+    """
+    points = np.asarray(points, dtype=float)
+    normals = np.asarray(inward_normals, dtype=float)
+    if points.ndim != 2 or points.shape[1:] != (3,) or normals.shape != points.shape:
+        raise InvalidInputError(
+            f'points and inward_normals must both have shape (k, 3), got {points.shape} '
+            f'and {normals.shape}',
+            points,
+        )
+    frames = [contact_frame(point, normal) for point, normal in zip(points, normals)]
+    return np.array([frame[0] for frame in frames]), np.array([frame[1] for frame in frames])
