@@ -1,0 +1,1 @@
+"""The `cosam` command-line tool: topics, echo, record (and the sub-commands of others)."""

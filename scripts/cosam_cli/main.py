@@ -1,0 +1,59 @@
+"""Argument parsing and dispatch of the `cosam` sub-commands."""
+
+import argparse
+import importlib
+import sys
+from typing import Optional
+
+from . import echo, record, topics
+from .graph import CliError
+
+GRASP_FORCES_MODULE = 'cosam_core.grasp_forces_cli'
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The `cosam` parser with one sub-parser (and `--help`) per sub-command."""
+    parser = argparse.ArgumentParser(
+        prog='cosam', description='Command-line tools of the CoSAM2 ROS 2 system.')
+    commands = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
+    for name, module, summary in (
+            ('topics', topics, 'list the topics of the running graph with their types'),
+            ('echo', echo, 'print the messages of a topic as YAML'),
+            ('record', record, 'record topics to MCAP (rosbag2 layout)')):
+        sub = commands.add_parser(name, help=summary, description=summary)
+        module.add_arguments(sub)
+        sub.set_defaults(run=module.run)
+    # Its options belong to the module that implements it: parsed there, imported lazily.
+    commands.add_parser('grasp-forces', add_help=False,
+                        help='grasp force optimisation of a grasp (see cosam grasp-forces -h)')
+    return parser
+
+
+def run_grasp_forces(argv: list) -> int:
+    """Run `cosam grasp-forces ARGV` from cosam_core.grasp_forces_cli, if it exists."""
+    try:
+        module = importlib.import_module(GRASP_FORCES_MODULE)
+    except ModuleNotFoundError as exc:
+        if exc.name not in (GRASP_FORCES_MODULE, 'cosam_core'):
+            raise
+        raise CliError(f'grasp-forces is not available: module {GRASP_FORCES_MODULE} is not '
+                       'installed yet (build the workspace with scripts/setup)') from None
+    parser = argparse.ArgumentParser(prog='cosam grasp-forces')
+    module.add_arguments(parser)
+    return int(module.run(parser.parse_args(argv)))
+
+
+def main(argv: Optional[list] = None) -> int:
+    """Entry point: returns the exit status (errors are one line on stderr, status 1)."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    command = argv[0] if argv else None
+    try:
+        if command == 'grasp-forces':
+            return run_grasp_forces(argv[1:])
+        args = build_parser().parse_args(argv)
+        return int(args.run(args))
+    except CliError as exc:
+        print(f'cosam {command}: error: {exc}', file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        return 130
