@@ -95,7 +95,8 @@
         pos="0 0 -0.005"/>
       <!-- Finger 1: base at longitude 170 deg on the 100 mm circle; post frame x points
            radially outward, y along the circle (counter-clockwise), z up. -->
-      <body name="finger1_post_link" pos="-0.098481 0.017365 0" quat="0.087156 0 0 0.996195">
+      <body name="finger1_post_link" pos="-0.098480775 0.017364818 0"
+        quat="0.087155743 0 0 0.996194698">
         <inertial pos="0 0 0.015" mass="0.02" diaginertia="2e-06 2e-06 8e-07"/>
         <joint name="finger1_abduction" class="abduction"/>
         <geom name="finger1_post_visual" class="visual" fromto="0 0 0 0 0 0.03" size="0.009"/>
@@ -115,7 +116,7 @@
             <!-- Fingertip: origin at the centre of the tip hemisphere, z along the spin axis
                  (tilted 1.1 rad from the distal link so that it is vertical when the link
                  leans 1.1 rad inward), x horizontal pointing inward at that pitch. -->
-            <body name="finger1_tip_link" pos="0 0 0.14" xyaxes="-0.453596 0 0.891207 0 -1 0">
+            <body name="finger1_tip_link" pos="0 0 0.14" xyaxes="-0.453596121 0 0.89120736 0 -1 0">
               <inertial pos="0 0 0" mass="0.01" diaginertia="4e-07 4e-07 4e-07"/>
               <joint name="finger1_spin" class="spin"/>
               <geom name="finger1_tip_visual" class="tip_visual"/>
@@ -129,7 +130,8 @@
       </body>
       <!-- Finger 2: base at longitude -70 deg on the 100 mm circle; post frame x points
            radially outward, y along the circle (counter-clockwise), z up. -->
-      <body name="finger2_post_link" pos="0.034202 -0.093969 0" quat="0.819152 0 0 -0.573576">
+      <body name="finger2_post_link" pos="0.034202014 -0.093969262 0"
+        quat="0.819152044 0 0 -0.573576436">
         <inertial pos="0 0 0.015" mass="0.02" diaginertia="2e-06 2e-06 8e-07"/>
         <joint name="finger2_abduction" class="abduction"/>
         <geom name="finger2_post_visual" class="visual" fromto="0 0 0 0 0 0.03" size="0.009"/>
@@ -149,7 +151,7 @@
             <!-- Fingertip: origin at the centre of the tip hemisphere, z along the spin axis
                  (tilted 1.1 rad from the distal link so that it is vertical when the link
                  leans 1.1 rad inward), x horizontal pointing inward at that pitch. -->
-            <body name="finger2_tip_link" pos="0 0 0.14" xyaxes="-0.453596 0 0.891207 0 -1 0">
+            <body name="finger2_tip_link" pos="0 0 0.14" xyaxes="-0.453596121 0 0.89120736 0 -1 0">
               <inertial pos="0 0 0" mass="0.01" diaginertia="4e-07 4e-07 4e-07"/>
               <joint name="finger2_spin" class="spin"/>
               <geom name="finger2_tip_visual" class="tip_visual"/>
@@ -163,7 +165,8 @@
       </body>
       <!-- Finger 3: base at longitude 50 deg on the 100 mm circle; post frame x points
            radially outward, y along the circle (counter-clockwise), z up. -->
-      <body name="finger3_post_link" pos="0.064279 0.076604 0" quat="0.906308 0 0 0.422618">
+      <body name="finger3_post_link" pos="0.064278761 0.076604444 0"
+        quat="0.906307787 0 0 0.422618262">
         <inertial pos="0 0 0.015" mass="0.02" diaginertia="2e-06 2e-06 8e-07"/>
         <joint name="finger3_abduction" class="abduction"/>
         <geom name="finger3_post_visual" class="visual" fromto="0 0 0 0 0 0.03" size="0.009"/>
@@ -183,7 +186,7 @@
             <!-- Fingertip: origin at the centre of the tip hemisphere, z along the spin axis
                  (tilted 1.1 rad from the distal link so that it is vertical when the link
                  leans 1.1 rad inward), x horizontal pointing inward at that pitch. -->
-            <body name="finger3_tip_link" pos="0 0 0.14" xyaxes="-0.453596 0 0.891207 0 -1 0">
+            <body name="finger3_tip_link" pos="0 0 0.14" xyaxes="-0.453596121 0 0.89120736 0 -1 0">
               <inertial pos="0 0 0" mass="0.01" diaginertia="4e-07 4e-07 4e-07"/>
               <joint name="finger3_spin" class="spin"/>
               <geom name="finger3_tip_visual" class="tip_visual"/>
