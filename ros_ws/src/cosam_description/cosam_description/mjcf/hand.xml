@@ -24,8 +24,10 @@
   gravity torque on the links (cosam_core.hand_model.gravity_torques).
   Joint velocity limits (not an MJCF joint attribute) are the custom numerics
   finger{i}_<joint>_velocity_limit [rad/s].
-  The equalities finger{i}_spin_lock (inactive by default) lock the spin joints when activated;
-  the simulator sets polycoef[0] (eq_data[k, 0]) to the spin angle to hold.
+  The equalities finger{i}_spin_lock (inactive by default) lock the spin joints when activated
+  (stiff: solref 2 ms, impedance 0.999, so they hold even against a saturated spin servo);
+  the simulator sets polycoef[0] (model.eq_data[k, 0]) to the spin angle to hold [rad] and
+  data.eq_active[k] = 1 (no separate locked scene).
 -->
 <mujoco model="cosam_hand">
   <compiler angle="radian" autolimits="true"/>
@@ -213,9 +215,12 @@
   </contact>
 
   <equality>
-    <joint name="finger1_spin_lock" joint1="finger1_spin" polycoef="0 1 0 0 0" active="false"/>
-    <joint name="finger2_spin_lock" joint1="finger2_spin" polycoef="0 1 0 0 0" active="false"/>
-    <joint name="finger3_spin_lock" joint1="finger3_spin" polycoef="0 1 0 0 0" active="false"/>
+    <joint name="finger1_spin_lock" joint1="finger1_spin" polycoef="0 0 0 0 0" active="false"
+      solref="0.002 1" solimp="0.999 0.9999 0.001"/>
+    <joint name="finger2_spin_lock" joint1="finger2_spin" polycoef="0 0 0 0 0" active="false"
+      solref="0.002 1" solimp="0.999 0.9999 0.001"/>
+    <joint name="finger3_spin_lock" joint1="finger3_spin" polycoef="0 0 0 0 0" active="false"
+      solref="0.002 1" solimp="0.999 0.9999 0.001"/>
   </equality>
 
   <actuator>

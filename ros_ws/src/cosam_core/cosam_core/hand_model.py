@@ -1,0 +1,230 @@
+"""The hand's kinematic model: Pinocchio from the one hand MJCF (eq. (5), (6), g_ext of (1)).
+
+Every dimension (link lengths, tip radius, joint limits, effort limits) is read from the MJCF;
+nothing about the hand's geometry is repeated here. Frames: the world frame is the palm frame P
+(palm plane z = 0, z up); fingertip frames are the MJCF sites ``finger{i}_tip``.
+"""
+
+from dataclasses import dataclass
+from pathlib import Path
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pinocchio as pin
+
+from cosam_core.exceptions import InvalidInputError
+
+FINGER_NAMES = ('finger1', 'finger2', 'finger3')
+FINGER_JOINTS = ('abduction', 'proximal', 'distal', 'spin')
+SPIN_JOINT = 'spin'
+
+
+def _default_hand_mjcf() -> Path:
+    # Imported lazily: cosam_core does not need cosam_description when a path is given.
+    from cosam_description import HAND_MJCF
+
+    return HAND_MJCF
+
+
+@dataclass(frozen=True)
+class HandModel:
+    """A loaded hand: Pinocchio model and data plus the indices the mechanics needs.
+
+    model, data: Pinocchio model and a scratch data (not thread-safe: one per thread).
+    finger_names: ('finger1', 'finger2', 'finger3').
+    joint_names: the model's joint names in q order, 'finger{i}_{abduction,proximal,distal,spin}'.
+    finger_q: per finger, the slice of q (and of v: every joint is a 1-DOF revolute) of its joints.
+    tip_frame_ids: per finger, the Pinocchio frame id of the site 'finger{i}_tip'.
+    tip_radius: per finger, radius of the tip hemisphere [m] (the collision sphere in the MJCF).
+    spin_indices: indices into q / v of the spin joints (one per finger).
+    q_lower, q_upper: joint position limits [rad]; v_limit: joint speed limits [rad/s];
+    effort_limit: joint effort limits [N m] (MJCF actuatorfrcrange), all (nv,).
+    """
+
+    model: pin.Model
+    data: pin.Data
+    mjcf_path: Path
+    finger_names: tuple[str, ...]
+    joint_names: tuple[str, ...]
+    finger_q: tuple[slice, ...]
+    tip_frame_ids: tuple[int, ...]
+    tip_radius: tuple[float, ...]
+    spin_indices: tuple[int, ...]
+    q_lower: np.ndarray
+    q_upper: np.ndarray
+    v_limit: np.ndarray
+    effort_limit: np.ndarray
+
+    @property
+    def nq(self) -> int:
+        return self.model.nq
+
+    @property
+    def nv(self) -> int:
+        return self.model.nv
+
+    @property
+    def num_fingers(self) -> int:
+        return len(self.finger_names)
+
+
+def _velocity_limits(mjcf_path: Path, joint_names: tuple[str, ...]) -> np.ndarray:
+    """Joint speed limits [rad/s] from the MJCF custom numerics '<joint>_velocity_limit'."""
+    root = ET.parse(mjcf_path).getroot()
+    numerics = {
+        el.get('name'): el.get('data') for el in root.iter('numeric') if el.get('name') is not None
+    }
+    limits = []
+    for name in joint_names:
+        key = f'{name}_velocity_limit'
+        if key not in numerics:
+            raise InvalidInputError(f'{mjcf_path}: no custom numeric {key!r}', mjcf_path)
+        value = float(numerics[key])
+        if not np.isfinite(value) or value <= 0.0:
+            raise InvalidInputError(f'{mjcf_path}: {key} must be positive, got {value}', value)
+        limits.append(value)
+    return np.array(limits)
+
+
+def load_hand_model(mjcf_path: Path | str | None = None) -> HandModel:
+    """Load the hand MJCF (default cosam_description.HAND_MJCF) into a HandModel.
+
+    mjcf_path: hand-only MJCF (Pinocchio keeps only the first top-level body tree).
+    Raises InvalidInputError if the file lacks a joint, site or limit the hand needs.
+    """
+    path = Path(mjcf_path) if mjcf_path is not None else _default_hand_mjcf()
+    if not path.is_file():
+        raise InvalidInputError(f'hand MJCF not found: {path}', path)
+    model = pin.buildModelFromMJCF(str(path))
+    joint_names = tuple(model.names[1:])
+    finger_q = []
+    spin_indices = []
+    for finger in FINGER_NAMES:
+        idx = []
+        for joint in FINGER_JOINTS:
+            name = f'{finger}_{joint}'
+            if not model.existJointName(name):
+                raise InvalidInputError(f'{path}: joint {name!r} missing', path)
+            jid = model.getJointId(name)
+            if model.nqs[jid] != 1 or model.nvs[jid] != 1:
+                raise InvalidInputError(f'{path}: joint {name!r} is not a 1-DOF revolute', path)
+            idx.append(model.idx_qs[jid])
+            if joint == SPIN_JOINT:
+                spin_indices.append(model.idx_vs[jid])
+        if idx != list(range(idx[0], idx[0] + len(FINGER_JOINTS))):
+            raise InvalidInputError(f'{path}: joints of {finger} are not contiguous in q', path)
+        finger_q.append(slice(idx[0], idx[0] + len(FINGER_JOINTS)))
+    tip_frame_ids = []
+    for finger in FINGER_NAMES:
+        name = f'{finger}_tip'
+        if not model.existFrame(name, pin.FrameType.OP_FRAME):
+            raise InvalidInputError(f'{path}: site {name!r} missing', path)
+        tip_frame_ids.append(model.getFrameId(name, pin.FrameType.OP_FRAME))
+    geometry = pin.buildGeomFromMJCF(model, str(path), pin.GeometryType.COLLISION)
+    radii = {o.name: getattr(o.geometry, 'radius', None) for o in geometry.geometryObjects}
+    tip_radius = []
+    for finger, fid in zip(FINGER_NAMES, tip_frame_ids, strict=True):
+        name = f'{finger}_tip_collision'
+        obj = next((o for o in geometry.geometryObjects if o.name == name), None)
+        if obj is None or radii[name] is None:
+            raise InvalidInputError(f'{path}: sphere geom {name!r} missing', path)
+        # The tip sphere must be centred on the tip site (the spin axis passes through it);
+        # both placements are relative to the parent joint.
+        site = model.frames[fid]
+        if obj.parentJoint != site.parentJoint or not np.allclose(
+            obj.placement.translation, site.placement.translation, atol=1e-12
+        ):
+            raise InvalidInputError(f'{path}: {name} is not centred on site {finger}_tip', path)
+        tip_radius.append(float(radii[name]))
+    effort = np.array(model.effortLimit, dtype=float)
+    if not np.all(np.isfinite(effort)) or np.any(effort <= 0.0):
+        raise InvalidInputError(f'{path}: every joint needs actuatorfrcrange', effort)
+    return HandModel(
+        model=model,
+        data=model.createData(),
+        mjcf_path=path,
+        finger_names=FINGER_NAMES,
+        joint_names=joint_names,
+        finger_q=tuple(finger_q),
+        tip_frame_ids=tuple(tip_frame_ids),
+        tip_radius=tuple(tip_radius),
+        spin_indices=tuple(spin_indices),
+        q_lower=np.array(model.lowerPositionLimit, dtype=float),
+        q_upper=np.array(model.upperPositionLimit, dtype=float),
+        v_limit=_velocity_limits(path, joint_names),
+        effort_limit=effort,
+    )
+
+
+def checked_configuration(hand: HandModel, q: np.ndarray) -> np.ndarray:
+    """q as a float array of shape (nq,) with finite entries, else InvalidInputError."""
+    q = np.asarray(q, dtype=float)
+    if q.shape != (hand.nq,):
+        raise InvalidInputError(f'q must have shape ({hand.nq},), got {q.shape}', q)
+    if not np.all(np.isfinite(q)):
+        raise InvalidInputError('q has NaN or infinite entries', q)
+    return q
+
+
+def fingertip_poses(hand: HandModel, q: np.ndarray) -> list[pin.SE3]:
+    """Fingertip frames g_pf_i(θ) of eq. (5): oMf of each 'finger{i}_tip' site in the palm frame.
+
+    q: joint positions [rad], shape (nq,). Returns one pin.SE3 per finger (copies).
+    """
+    q = checked_configuration(hand, q)
+    pin.framesForwardKinematics(hand.model, hand.data, q)
+    return [pin.SE3(hand.data.oMf[fid]) for fid in hand.tip_frame_ids]
+
+
+def fingertip_jacobians(
+    hand: HandModel, q: np.ndarray, reference: pin.ReferenceFrame = pin.ReferenceFrame.LOCAL
+) -> list[np.ndarray]:
+    """Fingertip Jacobians J_pf_i(θ) of eq. (6), each 6×nv, twist order [v; ω].
+
+    q: joint positions [rad]. reference: LOCAL (body twist V_pf in the tip frame, as in eq. (6)
+    and (9)), WORLD or LOCAL_WORLD_ALIGNED (tip-origin velocity and angular velocity in the
+    palm frame). Columns of other fingers' joints are zero.
+    """
+    q = checked_configuration(hand, q)
+    pin.computeJointJacobians(hand.model, hand.data, q)
+    pin.updateFramePlacements(hand.model, hand.data)
+    return [
+        pin.getFrameJacobian(hand.model, hand.data, fid, reference).copy()
+        for fid in hand.tip_frame_ids
+    ]
+
+
+def gravity_torques(hand: HandModel, q: np.ndarray) -> np.ndarray:
+    """g_ext of eq. (1): joint torques [N m] that hold the links against gravity, shape (nv,).
+
+    The MJCF has no gravcomp, so MuJoCo's links carry this weight too; τ = Jᵀx + g_ext is then
+    the effort the servos must supply. q: joint positions [rad]. Gravity: the model's (−9.81 z).
+    """
+    q = checked_configuration(hand, q)
+    return pin.computeGeneralizedGravity(hand.model, hand.data, q).copy()
+
+
+def spin_joint_names(hand: HandModel) -> tuple[str, ...]:
+    """Names of the distal spin joints (the simulator locks these to show their effect)."""
+    return tuple(hand.joint_names[i] for i in hand.spin_indices)
+
+
+def clamp_to_limits(hand: HandModel, q: np.ndarray) -> np.ndarray:
+    """q clipped to the joint position limits [rad]."""
+    return np.clip(q, hand.q_lower, hand.q_upper)
+
+
+def integrate_configuration(
+    hand: HandModel, q: np.ndarray, v: np.ndarray, dt: float
+) -> np.ndarray:
+    """q ⊕ v·dt through pin.integrate, clipped to the position limits.
+
+    q: joint positions [rad]; v: joint velocities [rad/s], (nv,); dt: step [s].
+    """
+    q = checked_configuration(hand, q)
+    v = np.asarray(v, dtype=float)
+    if v.shape != (hand.nv,) or not np.all(np.isfinite(v)):
+        raise InvalidInputError(f'v must be finite with shape ({hand.nv},)', v)
+    if not np.isfinite(dt) or dt < 0.0:
+        raise InvalidInputError(f'dt must be a non-negative time [s], got {dt}', dt)
+    return clamp_to_limits(hand, pin.integrate(hand.model, q, v * dt))

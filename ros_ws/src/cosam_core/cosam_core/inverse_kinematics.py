@@ -1,0 +1,222 @@
+"""Inverse kinematics of the hand on Pinocchio, within the joint limits of eq. (7).
+
+* grasp_configuration: joint positions that put every tip sphere on the ball at given contact
+  coordinates η (the simulator's reset and the MJCF's ``home`` keyframe).
+* joint_velocities_for_tip_twists: velocity-level IK, θ̇ from desired tip twists V_pf
+  (the output of eq. (9) / (15)), bounded by speed limits and by the position limits one
+  control period ahead.
+
+With four joints per finger, the tip-sphere centre (3 coordinates) and one rotation are free;
+the tip's tilt follows from where the tip is. grasp_configuration therefore meets α_o (and the
+penetration) exactly, and of (ψ, α_f) whatever the spin joint can: it minimises the tip's
+orientation error in the null space of the position task.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+import qpsolvers
+
+from cosam_core.contact_kinematics import tip_pose_from_contact
+from cosam_core.exceptions import InvalidInputError, KinematicsError, SolverError
+from cosam_core.hand_model import HandModel, checked_configuration
+
+# Initial flexion angles [rad] for the Newton iterations: elbow outward, below the ball.
+_PROXIMAL_GUESS = 0.3
+_DISTAL_GUESS = 0.9
+
+
+@dataclass(frozen=True)
+class GraspTarget:
+    """What grasp_configuration was asked for, carried by KinematicsError when it fails.
+
+    T_world_tip: wanted tip-site pose per finger; position_error: reached error [m] per finger.
+    """
+
+    T_world_tip: tuple[pin.SE3, ...]
+    position_error: tuple[float, ...]
+
+
+def grasp_tip_poses(
+    hand: HandModel,
+    T_world_object: pin.SE3,
+    object_radius: float,
+    contact_coords: np.ndarray,
+    penetration: float | np.ndarray = 0.0,
+) -> list[pin.SE3]:
+    """Tip-site poses T_world_tip of a grasp at contact coordinates η (closure (8) solved).
+
+    T_world_object: object frame (ball centre); object_radius [m]; contact_coords: (k, 5) η per
+    finger [rad]; penetration: tip-sphere depth into the ball [m], scalar or (k,).
+    """
+    eta = np.asarray(contact_coords, dtype=float)
+    if eta.shape != (hand.num_fingers, 5):
+        raise InvalidInputError(f'contact_coords must be ({hand.num_fingers}, 5), got {eta.shape}')
+    depth = np.broadcast_to(np.asarray(penetration, dtype=float), (hand.num_fingers,))
+    if not np.all(np.isfinite(depth)):
+        raise InvalidInputError('penetration must be finite [m]', penetration)
+    return [
+        tip_pose_from_contact(T_world_object, eta[i], object_radius, hand.tip_radius[i], -depth[i])
+        for i in range(hand.num_fingers)
+    ]
+
+
+def _damped_pinv(J: np.ndarray, damping: float) -> np.ndarray:
+    return J.T @ np.linalg.inv(J @ J.T + damping**2 * np.eye(J.shape[0]))
+
+
+def _initial_finger_guess(hand: HandModel, finger: int, p_world_tip: np.ndarray) -> np.ndarray:
+    """Abduction pointing the finger's plane at the target, flexion at a nominal pose."""
+    sl = hand.finger_q[finger]
+    jid = hand.model.getJointId(hand.joint_names[sl.start])
+    p_base = hand.model.jointPlacements[jid].actInv(p_world_tip)
+    # At zero abduction the distal link leans towards -x of the post frame.
+    abduction = np.arctan2(-p_base[1], -p_base[0])
+    guess = np.array([abduction, _PROXIMAL_GUESS, _DISTAL_GUESS, 0.0])
+    return np.clip(guess, hand.q_lower[sl], hand.q_upper[sl])
+
+
+def grasp_configuration(
+    hand: HandModel,
+    T_world_object: pin.SE3,
+    object_radius: float,
+    contact_coords: np.ndarray,
+    penetration: float | np.ndarray = 0.0,
+    q_init: np.ndarray | None = None,
+    tol: float = 1e-10,
+    max_iterations: int = 200,
+    damping: float = 1e-6,
+) -> np.ndarray:
+    """Joint positions q [rad] (nq,) grasping the ball at contact coordinates η.
+
+    T_world_object: ball pose (object frame at the ball centre, palm = world frame);
+    object_radius [m]; contact_coords: (3, 5) η per finger [rad] (see contact_kinematics);
+    penetration: depth of each tip sphere into the ball [m] (positive squeezes under position
+    servos), scalar or (3,); q_init: start of the iterations (default: a nominal pose);
+    tol: accepted tip-centre position error [m]; damping: of the least-squares steps [m].
+    The tip-centre position is met to tol within the joint limits; the tip orientation given by
+    (ψ, α_f) is then approached as closely as the remaining spin freedom allows.
+    Raises KinematicsError (problem: GraspTarget) if a tip cannot be placed.
+    """
+    targets = grasp_tip_poses(hand, T_world_object, object_radius, contact_coords, penetration)
+    model, data = hand.model, hand.data
+    if q_init is None:
+        q = np.zeros(hand.nq)
+        for i, target in enumerate(targets):
+            q[hand.finger_q[i]] = _initial_finger_guess(hand, i, target.translation)
+    else:
+        q = np.clip(checked_configuration(hand, q_init), hand.q_lower, hand.q_upper)
+    errors = np.full(hand.num_fingers, np.inf)
+    for _ in range(max_iterations):
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        v = np.zeros(hand.nv)
+        for i, (fid, target) in enumerate(zip(hand.tip_frame_ids, targets, strict=True)):
+            sl = hand.finger_q[i]
+            oMf = data.oMf[fid]
+            e_p = target.translation - oMf.translation
+            e_R = oMf.rotation @ pin.log3(oMf.rotation.T @ target.rotation)
+            errors[i] = np.linalg.norm(e_p)
+            J = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+            J = J[:, sl].copy()
+            # Freeze joints sitting on a limit (their column is dropped from both tasks).
+            J_p, J_R = J[0:3], J[3:6]
+            step_p = _damped_pinv(J_p, damping) @ e_p
+            at_lower = (q[sl] <= hand.q_lower[sl] + 1e-12) & (step_p < 0.0)
+            at_upper = (q[sl] >= hand.q_upper[sl] - 1e-12) & (step_p > 0.0)
+            free = ~(at_lower | at_upper)
+            J_p = J_p * free
+            J_R = J_R * free
+            J_p_pinv = _damped_pinv(J_p, damping)
+            dq1 = J_p_pinv @ e_p
+            N = (np.eye(len(free)) - J_p_pinv @ J_p) * free
+            dq2 = _damped_pinv(J_R @ N, 1e-3) @ (e_R - J_R @ dq1)
+            dq = dq1 + N @ dq2
+            # Trust region: keep Newton steps small far from the solution.
+            norm = np.linalg.norm(dq)
+            if norm > 0.3:
+                dq *= 0.3 / norm
+            v[sl] = dq
+        if np.all(errors < tol) and np.linalg.norm(v) < 1e-9:
+            break
+        q = np.clip(pin.integrate(model, q, v), hand.q_lower, hand.q_upper)
+    pin.framesForwardKinematics(model, data, q)
+    errors = np.array(
+        [
+            np.linalg.norm(t.translation - data.oMf[fid].translation)
+            for fid, t in zip(hand.tip_frame_ids, targets, strict=True)
+        ]
+    )
+    if np.any(errors > tol):
+        worst = int(np.argmax(errors))
+        raise KinematicsError(
+            f'{hand.finger_names[worst]} cannot reach its grasp point: tip error '
+            f'{errors[worst] * 1e3:.3f} mm (tol {tol:g} m) within the joint limits',
+            GraspTarget(tuple(targets), tuple(float(e) for e in errors)),
+        )
+    return q
+
+
+def velocity_bounds(hand: HandModel, q: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Joint-speed bounds of eq. (7) [rad/s]: speed limits and the position limits dt ahead.
+
+    q: joint positions [rad]; dt: control period [s] (> 0).
+    """
+    q = checked_configuration(hand, q)
+    if not np.isfinite(dt) or dt <= 0.0:
+        raise InvalidInputError(f'dt must be a positive period [s], got {dt}', dt)
+    lower = np.maximum(-hand.v_limit, (hand.q_lower - q) / dt)
+    upper = np.minimum(hand.v_limit, (hand.q_upper - q) / dt)
+    # Outside a limit already: allow only motion back towards it (or none).
+    lower = np.minimum(lower, np.maximum(upper, 0.0))
+    upper = np.maximum(upper, np.minimum(lower, 0.0))
+    return lower, upper
+
+
+def joint_velocities_for_tip_twists(
+    hand: HandModel,
+    q: np.ndarray,
+    tip_twists: np.ndarray,
+    dt: float,
+    weights: np.ndarray | None = None,
+    reference: pin.ReferenceFrame = pin.ReferenceFrame.LOCAL,
+    damping: float = 1e-3,
+    solver: str = 'daqp',
+) -> np.ndarray:
+    """θ̇ [rad/s] (nv,) realising the tip twists V_pf_i = J_pf_i θ̇ (eq. (6)) best, within eq. (7).
+
+    Per finger: min ‖W (J θ̇ − V)‖² + damping² ‖θ̇‖² subject to the bounds of velocity_bounds.
+    q: joint positions [rad]; tip_twists: (k, 6) twists [m/s, rad/s], order [v; ω], body twists
+    in the tip frames for reference LOCAL (as eq. (9) gives them) or tip-origin velocity and
+    angular velocity in the palm frame for LOCAL_WORLD_ALIGNED; dt: control period [s];
+    weights: (k, 6) row weights (e.g. 0 on a rotation the task leaves free), default ones;
+    damping [dimensionless, per rad/s]; solver: qpsolvers back-end for the box-bounded QP.
+    Integrate the result with hand_model.integrate_configuration (pin.integrate).
+    """
+    q = checked_configuration(hand, q)
+    V = np.asarray(tip_twists, dtype=float)
+    k = hand.num_fingers
+    if V.shape != (k, 6) or not np.all(np.isfinite(V)):
+        raise InvalidInputError(f'tip_twists must be finite with shape ({k}, 6)', V)
+    W = np.ones((k, 6)) if weights is None else np.asarray(weights, dtype=float)
+    if W.shape != (k, 6) or not np.all(np.isfinite(W)) or np.any(W < 0.0):
+        raise InvalidInputError(f'weights must be non-negative with shape ({k}, 6)', W)
+    lower, upper = velocity_bounds(hand, q, dt)
+    pin.computeJointJacobians(hand.model, hand.data, q)
+    pin.updateFramePlacements(hand.model, hand.data)
+    v = np.zeros(hand.nv)
+    for i, fid in enumerate(hand.tip_frame_ids):
+        sl = hand.finger_q[i]
+        J = pin.getFrameJacobian(hand.model, hand.data, fid, reference)[:, sl]
+        WJ = W[i][:, None] * J
+        P = WJ.T @ WJ + damping**2 * np.eye(J.shape[1])
+        c = -WJ.T @ (W[i] * V[i])
+        x = qpsolvers.solve_qp(P, c, lb=lower[sl], ub=upper[sl], solver=solver)
+        if x is None or not np.all(np.isfinite(x)):
+            raise SolverError(
+                f'{solver} failed on the velocity IK of {hand.finger_names[i]}',
+                (P, c, lower[sl], upper[sl]),
+            )
+        v[sl] = np.clip(x, lower[sl], upper[sl])
+    return v
