@@ -159,7 +159,10 @@ def run(args: argparse.Namespace) -> int:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-        storage.close()
+        try:
+            storage.close()
+        except OSError as exc:
+            failure = failure or f'finishing {args.output} failed: {exc.strerror or exc}'
     for topic in missing:
         print(f'cosam record: warning: {topic} never appeared; nothing recorded',
               file=sys.stderr)

@@ -134,3 +134,16 @@ def test_grasp_forces_is_registered():
         assert 'cosam_core.grasp_forces_cli' in line
     else:
         assert result.returncode == 0 and 'usage: cosam grasp-forces' in result.stdout
+
+
+def test_yaml_is_block_style_in_field_order():
+    from sensor_msgs.msg import JointState
+
+    from cosam_cli.echo import select_field, to_yaml
+    msg = JointState(name=['a', 'b'], position=[0.5, -1.25])
+    msg.header.frame_id = 'world'
+    assert to_yaml(msg) == ('header:\n  stamp:\n    sec: 0\n    nanosec: 0\n  frame_id: world\n'
+                            'name:\n- a\n- b\nposition:\n- 0.5\n- -1.25\nvelocity: []\n'
+                            'effort: []\n')
+    assert to_yaml(select_field(msg, 'position.1')) == '-1.25\n'
+    assert to_yaml(select_field(msg, 'header.frame_id')) == 'world\n'
