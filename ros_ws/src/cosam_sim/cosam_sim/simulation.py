@@ -19,7 +19,7 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
-from cosam_core.contact_kinematics import contact_coordinates_from_poses
+from cosam_core.contact_kinematics import contact_coordinates
 from cosam_core.exceptions import InvalidInputError, KinematicsError
 from cosam_core.grasp_map import contact_frame
 from cosam_core.hand_model import HandModel, load_hand_model
@@ -207,9 +207,11 @@ class HandSimulation:
         if ball_center.shape != (3,) or not np.all(np.isfinite(ball_center)):
             raise InvalidInputError('ball centre must be 3 finite values [m]', ball_center)
         R = self.config.ball_radius
-        q_touch = grasp_configuration(self.hand, ball_center, R, eta, penetration=0.0)
+        T_world_object = pin.SE3(np.eye(3), ball_center)
+        q_touch = grasp_configuration(self.hand, T_world_object, R, eta, penetration=0.0)
         depth = self._squeeze_depth(q_touch, ball_center, normal_force)
-        q_target = grasp_configuration(self.hand, ball_center, R, eta, penetration=depth)
+        q_target = grasp_configuration(self.hand, T_world_object, R, eta, penetration=depth,
+                                       q_init=q_touch)
         self.data.qpos[self._qpos_adr] = q_touch
         self.data.qvel[:] = 0.0
         self.data.qpos[self._ball_qpos:self._ball_qpos + 3] = ball_center
@@ -345,7 +347,7 @@ class HandSimulation:
             f_n = f_contact[2]
             f_t = np.linalg.norm(f_contact[:2])
             friction_use = float(f_t / (self.config.friction * f_n)) if f_n > 1e-9 else 0.0
-            eta = contact_coordinates_from_poses(T_world_tip, T_world_object, R, r)
+            eta = contact_coordinates(T_world_object, T_world_tip, R, r)
             result.append(TactileContact(
                 finger=finger,
                 in_contact=in_contact,
@@ -390,6 +392,7 @@ class HandSimulation:
 
     def warnings(self) -> dict:
         """MuJoCo warnings raised so far: {name: count}, only non-zero ones."""
-        names = [w.name for w in mujoco.mjtWarning if w.name != 'mjNWARNING']
-        return {n: int(self.data.warning[i].number) for i, n in enumerate(names)
-                if i < len(self.data.warning) and self.data.warning[i].number > 0}
+        return {name: int(self.data.warning[int(value)].number)
+                for name, value in mujoco.mjtWarning.__members__.items()
+                if int(value) < len(self.data.warning)
+                and self.data.warning[int(value)].number > 0}

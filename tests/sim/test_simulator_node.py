@@ -1,0 +1,120 @@
+"""The simulator node alone, in lockstep, driven by this test as the controller would."""
+
+from geometry_msgs.msg import PoseStamped
+import numpy as np
+import pytest
+from sensor_msgs.msg import JointState
+
+from cosam_msgs.msg import ContactArray
+from cosam_msgs.srv import ResetGrasp
+from cosam_ros import topics
+from cosam_ros.conversions import nanoseconds
+from graphutil import CONFIG_DIRS, log_text, node_command, running_nodes
+
+pytestmark = pytest.mark.ros
+
+CONTROL_PERIOD_NS = 2_000_000
+
+
+def simulator(**overrides) -> tuple:
+    params = CONFIG_DIRS['cosam_sim'] / 'simulator.yaml'
+    return ('simulator', node_command('cosam_sim', 'simulator_node', params, overrides))
+
+
+class LockstepDriver:
+    """Answers every sample k of the simulator with a joint command stamped k."""
+
+    def __init__(self, ctx, targets: list, joint_names: list, samples: int):
+        self.ctx = ctx
+        self.samples = samples
+        self.joint_states = {}
+        self.truth_poses = {}
+        self.contacts = {}
+        self.truth_contacts = {}
+        self.command = JointState(name=joint_names, position=list(targets))
+        self.pub = ctx.node.create_publisher(JointState, topics.JOINT_COMMANDS,
+                                             topics.COMMAND_QOS)
+        node = ctx.node
+        node.create_subscription(JointState, topics.JOINT_STATES, self._on_state,
+                                 topics.SENSOR_QOS)
+        node.create_subscription(PoseStamped, topics.GROUND_TRUTH_OBJECT_POSE,
+                                 lambda m: self._store(self.truth_poses, m), topics.SENSOR_QOS)
+        node.create_subscription(ContactArray, topics.CONTACTS,
+                                 lambda m: self._store(self.contacts, m), topics.SENSOR_QOS)
+        node.create_subscription(ContactArray, topics.GROUND_TRUTH_CONTACTS,
+                                 lambda m: self._store(self.truth_contacts, m),
+                                 topics.SENSOR_QOS)
+
+    @staticmethod
+    def _store(table, msg):
+        table.setdefault(nanoseconds(msg.header.stamp) // CONTROL_PERIOD_NS, msg)
+
+    def _on_state(self, msg):
+        k = nanoseconds(msg.header.stamp) // CONTROL_PERIOD_NS
+        if k in self.joint_states or k > self.samples:
+            return
+        self.joint_states[k] = msg
+        if k < self.samples:
+            self.command.header.stamp = msg.header.stamp
+            self.pub.publish(self.command)
+
+    def run(self, timeout: float = 300.0) -> bool:
+        return self.ctx.spin_until(lambda: self.samples in self.joint_states, timeout)
+
+
+def reset_grasp(ctx) -> ResetGrasp.Response:
+    client = ctx.node.create_client(ResetGrasp, topics.RESET_GRASP)
+    assert ctx.spin_until(client.service_is_ready)
+    future = client.call_async(ResetGrasp.Request(use_default_position=True))
+    assert ctx.spin_until(future.done)
+    return future.result()
+
+
+def run_hold(tmp_path, seconds: float, **overrides) -> LockstepDriver:
+    samples = int(round(seconds / 0.002))
+    with running_nodes(tmp_path, [simulator(**overrides)]) as (ctx, procs):
+        response = reset_grasp(ctx)
+        assert response.success, response.message
+        names = [f'finger{i}_{j}' for i in (1, 2, 3)
+                 for j in ('abduction', 'proximal', 'distal', 'spin')]
+        driver = LockstepDriver(ctx, response.joint_positions, names, samples)
+        finished = driver.run()
+        assert procs['simulator'].poll() is None, log_text(tmp_path, 'simulator')
+        assert finished, f'lockstep stalled at {len(driver.joint_states)} samples'
+    return driver
+
+
+def test_lockstep_hold_five_seconds(tmp_path):
+    driver = run_hold(tmp_path, 5.0)
+    ks = sorted(driver.truth_poses)
+    p0 = np.array([getattr(driver.truth_poses[ks[0]].pose.position, a) for a in 'xyz'])
+    p1 = np.array([getattr(driver.truth_poses[ks[-1]].pose.position, a) for a in 'xyz'])
+    assert ks[-1] == driver.samples
+    assert np.linalg.norm(p1 - p0) < 1e-3, 'ball drifted more than 1 mm'
+    # Every sample of the run was answered exactly once, in order.
+    assert sorted(driver.joint_states) == list(range(driver.samples + 1))
+    last = driver.contacts[driver.samples]
+    assert [c.finger for c in last.contacts] == [1, 2, 3]
+    assert all(c.in_contact for c in last.contacts)
+    assert last.header.frame_id == 'world'
+
+
+def test_lockstep_is_repeatable_bit_for_bit(tmp_path):
+    first = run_hold(tmp_path / 'a', 0.5)
+    second = run_hold(tmp_path / 'b', 0.5)
+    for k in (0, 100, first.samples):
+        a, b = first.joint_states[k], second.joint_states[k]
+        assert list(a.position) == list(b.position)
+        assert list(a.velocity) == list(b.velocity)
+        assert list(a.effort) == list(b.effort)
+
+
+def test_bad_parameter_is_refused_at_start(tmp_path):
+    import subprocess
+
+    from rosutil import isolated_env, next_domain_id
+    command = simulator(ball_mass=-1.0)[1]
+    result = subprocess.run(command, env=isolated_env(next_domain_id()), capture_output=True,
+                            text=True, timeout=120)
+    assert result.returncode != 0
+    assert 'ball_mass' in result.stdout + result.stderr
