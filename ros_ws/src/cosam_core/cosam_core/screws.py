@@ -1,0 +1,120 @@
+"""Screw motions on SE(3): the object motion generator of eq. (11), (12), via pin.exp6 / pin.log6.
+
+Twists are [v; ω] (Pinocchio's order) [m/s, rad/s]. Quaternions are (x, y, z, w), as in ROS
+messages and pin.Quaternion's coeffs().
+"""
+
+import math
+
+import numpy as np
+import pinocchio as pin
+
+from cosam_core.exceptions import InvalidInputError
+
+# Default accepted |‖q‖ − 1| of an input quaternion before it is rejected rather than normalised.
+QUATERNION_TOLERANCE = 1e-3
+
+
+def checked_quaternion(xyzw: np.ndarray, tol: float = QUATERNION_TOLERANCE) -> np.ndarray:
+    """A unit quaternion (x, y, z, w) from a near-unit one; InvalidInputError otherwise.
+
+    xyzw: (4,) quaternion; tol: largest accepted |‖q‖ − 1| [dimensionless]. Zero, NaN and
+    infinite quaternions are always rejected.
+    """
+    q = np.asarray(xyzw, dtype=float)
+    if q.shape != (4,):
+        raise InvalidInputError(f'a quaternion has 4 components (x, y, z, w), got {q.shape}', q)
+    if not np.all(np.isfinite(q)):
+        raise InvalidInputError('quaternion has NaN or infinite components', q)
+    norm = float(np.linalg.norm(q))
+    if norm == 0.0 or abs(norm - 1.0) > tol:
+        raise InvalidInputError(f'quaternion norm {norm:.6g} is not within {tol:g} of 1', q)
+    return q / norm
+
+
+def pose_from_position_quaternion(
+    position: np.ndarray, xyzw: np.ndarray, tol: float = QUATERNION_TOLERANCE
+) -> pin.SE3:
+    """pin.SE3 from a position [m] (3,) and a checked quaternion (x, y, z, w)."""
+    p = np.asarray(position, dtype=float)
+    if p.shape != (3,) or not np.all(np.isfinite(p)):
+        raise InvalidInputError('position must be 3 finite coordinates [m]', p)
+    x, y, z, w = checked_quaternion(xyzw, tol)
+    return pin.SE3(pin.Quaternion(w, x, y, z).toRotationMatrix(), p)
+
+
+def _checked_period(name: str, value: float) -> float:
+    try:
+        period = float(value)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f'{name} must be a time [s], got {value!r}', value) from None
+    if not math.isfinite(period) or period <= 0.0:
+        raise InvalidInputError(f'{name} must be a positive time [s], got {value!r}', value)
+    return period
+
+
+def _checked_twist(twist: np.ndarray) -> np.ndarray:
+    V = np.asarray(twist, dtype=float)
+    if V.shape != (6,) or not np.all(np.isfinite(V)):
+        raise InvalidInputError('a twist is 6 finite numbers [v; ω]', V)
+    return V
+
+
+def object_twist(g_po_measured: pin.SE3, g_po_desired_next: pin.SE3, T0: float) -> np.ndarray:
+    """Eq. (12): V_po^d(k) with exp(V T0) = g_po^m(k)⁻¹ · g_po^d(k+1).
+
+    g_po_measured: measured object pose in the palm frame; g_po_desired_next: desired pose one
+    period ahead; T0: sampling period [s]. Returns the object's body twist [m/s, rad/s] that
+    takes the measured pose to the desired one in T0 along a screw.
+    """
+    T0 = _checked_period('T0', T0)
+    return pin.log6(g_po_measured.actInv(g_po_desired_next)).vector / T0
+
+
+def sample_times(duration: float, T0: float) -> np.ndarray:
+    """Eq. (11): t_k = k T0 for k = 0 … ⌈T/T0⌉, the last one clamped to T [s].
+
+    When T/T0 is not an integer the last interval is shorter than T0 (the paper's special last
+    interval); a last interval shorter than 1e-9 T0 is merged into the previous one.
+    """
+    duration = _checked_period('duration', duration)
+    T0 = _checked_period('T0', T0)
+    n = math.ceil(duration / T0 - 1e-9)
+    times = np.minimum(np.arange(n + 1) * T0, duration)
+    times[-1] = duration
+    return times
+
+
+def screw_motion(
+    g_start: pin.SE3, twist: np.ndarray, magnitude: float, fraction: float, spatial: bool = True
+) -> pin.SE3:
+    """The pose a fraction s ∈ [0, 1] along the screw motion of θ = magnitude about `twist`.
+
+    spatial: twist ξ in the palm frame, g(s) = exp(ξ θ s) · g_start (the paper's §5 ξ = e_z
+    with θ = 0.1 m lifts the object 100 mm); otherwise ξ in the object frame,
+    g(s) = g_start · exp(ξ θ s). twist: ξ [v; ω] per unit magnitude; magnitude: θ [m or rad].
+    """
+    V = _checked_twist(twist)
+    if not math.isfinite(magnitude) or not math.isfinite(fraction):
+        raise InvalidInputError('magnitude and fraction must be finite', (magnitude, fraction))
+    step = pin.exp6(pin.Motion(V * magnitude * fraction))
+    return step * g_start if spatial else g_start * step
+
+
+def screw_trajectory(
+    g_start: pin.SE3,
+    twist: np.ndarray,
+    magnitude: float,
+    duration: float,
+    T0: float,
+    spatial: bool = True,
+) -> tuple[np.ndarray, list[pin.SE3]]:
+    """Desired object poses g_po^d(k) of a constant-speed screw motion, sampled as in eq. (11).
+
+    g_start: start pose (palm frame); twist: ξ [v; ω] per unit magnitude; magnitude: θ [m or rad];
+    duration: T [s]; T0: sampling period [s]; spatial: see screw_motion.
+    Returns (times [s], poses); the last pose is exactly the end of the screw.
+    """
+    times = sample_times(duration, T0)
+    poses = [screw_motion(g_start, twist, magnitude, t / times[-1], spatial) for t in times]
+    return times, poses
