@@ -102,17 +102,20 @@
         <inertial pos="0 0 0.015" mass="0.02" diaginertia="2e-06 2e-06 8e-07"/>
         <joint name="finger1_abduction" class="abduction"/>
         <geom name="finger1_post_visual" class="visual" fromto="0 0 0 0 0 0.03" size="0.009"/>
-        <geom name="finger1_post_collision" class="collision" fromto="0 0 0 0 0 0.03" size="0.009"/>
+        <geom name="finger1_post_collision" class="collision" fromto="0 0 0 0 0 0.03"
+          size="0.009"/>
         <body name="finger1_proximal_link" pos="0 0 0.03">
           <inertial pos="0.035 0 0" mass="0.03" diaginertia="1e-06 1.3e-05 1.3e-05"/>
           <joint name="finger1_proximal" class="proximal"/>
-          <geom name="finger1_proximal_visual" class="visual" fromto="0 0 0 0.07 0 0" size="0.008"/>
+          <geom name="finger1_proximal_visual" class="visual" fromto="0 0 0 0.07 0 0"
+            size="0.008"/>
           <geom name="finger1_proximal_collision" class="collision" fromto="0 0 0 0.07 0 0"
             size="0.008"/>
           <body name="finger1_distal_link" pos="0.07 0 0">
             <inertial pos="0 0 0.066" mass="0.04" diaginertia="6e-05 6e-05 1e-06"/>
             <joint name="finger1_distal" class="distal"/>
-            <geom name="finger1_distal_visual" class="visual" fromto="0 0 0 0 0 0.132" size="0.0065"/>
+            <geom name="finger1_distal_visual" class="visual" fromto="0 0 0 0 0 0.132"
+              size="0.0065"/>
             <geom name="finger1_distal_collision" class="collision" fromto="0 0 0 0 0 0.132"
               size="0.0065"/>
             <!-- Fingertip: origin at the centre of the tip hemisphere, z along the spin axis
@@ -137,17 +140,20 @@
         <inertial pos="0 0 0.015" mass="0.02" diaginertia="2e-06 2e-06 8e-07"/>
         <joint name="finger2_abduction" class="abduction"/>
         <geom name="finger2_post_visual" class="visual" fromto="0 0 0 0 0 0.03" size="0.009"/>
-        <geom name="finger2_post_collision" class="collision" fromto="0 0 0 0 0 0.03" size="0.009"/>
+        <geom name="finger2_post_collision" class="collision" fromto="0 0 0 0 0 0.03"
+          size="0.009"/>
         <body name="finger2_proximal_link" pos="0 0 0.03">
           <inertial pos="0.035 0 0" mass="0.03" diaginertia="1e-06 1.3e-05 1.3e-05"/>
           <joint name="finger2_proximal" class="proximal"/>
-          <geom name="finger2_proximal_visual" class="visual" fromto="0 0 0 0.07 0 0" size="0.008"/>
+          <geom name="finger2_proximal_visual" class="visual" fromto="0 0 0 0.07 0 0"
+            size="0.008"/>
           <geom name="finger2_proximal_collision" class="collision" fromto="0 0 0 0.07 0 0"
             size="0.008"/>
           <body name="finger2_distal_link" pos="0.07 0 0">
             <inertial pos="0 0 0.066" mass="0.04" diaginertia="6e-05 6e-05 1e-06"/>
             <joint name="finger2_distal" class="distal"/>
-            <geom name="finger2_distal_visual" class="visual" fromto="0 0 0 0 0 0.132" size="0.0065"/>
+            <geom name="finger2_distal_visual" class="visual" fromto="0 0 0 0 0 0.132"
+              size="0.0065"/>
             <geom name="finger2_distal_collision" class="collision" fromto="0 0 0 0 0 0.132"
               size="0.0065"/>
             <!-- Fingertip: origin at the centre of the tip hemisphere, z along the spin axis
@@ -172,17 +178,20 @@
         <inertial pos="0 0 0.015" mass="0.02" diaginertia="2e-06 2e-06 8e-07"/>
         <joint name="finger3_abduction" class="abduction"/>
         <geom name="finger3_post_visual" class="visual" fromto="0 0 0 0 0 0.03" size="0.009"/>
-        <geom name="finger3_post_collision" class="collision" fromto="0 0 0 0 0 0.03" size="0.009"/>
+        <geom name="finger3_post_collision" class="collision" fromto="0 0 0 0 0 0.03"
+          size="0.009"/>
         <body name="finger3_proximal_link" pos="0 0 0.03">
           <inertial pos="0.035 0 0" mass="0.03" diaginertia="1e-06 1.3e-05 1.3e-05"/>
           <joint name="finger3_proximal" class="proximal"/>
-          <geom name="finger3_proximal_visual" class="visual" fromto="0 0 0 0.07 0 0" size="0.008"/>
+          <geom name="finger3_proximal_visual" class="visual" fromto="0 0 0 0.07 0 0"
+            size="0.008"/>
           <geom name="finger3_proximal_collision" class="collision" fromto="0 0 0 0.07 0 0"
             size="0.008"/>
           <body name="finger3_distal_link" pos="0.07 0 0">
             <inertial pos="0 0 0.066" mass="0.04" diaginertia="6e-05 6e-05 1e-06"/>
             <joint name="finger3_distal" class="distal"/>
-            <geom name="finger3_distal_visual" class="visual" fromto="0 0 0 0 0 0.132" size="0.0065"/>
+            <geom name="finger3_distal_visual" class="visual" fromto="0 0 0 0 0 0.132"
+              size="0.0065"/>
             <geom name="finger3_distal_collision" class="collision" fromto="0 0 0 0 0 0.132"
               size="0.0065"/>
             <!-- Fingertip: origin at the centre of the tip hemisphere, z along the spin axis
@@ -215,12 +224,12 @@
   </contact>
 
   <equality>
-    <joint name="finger1_spin_lock" joint1="finger1_spin" polycoef="0 0 0 0 0" active="false"
-      solref="0.002 1" solimp="0.999 0.9999 0.001"/>
-    <joint name="finger2_spin_lock" joint1="finger2_spin" polycoef="0 0 0 0 0" active="false"
-      solref="0.002 1" solimp="0.999 0.9999 0.001"/>
-    <joint name="finger3_spin_lock" joint1="finger3_spin" polycoef="0 0 0 0 0" active="false"
-      solref="0.002 1" solimp="0.999 0.9999 0.001"/>
+    <joint name="finger1_spin_lock" joint1="finger1_spin" polycoef="0 0 0 0 0"
+      active="false" solref="0.002 1" solimp="0.999 0.9999 0.001"/>
+    <joint name="finger2_spin_lock" joint1="finger2_spin" polycoef="0 0 0 0 0"
+      active="false" solref="0.002 1" solimp="0.999 0.9999 0.001"/>
+    <joint name="finger3_spin_lock" joint1="finger3_spin" polycoef="0 0 0 0 0"
+      active="false" solref="0.002 1" solimp="0.999 0.9999 0.001"/>
   </equality>
 
   <actuator>

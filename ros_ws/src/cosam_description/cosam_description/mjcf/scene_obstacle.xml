@@ -45,7 +45,8 @@
          straight 100 mm lift (inner face 28 mm from the lift axis, z 120-160 mm). A path that
          moves the ball ~15 mm away from it (towards longitude 165 deg) while passing clears it. -->
     <geom name="obstacle" type="box" size="0.011 0.009 0.02"
-      pos="0.037671107 -0.010093943 0.14" quat="0.991444861 0 0 -0.130526192"
+      pos="0.037671107 -0.010093943 0.14"
+      quat="0.991444861 0 0 -0.130526192"
       rgba="0.5 0.5 0.5 1" condim="3" friction="0.9 0.005 0.0001" solref="0.005 1"
       solimp="0.95 0.99 0.001"/>
   </worldbody>
