@@ -43,7 +43,7 @@
     <!-- Obstacle: a static block in the gap between the initial contacts of fingers Two and
          Three (longitude -15 deg), reaching 7 mm into the cylinder the ball sweeps on the
          straight 100 mm lift (inner face 28 mm from the lift axis, z 120-160 mm). A path that
-         moves the ball ~15 mm away from it (towards longitude 165 deg) while passing clears it. -->
+         moves the ball ~15 mm away from it (towards longitude 165 deg) clears it. -->
     <geom name="obstacle" type="box" size="0.011 0.009 0.02"
       pos="0.037671107 -0.010093943 0.14"
       quat="0.991444861 0 0 -0.130526192"
