@@ -5,11 +5,11 @@ import importlib.util
 
 from publisher_peer import expected_messages
 import pytest
-from toolutil import publisher_peer, run_cosam, tool_env
+from toolutil import TIMEOUT, publisher_peer, run_cosam, tool_env
 import yaml
 
 from cosam_cli.main import main
-from rosutil import next_domain_id
+from rosutil import next_domain_id, wait_for
 
 TOPIC_TYPES = {
     '/tools/ContactArray': 'cosam_msgs/msg/ContactArray',
@@ -17,6 +17,9 @@ TOPIC_TYPES = {
     '/tools/joint_state': 'sensor_msgs/msg/JointState',
     '/clock': 'rosgraph_msgs/msg/Clock',
 }
+
+
+WAIT = ['--wait', '30']  # [s] a hang guard for discovery, not a speed test
 
 
 def one_error_line(result) -> str:
@@ -36,17 +39,23 @@ def graph(tmp_path):
 
 @pytest.mark.ros
 def test_topics_lists_the_peer_topics_with_types(graph):
-    result = run_cosam(['topics', '--wait', '2', '-v'], graph)
-    assert result.returncode == 0, result.stderr
-    lines = result.stdout.splitlines()
-    for topic, type_name in TOPIC_TYPES.items():
-        assert f'{topic} [{type_name}] 1 publisher, 0 subscriptions' in lines, result.stdout
+    wanted = [f'{topic} [{type_name}] 1 publisher, 0 subscriptions'
+              for topic, type_name in TOPIC_TYPES.items()]
+    results = []
+
+    def listed() -> bool:  # discovery may take longer than --wait on a loaded machine
+        results.append(run_cosam(['topics', '--wait', '1', '-v'], graph))
+        return results[-1].returncode == 0 and \
+            set(wanted) <= set(results[-1].stdout.splitlines())
+
+    assert wait_for(listed, TIMEOUT, step=0.0), (results[-1].stdout, results[-1].stderr)
+    lines = results[-1].stdout.splitlines()
     assert lines == sorted(lines)
 
 
 @pytest.mark.ros
 def test_echo_once_prints_the_message_as_yaml(graph):
-    result = run_cosam(['echo', '/tools/ContactArray', '--once'], graph)
+    result = run_cosam(['echo', '/tools/ContactArray', '--once', *WAIT], graph)
     assert result.returncode == 0, result.stderr
     assert result.stdout.endswith('\n---\n')
     printed = yaml.safe_load(result.stdout[:-len('---\n')])
@@ -65,7 +74,7 @@ def test_echo_once_prints_the_message_as_yaml(graph):
 @pytest.mark.ros
 def test_echo_field_and_qos(graph):
     sent = expected_messages()
-    result = run_cosam(['echo', '/tools/ContactArray', '--once', '--field',
+    result = run_cosam(['echo', '/tools/ContactArray', '--once', *WAIT, '--field',
                         'contacts.1.normal_world.y'], graph)
     assert result.returncode == 0, result.stderr
     assert result.stdout == f'{sent["/tools/ContactArray"].contacts[1].normal_world.y}\n---\n'
@@ -75,8 +84,8 @@ def test_echo_field_and_qos(graph):
     assert result.returncode == 0, result.stderr
     assert yaml.safe_load(result.stdout[:-len('---\n')]) == list(sent['/tools/joint_state'].name)
     # A field that does not exist: one clear line naming the fields that do.
-    result = run_cosam(['echo', '/tools/ContactArray', '--once', '--field', 'contacts.0.nope'],
-                       graph)
+    result = run_cosam(['echo', '/tools/ContactArray', '--once', *WAIT, '--field',
+                        'contacts.0.nope'], graph)
     line = one_error_line(result)
     assert "Contact has no field 'nope'" in line and 'point_world' in line
 

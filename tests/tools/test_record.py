@@ -5,6 +5,7 @@ by SIGKILL it leaves a file readable up to its last chunk."""
 import os
 from pathlib import Path
 import signal
+import struct
 
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
@@ -185,6 +186,6 @@ def read_chunks(path: Path) -> tuple:
         with open(path, 'rb') as f:
             for record in StreamReader(f, skip_magic=False, emit_chunks=True).records:
                 count += isinstance(record, Chunk)
-    except (McapError, EOFError, ValueError, IndexError):
+    except (McapError, EOFError, ValueError, IndexError, struct.error):  # truncated tail
         return count, False
     return count, True

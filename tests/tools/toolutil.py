@@ -5,6 +5,7 @@ from collections.abc import Iterator
 import contextlib
 import os
 from pathlib import Path
+import struct
 import subprocess
 
 from mcap.exceptions import McapError
@@ -58,7 +59,7 @@ def read_records(path: Path) -> tuple:
         with open(path, 'rb') as f:
             for record in StreamReader(f, skip_magic=False).records:
                 records.append(record)
-    except (McapError, EOFError, ValueError, IndexError):
+    except (McapError, EOFError, ValueError, IndexError, struct.error):  # truncated tail
         return records, False
     return records, True
 
