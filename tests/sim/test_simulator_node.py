@@ -5,11 +5,13 @@ import numpy as np
 import pytest
 from sensor_msgs.msg import JointState
 
+from cosam_core.grasp_map import contact_frame
 from cosam_msgs.msg import ContactArray
 from cosam_msgs.srv import ResetGrasp
 from cosam_ros import topics
-from cosam_ros.conversions import nanoseconds
+from cosam_ros.conversions import array3, nanoseconds
 from graphutil import CONFIG_DIRS, log_text, node_command, running_nodes
+from msgfill import messages_equal
 
 pytestmark = pytest.mark.ros
 
@@ -59,7 +61,8 @@ class LockstepDriver:
             self.pub.publish(self.command)
 
     def run(self, timeout: float = 300.0) -> bool:
-        return self.ctx.spin_until(lambda: self.samples in self.joint_states, timeout)
+        tables = (self.joint_states, self.truth_poses, self.contacts, self.truth_contacts)
+        return self.ctx.spin_until(lambda: all(self.samples in t for t in tables), timeout)
 
 
 def reset_grasp(ctx) -> ResetGrasp.Response:
@@ -97,6 +100,14 @@ def test_lockstep_hold_five_seconds(tmp_path):
     assert [c.finger for c in last.contacts] == [1, 2, 3]
     assert all(c.in_contact for c in last.contacts)
     assert last.header.frame_id == 'world'
+    # The published tactile forces hold the ball up: their sum is its weight (m g, +z).
+    total = np.zeros(3)
+    for c in last.contacts:
+        _, R_world_contact = contact_frame(array3(c.point_world), array3(c.normal_world))
+        total += R_world_contact @ array3(c.force_contact)
+    np.testing.assert_allclose(total, [0.0, 0.0, 0.08 * 9.81], atol=1e-3)
+    # Without noise the tactile topic is the ground truth, field for field.
+    assert messages_equal(last, driver.truth_contacts[driver.samples])
 
 
 def test_lockstep_is_repeatable_bit_for_bit(tmp_path):
