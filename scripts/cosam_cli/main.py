@@ -5,7 +5,7 @@ import importlib
 import sys
 from typing import Optional
 
-from . import echo, record, topics
+from . import echo, goal, plot, record, run, topics
 from .graph import CliError
 
 GRASP_FORCES_MODULE = 'cosam_core.grasp_forces_cli'
@@ -19,7 +19,10 @@ def build_parser() -> argparse.ArgumentParser:
     for name, module, summary in (
             ('topics', topics, 'list the topics of the running graph with their types'),
             ('echo', echo, 'print the messages of a topic as YAML'),
-            ('record', record, 'record topics to MCAP (rosbag2 layout)')):
+            ('record', record, 'record topics to MCAP (rosbag2 layout)'),
+            ('run', run, 'start the node graph of a scenario (what scripts/run does)'),
+            ('goal', goal, 'send a Manipulate goal and show its progress, or --cancel'),
+            ('plot', plot, "the paper's figures 4, 7, 8 and more from a recording (PNG)")):
         sub = commands.add_parser(name, help=summary, description=summary)
         module.add_arguments(sub)
         sub.set_defaults(run=module.run)

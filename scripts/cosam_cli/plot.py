@@ -1,0 +1,333 @@
+"""`cosam plot FILE.mcap`: the paper's figures 4, 7 and 8, grasp quality and tracking error
+from a recording, as PNG files (matplotlib, Agg backend)."""
+
+import argparse
+import math
+from pathlib import Path
+import sys
+
+import numpy as np
+
+from . import recording as rec
+from .graph import CliError
+from .metrics import DEFAULT_BALL_RADIUS, ball_radius, grasp_quality, rotation_angle
+
+SNAPSHOTS = 6            # panels of the figure 4 sequence
+DPI = 110
+FINGER_COLOURS = ('tab:blue', 'tab:orange', 'tab:green')
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of `cosam plot`."""
+    parser.add_argument('file', type=Path, metavar='FILE.mcap', help='a recording')
+    parser.add_argument('-o', '--output', type=Path, metavar='DIR',
+                        help="directory for the PNG files (default: the recording's)")
+    parser.add_argument('--ball-radius', type=float, metavar='R',
+                        help='ball radius [m] for the grasp quality (default: measured from '
+                             'the contacts and the ground-truth pose, else '
+                             f'{DEFAULT_BALL_RADIUS})')
+
+
+def _pyplot():
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _finger_label(finger: int) -> str:
+    return f'Finger {("One", "Two", "Three")[finger - 1]}' if 1 <= finger <= 3 \
+        else f'finger {finger}'
+
+
+class Plotter:
+    """The figures of one recording."""
+
+    def __init__(self, raw: rec.Raw, output: Path, radius: float = None):
+        self.output = output
+        self.notes = []
+        self.written = []
+        decoded = {topic: rec.Decoded(entries, self.notes, topic)
+                   for topic, entries in raw.messages.items()}
+        self.decoded = {t: d for t, d in decoded.items() if len(d)}
+        measured = self.decoded.get(rec.CONTACTS)
+        truth = self.decoded.get(rec.TRUTH_CONTACTS)
+        self.contacts = rec.contacts_series(measured) if measured else None
+        self.contacts_topic = rec.CONTACTS
+        if self.contacts is None and truth is not None:
+            self.contacts = rec.contacts_series(truth)
+            self.contacts_topic = rec.TRUTH_CONTACTS
+        pose_topic = rec.TRUTH_POSE if rec.TRUTH_POSE in self.decoded else rec.OBJECT_POSE
+        self.pose = rec.pose_series(self.decoded[pose_topic]) \
+            if pose_topic in self.decoded else None
+        self.radius = radius if radius is not None else self._measured_radius()
+
+    def _measured_radius(self) -> float:
+        if self.contacts is None or self.pose is None:
+            return DEFAULT_BALL_RADIUS
+        centres = self.centres(self.contacts.times)
+        return ball_radius(self.contacts.points, centres[:, None, :])
+
+    def centres(self, times: np.ndarray) -> np.ndarray:
+        """Object centre [m] at `times` [s] (nearest earlier pose sample)."""
+        t, positions, _ = self.pose
+        index = np.clip(np.searchsorted(t, times, side='right') - 1, 0, len(t) - 1)
+        return positions[index]
+
+    def save(self, fig, name: str) -> None:
+        self.output.mkdir(parents=True, exist_ok=True)
+        path = self.output / name
+        fig.savefig(path, dpi=DPI)
+        _pyplot().close(fig)
+        self.written.append(path)
+
+    def skip(self, figure: str, why: str) -> None:
+        self.notes.append(f'{figure} skipped: {why}')
+
+    # figure 7 ------------------------------------------------------------------------
+
+    def contact_trajectories(self) -> None:
+        """Figure 7: contact longitude and latitude on the ball over time, and the paths
+        seen from above the ball (object frame)."""
+        c = self.contacts
+        if c is None:
+            return self.skip('figure 7 (contact trajectories)', f'no {rec.CONTACTS} or '
+                             f'{rec.TRUTH_CONTACTS} with three contacts in the recording')
+        plt = _pyplot()
+        fig, (ax_lon, ax_lat, ax_top) = plt.subplots(1, 3, figsize=(15, 4.6))
+        lat = c.eta[:, :, 0]
+        lon = np.unwrap(c.eta[:, :, 1], axis=0)
+        for i, finger in enumerate(c.fingers):
+            colour = FINGER_COLOURS[i % 3]
+            label = _finger_label(finger)
+            ax_lon.plot(c.times, np.degrees(lon[:, i]), color=colour, label=label)
+            ax_lat.plot(c.times, np.degrees(lat[:, i]), color=colour, label=label)
+            x = np.cos(lat[:, i]) * np.cos(c.eta[:, i, 1])
+            y = np.cos(lat[:, i]) * np.sin(c.eta[:, i, 1])
+            ax_top.plot(x, y, color=colour, label=label, linewidth=2)
+            ax_top.plot(x[0], y[0], 'o', color=colour, markerfacecolor='white')
+            ax_top.plot(x[-1], y[-1], 's', color=colour)
+        circle = np.linspace(0, 2 * np.pi, 200)
+        ax_top.plot(np.cos(circle), np.sin(circle), color='0.6', linewidth=1,
+                    label='equator')
+        ax_top.set_aspect('equal')
+        ax_top.set_xlim(-1.15, 1.15)
+        ax_top.set_ylim(-1.15, 1.15)
+        ax_top.set_title('contacts seen from above the ball (o start, ■ end)')
+        ax_top.set_xlabel('x / R (object frame)')
+        ax_top.set_ylabel('y / R')
+        ax_lon.set_title('contact longitude on the ball')
+        ax_lon.set_ylabel('longitude [deg]')
+        ax_lat.set_title('contact latitude on the ball')
+        ax_lat.set_ylabel('latitude [deg]')
+        for ax in (ax_lon, ax_lat):
+            ax.set_xlabel('time [s]')
+            ax.grid(True, alpha=0.3)
+        ax_lon.legend(loc='best', fontsize='small')
+        fig.suptitle(f'Figure 7: contact trajectories ({self.contacts_topic})')
+        fig.tight_layout()
+        self.save(fig, 'fig7_contact_trajectories.png')
+
+    # figure 8 ------------------------------------------------------------------------
+
+    def grasp_forces(self) -> None:
+        """Figure 8: desired (GraspForces) and measured (tactile) normal and tangential
+        force of each finger over time."""
+        desired = self.decoded.get(rec.GRASP_FORCES)
+        measured = self.contacts if self.contacts_topic == rec.CONTACTS else None
+        if desired is None and measured is None:
+            return self.skip('figure 8 (grasp forces)', f'neither {rec.GRASP_FORCES} nor '
+                             f'{rec.CONTACTS} in the recording')
+        if desired is None:
+            self.notes.append(f'figure 8 shows measured forces only: no {rec.GRASP_FORCES}')
+        if measured is None:
+            self.notes.append(f'figure 8 shows desired forces only: no {rec.CONTACTS}')
+        plt = _pyplot()
+        fig, axes = plt.subplots(3, 2, figsize=(12, 8), sharex=True, squeeze=False)
+        fingers = measured.fingers if measured is not None else [1, 2, 3]
+        if desired is not None:
+            t_d, normal_d, tangential_d = rec.desired_forces(desired)
+        for i in range(3):
+            colour = FINGER_COLOURS[i]
+            for col, name in enumerate(('normal', 'tangential')):
+                ax = axes[i][col]
+                if measured is not None:
+                    f = measured.forces[:, i, :]
+                    values = f[:, 2] if col == 0 else np.hypot(f[:, 0], f[:, 1])
+                    ax.plot(measured.times, values, color=colour, label='measured')
+                if desired is not None:
+                    values = normal_d[:, i] if col == 0 else tangential_d[:, i]
+                    ax.plot(t_d, values, color='black', linestyle='--', linewidth=1.2,
+                            label='desired')
+                ax.set_ylabel(f'{_finger_label(fingers[i])}\n{name} [N]')
+                ax.grid(True, alpha=0.3)
+                if i == 0:
+                    ax.set_title(f'{name} force')
+                    ax.legend(loc='best', fontsize='small')
+        for ax in axes[-1]:
+            ax.set_xlabel('time [s]')
+        fig.suptitle('Figure 8: grasp forces, desired (x^d) and measured')
+        fig.tight_layout()
+        self.save(fig, 'fig8_grasp_forces.png')
+
+    # figure 4 ------------------------------------------------------------------------
+
+    def top_view(self) -> None:
+        """Figure 4: the contacts projected on the xy plane at intervals (the paper's
+        sequence of intermediate configurations seen from the top)."""
+        c = self.contacts
+        if c is None:
+            return self.skip('figure 4 (top view)', 'no contacts in the recording')
+        plt = _pyplot()
+        instants = np.linspace(c.times[0], c.times[-1], SNAPSHOTS)
+        indexes = np.unique(np.clip(np.searchsorted(c.times, instants), 0, len(c.times) - 1))
+        fig, axes = plt.subplots(1, len(indexes), figsize=(3.0 * len(indexes), 3.4),
+                                 squeeze=False)
+        centres = self.centres(c.times[indexes]) if self.pose is not None else None
+        span = 1.6 * self.radius
+        for panel, (ax, k) in enumerate(zip(axes[0], indexes, strict=True)):
+            points = c.points[k]
+            centre = centres[panel] if centres is not None else points.mean(axis=0)
+            if centres is not None:
+                circle = np.linspace(0, 2 * np.pi, 200)
+                ax.plot(centre[0] + self.radius * np.cos(circle),
+                        centre[1] + self.radius * np.sin(circle), color='0.55')
+            triangle = np.vstack([points, points[:1]])
+            ax.plot(triangle[:, 0], triangle[:, 1], color='0.3', linewidth=1)
+            for i, finger in enumerate(c.fingers):
+                ax.plot(points[i, 0], points[i, 1], 'o', color=FINGER_COLOURS[i % 3],
+                        markersize=9, label=_finger_label(finger))
+            ax.set_xlim(centre[0] - span, centre[0] + span)
+            ax.set_ylim(centre[1] - span, centre[1] + span)
+            ax.set_aspect('equal')
+            quality = grasp_quality(points, self.radius)
+            ax.set_title(f't = {c.times[k]:.2f} s\nquality {quality:.3f}', fontsize='small')
+            ax.set_xticks([])
+            ax.set_yticks([])
+        axes[0][0].legend(loc='lower left', fontsize='x-small')
+        fig.suptitle('Figure 4: contact positions seen from the top (xy plane)')
+        fig.tight_layout(rect=(0, 0, 1, 0.9))
+        self.save(fig, 'fig4_top_view.png')
+
+    # quality and tracking ------------------------------------------------------------
+
+    def quality(self) -> None:
+        """Grasp quality over time: triangle area / optimum from the contacts, and the
+        controller's own figure from /cosam/status."""
+        status = self.decoded.get(rec.STATUS)
+        if self.contacts is None and status is None:
+            return self.skip('grasp quality', 'no contacts and no /cosam/status')
+        plt = _pyplot()
+        fig, ax = plt.subplots(figsize=(9, 4))
+        if self.contacts is not None:
+            q = [grasp_quality(p, self.radius) for p in self.contacts.points]
+            ax.plot(self.contacts.times, q, color='tab:blue',
+                    label=f'contact triangle area / (3√3/4 R²), R = {1e3 * self.radius:.1f} mm')
+        if status is not None:
+            ax.plot(status.times, [m.grasp_quality for m in status.messages],
+                    color='tab:red', linestyle='--', label='/cosam/status grasp_quality')
+        ax.axhline(1.0, color='0.5', linewidth=1, linestyle=':', label='optimum')
+        ax.set_xlabel('time [s]')
+        ax.set_ylabel('grasp quality [-]')
+        ax.set_title('grasp quality (paper footnote 1)')
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc='best', fontsize='small')
+        fig.tight_layout()
+        self.save(fig, 'grasp_quality.png')
+
+    def tracking_error(self) -> None:
+        """Object position and orientation error over time: from /cosam/status, and the
+        ground-truth pose against the planned path (/cosam/path)."""
+        status = self.decoded.get(rec.STATUS)
+        against_path = self._error_against_path()
+        if status is None and against_path is None:
+            return self.skip('tracking error', 'no /cosam/status, and no ground-truth pose '
+                             'with a /cosam/path to compare it with')
+        plt = _pyplot()
+        fig, (ax_p, ax_o) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+        if status is not None:
+            ax_p.plot(status.times, [1e3 * m.position_error for m in status.messages],
+                      color='tab:red', label='/cosam/status')
+            ax_o.plot(status.times,
+                      [math.degrees(m.orientation_error) for m in status.messages],
+                      color='tab:red', label='/cosam/status')
+        if against_path is not None:
+            t, position_error, orientation_error = against_path
+            ax_p.plot(t, 1e3 * position_error, color='tab:purple', linestyle='--',
+                      label='ground truth vs /cosam/path')
+            ax_o.plot(t, np.degrees(orientation_error), color='tab:purple', linestyle='--',
+                      label='ground truth vs /cosam/path')
+        ax_p.set_ylabel('position error [mm]')
+        ax_o.set_ylabel('orientation error [deg]')
+        ax_o.set_xlabel('time [s]')
+        for ax in (ax_p, ax_o):
+            ax.grid(True, alpha=0.3)
+            ax.legend(loc='best', fontsize='small')
+        ax_p.set_title('object tracking error')
+        fig.tight_layout()
+        self.save(fig, 'tracking_error.png')
+
+    def _error_against_path(self):
+        paths = self.decoded.get(rec.PATH)
+        if paths is None or rec.TRUTH_POSE not in self.decoded:
+            return None
+        t, positions, quats = rec.pose_series(self.decoded[rec.TRUTH_POSE])
+        plans = sorted(((m.start_time.sec + 1e-9 * m.start_time.nanosec, m)
+                        for m in paths.messages if m.configurations and m.sample_period > 0),
+                       key=lambda item: item[0])
+        if not plans:
+            return None
+        starts = np.array([s for s, _ in plans])
+        rows = []
+        for time, p, q in zip(t, positions, quats, strict=True):
+            j = int(np.searchsorted(starts, time, side='right')) - 1
+            if j < 0:
+                continue
+            start, plan = plans[j]
+            k = min(len(plan.configurations) - 1,
+                    max(0, int(round((time - start) / plan.sample_period))))
+            d = plan.configurations[k].object_pose
+            dp = np.array([d.position.x, d.position.y, d.position.z])
+            dq = (d.orientation.x, d.orientation.y, d.orientation.z, d.orientation.w)
+            rows.append((time, float(np.linalg.norm(p - dp)), rotation_angle(tuple(q), dq)))
+        if not rows:
+            return None
+        data = np.array(rows)
+        return data[:, 0], data[:, 1], data[:, 2]
+
+
+def plot_recording(path: Path, output: Path, radius: float = None) -> tuple:
+    """Write every figure the recording allows to `output`; (written paths, notes)."""
+    raw = rec.read_raw(path)
+    if raw.total == 0:
+        raise CliError(f'{path} holds no messages')
+    plotter = Plotter(raw, output, radius)
+    if raw.damage:
+        plotter.notes.insert(0, f'{path} is truncated or damaged ({raw.damage}); plotted the '
+                                f'{raw.total} messages before it')
+    for figure in (plotter.contact_trajectories, plotter.grasp_forces, plotter.top_view,
+                   plotter.quality, plotter.tracking_error):
+        figure()
+    return plotter.written, plotter.notes
+
+
+def run(args: argparse.Namespace) -> int:
+    """Plot; prints each PNG written (stdout) and notes (stderr); 0 if any was written."""
+    if args.ball_radius is not None and not (math.isfinite(args.ball_radius)
+                                             and args.ball_radius > 0):
+        raise CliError(f'--ball-radius must be a positive length [m], got {args.ball_radius}')
+    if not args.file.is_file():
+        raise CliError(f'{args.file}: no such file')
+    output = args.output if args.output is not None else args.file.parent
+    try:
+        written, notes = plot_recording(args.file, output, args.ball_radius)
+    except OSError as exc:
+        raise CliError(f'cannot write to {output}: {exc.strerror or exc}') from None
+    for note in notes:
+        print(f'cosam plot: note: {note}', file=sys.stderr)
+    if not written:
+        raise CliError(f'nothing to plot in {args.file} (topics used: '
+                       f'{", ".join(rec.TOPICS)})')
+    for path in written:
+        print(path)
+    return 0

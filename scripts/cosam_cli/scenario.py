@@ -1,0 +1,257 @@
+"""Scenarios of the run script: which nodes to start, their parameters, and the goal to send.
+
+A scenario is a YAML file in `scripts/scenarios/` (or any path):
+
+    description: one line
+    nodes:                       # started in this order, stopped in reverse
+      simulator: {clock_mode: lockstep}      # name: parameter overrides (or empty)
+      planner:
+    goal:                        # optional: sent through /cosam/manipulate once ready
+      position: [0.0, 0.0, 0.1]  # [m]
+      rpy: [0.0, 0.0, 0.0]       # [rad], roll-pitch-yaw (R = Rz(y) Ry(p) Rx(r))
+      relative: true             # position/rpy relative to the object pose seen at ready
+      duration: 10.0             # [s]; 0 lets the planner choose
+      frame: world
+      expect: [SUCCEEDED]        # result codes that count as the expected outcome
+    duration: 20.0               # optional: stop after this many simulated seconds
+
+Node names are the fixed names of the graph (NODES); a node of another package can be given
+as `name: {package: pkg, module: mod, config: path/to.yaml, parameters: {...}}`.
+"""
+
+from dataclasses import dataclass, field
+import math
+from pathlib import Path
+from typing import Optional
+
+import yaml
+
+from cosam_msgs.action import Manipulate
+
+from .graph import CliError
+
+REPO = Path(__file__).resolve().parents[2]
+SCENARIO_DIR = REPO / 'scripts' / 'scenarios'
+SOURCE_DIR = REPO / 'ros_ws' / 'src'
+DEFAULT_SCENARIO = 'paper_s5'
+
+RESULT_CODES = {
+    'SUCCEEDED': Manipulate.Result.SUCCEEDED,
+    'INVALID_GOAL': Manipulate.Result.INVALID_GOAL,
+    'UNREACHABLE': Manipulate.Result.UNREACHABLE,
+    'ABORTED': Manipulate.Result.ABORTED,
+    'CANCELED': Manipulate.Result.CANCELED,
+}
+RESULT_NAMES = {code: name for name, code in RESULT_CODES.items()}
+
+
+@dataclass(frozen=True)
+class NodeKind:
+    """Where a node of the graph lives and what it must offer (paper figure 5)."""
+
+    package: str
+    module: str
+    publishes: tuple = ()      # topics it must publish before the graph is up
+    subscribes: tuple = ()     # topics it must subscribe to (matched to a started provider)
+    action_server: str = ''    # action it must serve
+
+    @property
+    def config(self) -> Path:
+        """The node's parameter file: ros_ws/src/<package>/config/<node>.yaml."""
+        name = 'planner' if self.module == 'planner_node' else (
+            'simulator' if self.module == 'simulator_node' else self.module)
+        return SOURCE_DIR / self.package / 'config' / f'{name}.yaml'
+
+
+_SENSORS = ('/hand/contacts', '/hand/joint_states')
+NODES = {
+    'simulator': NodeKind(
+        'cosam_sim', 'simulator_node',
+        publishes=('/clock', '/hand/joint_states', '/hand/contacts', '/object/pose'),
+        subscribes=('/hand/joint_commands',)),
+    'planner': NodeKind(
+        'cosam_planner', 'planner_node', publishes=('/cosam/path',),
+        action_server='/cosam/manipulate'),
+    'object_motion_generator': NodeKind(
+        'cosam_controller', 'object_motion_generator', publishes=('/cosam/object_twist',),
+        subscribes=('/clock', '/object/pose', '/cosam/path')),
+    'contact_motion_generator': NodeKind(
+        'cosam_controller', 'contact_motion_generator',
+        publishes=('/cosam/contact_velocities',),
+        subscribes=('/clock', *_SENSORS, '/cosam/path')),
+    'grasp_force_optimizer': NodeKind(
+        'cosam_controller', 'grasp_force_optimizer', publishes=('/cosam/grasp_forces',),
+        subscribes=('/clock', *_SENSORS, '/cosam/path')),
+    'compliant_motion_control': NodeKind(
+        'cosam_controller', 'compliant_motion_control',
+        publishes=('/hand/joint_commands', '/cosam/status'),
+        subscribes=('/clock', *_SENSORS, '/cosam/object_twist', '/cosam/contact_velocities',
+                    '/cosam/grasp_forces')),
+}
+CONTROLLER_NODES = ('object_motion_generator', 'contact_motion_generator',
+                    'grasp_force_optimizer', 'compliant_motion_control')
+
+
+@dataclass
+class NodeSpec:
+    """One node to start: name, how, with which parameter file and overrides."""
+
+    name: str
+    kind: NodeKind
+    config: Path
+    parameters: dict = field(default_factory=dict)
+
+    def command(self, python: str) -> list:
+        """`python -m pkg.module --ros-args --params-file CONFIG -p name:=value ...`."""
+        args = [python, '-m', f'{self.kind.package}.{self.kind.module}', '--ros-args',
+                '-r', f'__node:={self.name}', '--params-file', str(self.config)]
+        for name, value in self.parameters.items():
+            args += ['-p', f'{name}:={parameter_text(value)}']
+        return args
+
+
+@dataclass
+class Goal:
+    """The Manipulate goal of a scenario."""
+
+    position: tuple          # [m]
+    rpy: tuple = (0.0, 0.0, 0.0)  # [rad]
+    relative: bool = False
+    duration: float = 0.0    # [s]
+    frame: str = 'world'
+    expect: tuple = ('SUCCEEDED',)
+
+
+@dataclass
+class Scenario:
+    """A parsed, checked scenario file."""
+
+    name: str
+    path: Path
+    description: str
+    nodes: list
+    goal: Optional[Goal] = None
+    duration: Optional[float] = None   # [s] simulated
+
+    def node(self, name: str) -> Optional[NodeSpec]:
+        return next((n for n in self.nodes if n.name == name), None)
+
+
+def parameter_text(value: object) -> str:
+    """A parameter value as `-p name:=VALUE` text (YAML, as rcl parses it)."""
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, (list, tuple)):
+        return '[' + ','.join(parameter_text(v) for v in value) + ']'
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def available_scenarios() -> list:
+    """Names of the scenarios in scripts/scenarios/."""
+    return sorted(p.stem for p in SCENARIO_DIR.glob('*.yaml'))
+
+
+def scenario_path(name: str) -> Path:
+    """The file of scenario `name` (a name in scripts/scenarios/ or a path to a YAML file)."""
+    path = Path(name)
+    if path.suffix in ('.yaml', '.yml') and path.exists():
+        return path
+    candidate = SCENARIO_DIR / f'{name}.yaml'
+    if candidate.exists():
+        return candidate
+    raise CliError(f'unknown scenario {name!r} (available: {", ".join(available_scenarios())})')
+
+
+def _finite_list(value: object, length: int, what: str) -> tuple:
+    if not isinstance(value, (list, tuple)) or len(value) != length:
+        raise CliError(f'{what} must be a list of {length} numbers, got {value!r}')
+    out = []
+    for v in value:
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise CliError(f'{what} must hold finite numbers, got {value!r}')
+        out.append(float(v))
+    return tuple(out)
+
+
+def _parse_goal(data: object, where: str) -> Goal:
+    if not isinstance(data, dict):
+        raise CliError(f'{where}: goal must be a mapping')
+    unknown = set(data) - {'position', 'rpy', 'relative', 'duration', 'frame', 'expect'}
+    if unknown:
+        raise CliError(f'{where}: goal has unknown keys {sorted(unknown)}')
+    duration = data.get('duration', 0.0)
+    if isinstance(duration, bool) or not isinstance(duration, (int, float)) \
+            or not math.isfinite(duration) or duration < 0:
+        raise CliError(f'{where}: goal duration must be a number >= 0 [s], got {duration!r}')
+    expect = data.get('expect', ['SUCCEEDED'])
+    expect = [expect] if isinstance(expect, str) else expect
+    if not isinstance(expect, list) or not expect or any(e not in RESULT_CODES for e in expect):
+        raise CliError(f'{where}: goal expect must list result codes of '
+                       f'{sorted(RESULT_CODES)}, got {expect!r}')
+    return Goal(position=_finite_list(data.get('position'), 3, f'{where}: goal position'),
+                rpy=_finite_list(data.get('rpy', [0.0, 0.0, 0.0]), 3, f'{where}: goal rpy'),
+                relative=bool(data.get('relative', False)), duration=float(duration),
+                frame=str(data.get('frame', 'world')), expect=tuple(expect))
+
+
+def _parse_node(name: str, data: object, where: str) -> NodeSpec:
+    data = {} if data is None else data
+    if not isinstance(data, dict):
+        raise CliError(f'{where}: node {name}: expected a mapping of parameters')
+    custom = {k: data[k] for k in ('package', 'module', 'config', 'parameters') if k in data}
+    if custom:
+        if set(data) - set(custom):
+            raise CliError(f'{where}: node {name}: with package/module, parameters go under '
+                           '"parameters:"')
+        base = NODES.get(name)
+        package = custom.get('package', base.package if base else None)
+        module = custom.get('module', base.module if base else None)
+        if not package or not module:
+            raise CliError(f'{where}: node {name} is not a node of the graph '
+                           f'({", ".join(NODES)}); give its package and module')
+        kind = NodeKind(package, module, *(
+            (base.publishes, base.subscribes, base.action_server) if base else ()))
+        config = Path(custom['config']) if 'config' in custom else kind.config
+        if not config.is_absolute():
+            config = REPO / config
+        parameters = custom.get('parameters') or {}
+    else:
+        if name not in NODES:
+            raise CliError(f'{where}: unknown node {name!r} (nodes: {", ".join(NODES)})')
+        kind, config, parameters = NODES[name], NODES[name].config, data
+    if not isinstance(parameters, dict):
+        raise CliError(f'{where}: node {name}: parameters must be a mapping')
+    for key, value in parameters.items():
+        values = value if isinstance(value, list) else [value]
+        if any(isinstance(v, (dict, list)) or v is None for v in values) or \
+                any(isinstance(v, float) and not math.isfinite(v) for v in values):
+            raise CliError(f'{where}: node {name}: parameter {key} = {value!r} is not a '
+                           'finite number, bool, string or list of them')
+    return NodeSpec(name, kind, config, dict(parameters))
+
+
+def load_scenario(name: str) -> Scenario:
+    """Read and check scenario `name` (see the module docstring); CliError when malformed."""
+    path = scenario_path(name)
+    where = f'scenario {path.name}'
+    try:
+        data = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise CliError(f'{where}: cannot read: {str(exc).splitlines()[0]}') from None
+    if not isinstance(data, dict) or not isinstance(data.get('nodes'), dict) \
+            or not data['nodes']:
+        raise CliError(f'{where}: needs a "nodes:" mapping of the nodes to start')
+    unknown = set(data) - {'description', 'nodes', 'goal', 'duration'}
+    if unknown:
+        raise CliError(f'{where}: unknown keys {sorted(unknown)}')
+    nodes = [_parse_node(str(n), d, where) for n, d in data['nodes'].items()]
+    goal = _parse_goal(data['goal'], where) if data.get('goal') is not None else None
+    duration = data.get('duration')
+    if duration is not None and (isinstance(duration, bool)
+                                 or not isinstance(duration, (int, float))
+                                 or not math.isfinite(duration) or duration <= 0):
+        raise CliError(f'{where}: duration must be a positive number [s], got {duration!r}')
+    return Scenario(path.stem, path, str(data.get('description', '')), nodes, goal,
+                    None if duration is None else float(duration))
