@@ -185,6 +185,8 @@ class Child:
             stderr=subprocess.STDOUT, start_new_session=True, preexec_fn=_die_with_parent)
         self._reader = threading.Thread(target=self._read, args=(self.proc,), daemon=True)
         self._reader.start()
+        self.out.line(f'started: {self.name} (pid {self.proc.pid}): '
+                      f'{" ".join(self.command[1:])}', sys.stderr)
 
     def _read(self, proc: subprocess.Popen) -> None:
         with open(self.log_path, 'a', encoding='utf-8') as log:
