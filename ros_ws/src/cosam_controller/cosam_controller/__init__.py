@@ -1,0 +1,1 @@
+"""The CoSAM² controller: pure block logic (`blocks`) and one node per block."""

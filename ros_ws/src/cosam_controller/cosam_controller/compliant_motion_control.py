@@ -1,0 +1,140 @@
+"""Compliant motion control and inverse kinematics node: eq. (9), (14), (15), then IK.
+
+Combines, for sample k, the object twist (eq. (12)), the contact velocities (eq. (13)) and the
+optimised grasp forces (Problem 2) with the measured state, and publishes the joint position
+targets of the servos. It also watches the grasp: a contact at its friction limit, a lost
+contact or an infeasible force problem for too long puts the graph in a safe hold (the object
+stops, the squeeze stays) and the status topic says why.
+"""
+
+from geometry_msgs.msg import TwistStamped
+import numpy as np
+import pinocchio as pin
+from sensor_msgs.msg import JointState
+
+from cosam_controller.blocks import CompliantMotionControl, triangle_quality
+from cosam_controller.messages import contact_rates_from_message, twist_from_message
+from cosam_controller.node_base import ControllerNode, run_node
+from cosam_controller.safety import GraspMonitor
+from cosam_controller.servo import servo_gains
+from cosam_msgs.msg import ContactVelocities, GraspForces, ManipulationStatus
+from cosam_ros import topics
+from cosam_ros.parameters import ParameterSpec
+
+PARAMETERS = [
+    ParameterSpec('compliance_normal', 0.02, 'K_c along the contact normal [m/(N·s)]', 0.0,
+                  1.0),
+    ParameterSpec('compliance_tangential', 0.0, 'K_c along the contact tangents [m/(N·s)]',
+                  0.0, 1.0),
+    ParameterSpec('max_compliance_speed', 0.02, 'largest tip speed of the compliance term '
+                  '[m/s]', 0.0, 1.0),
+    ParameterSpec('damping', 1e-4, 'damping of the least-squares inverse kinematics [m]', 0.0,
+                  1.0),
+    ParameterSpec('baseline', False, 'eq. (10) alone: θ̇ = J⁺ Gᵀ V_po (Example 1)'),
+    ParameterSpec('friction_use_limit', 0.95, 'safe hold when a contact uses this much of '
+                  'its friction cone [-]', 0.1, 1.0),
+    ParameterSpec('fault_samples', 25, 'samples a fault must last before the safe hold', 1,
+                  100000),
+    ParameterSpec('success_position_tolerance', 0.001, 'path done and within this of the '
+                  'goal: succeeded [m]', 1e-6, 0.1),
+    ParameterSpec('success_orientation_tolerance', 0.0175, 'and within this [rad]', 1e-6,
+                  1.0),
+]
+
+
+class CompliantMotionControlNode(ControllerNode):
+    """Publishes the joint position targets of every sample on /hand/joint_commands."""
+
+    UPSTREAM = {
+        'twist': (TwistStamped, topics.OBJECT_TWIST),
+        'contact_velocities': (ContactVelocities, topics.CONTACT_VELOCITIES),
+        'grasp_forces': (GraspForces, topics.GRASP_FORCES),
+    }
+
+    def __init__(self):
+        super().__init__('compliant_motion_control', PARAMETERS)
+        p = self.params
+        self.block = CompliantMotionControl(
+            self.hand, servo_gains(self.hand), p['control_period'], p['object_radius'],
+            compliance_normal=p['compliance_normal'],
+            compliance_tangential=p['compliance_tangential'],
+            max_compliance_speed=p['max_compliance_speed'], damping=p['damping'],
+            baseline=p['baseline'], spin_locked=p['lock_spin_joints'])
+        self.monitor = GraspMonitor(p['friction'], p['friction_use_limit'],
+                                    p['fault_samples'])
+        self.command_publisher = self.create_publisher(JointState, topics.JOINT_COMMANDS,
+                                                       topics.COMMAND_QOS)
+        self.status_publisher = self.create_publisher(ManipulationStatus, topics.STATUS,
+                                                      topics.SENSOR_QOS)
+        self.result_state = None
+
+    def on_new_path(self, path):
+        self.monitor.reset()
+        self.result_state = None
+
+    def compute(self, k, inputs, grasp, path):
+        forces_msg = inputs['grasp_forces']
+        twist = twist_from_message(inputs['twist'])
+        rates = contact_rates_from_message(inputs['contact_velocities'])
+        forces = np.asarray(forces_msg.contact_forces, dtype=float).reshape(3, 3)
+        efforts = np.asarray(forces_msg.joint_efforts, dtype=float)
+        fault = self.monitor.update(grasp, forces_msg.feasible and not forces_msg.held)
+        if fault is not None:
+            # Safe hold: stop moving the object and the contacts, keep squeezing.
+            twist = np.zeros(6)
+            rates = np.zeros((3, 5))
+        target = self.block.step(grasp, twist, rates, forces, efforts)
+        command = JointState(name=self.joint_names, position=target.tolist())
+        command.header.stamp = self.stamp(k)
+        command.header.frame_id = topics.WORLD_FRAME
+        self.command_publisher.publish(command)
+        self.publish_status(k, grasp, path, forces_msg, fault)
+
+    def publish_status(self, k, grasp, path, forces_msg, fault):
+        p = self.params
+        T_desired = path.poses[path.index(k)]
+        position_error = float(np.linalg.norm(T_desired.translation
+                                              - grasp.T_world_object.translation))
+        orientation_error = float(np.linalg.norm(pin.log3(
+            T_desired.rotation.T @ grasp.T_world_object.rotation)))
+        goal = path.poses[-1]
+        goal_position_error = float(np.linalg.norm(goal.translation
+                                                   - grasp.T_world_object.translation))
+        goal_orientation_error = float(np.linalg.norm(pin.log3(
+            goal.rotation.T @ grasp.T_world_object.rotation)))
+        status = ManipulationStatus(path_id=path.path_id, sample=k,
+                                    progress=float(path.progress(k)))
+        status.header.stamp = self.stamp(k)
+        status.header.frame_id = topics.WORLD_FRAME
+        status.position_error = position_error
+        status.orientation_error = orientation_error
+        status.grasp_quality = triangle_quality(grasp.eta, p['object_radius'])
+        status.friction_margin = float(forces_msg.friction_margin)
+        if fault is not None:
+            status.state = (ManipulationStatus.ABORTED if path.path_id
+                            else ManipulationStatus.SAFE_HOLD)
+            status.reason = f'safe hold: {fault}'
+        elif path.path_id == 0:
+            status.state = ManipulationStatus.IDLE
+            status.reason = 'holding the object, no path'
+        elif not path.finished(k):
+            status.state = ManipulationStatus.EXECUTING
+            status.reason = 'following the path'
+        elif (goal_position_error <= p['success_position_tolerance']
+              and goal_orientation_error <= p['success_orientation_tolerance']):
+            status.state = ManipulationStatus.SUCCEEDED
+            status.reason = (f'goal reached: {1000 * goal_position_error:.2f} mm, '
+                             f'{np.rad2deg(goal_orientation_error):.2f} deg')
+        else:
+            status.state = ManipulationStatus.EXECUTING
+            status.reason = (f'path done, settling: {1000 * goal_position_error:.2f} mm from '
+                             'the goal')
+        self.status_publisher.publish(status)
+
+
+def main():
+    run_node(CompliantMotionControlNode)
+
+
+if __name__ == '__main__':
+    main()

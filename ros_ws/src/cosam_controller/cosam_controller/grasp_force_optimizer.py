@@ -1,0 +1,74 @@
+"""Grasp force optimiser node: Problem 2 for F^d(k+1) (see blocks.GraspForceOptimizer)."""
+
+import numpy as np
+
+from cosam_controller.blocks import GraspForceOptimizer
+from cosam_controller.node_base import ControllerNode, run_node
+from cosam_core.grasp_forces import SOLVERS
+from cosam_msgs.msg import GraspForces
+from cosam_ros import topics
+from cosam_ros.conversions import vector3
+from cosam_ros.parameters import ParameterSpec
+
+PARAMETERS = [
+    ParameterSpec('objective', 'min_force', 'min_force: least squared force; max_margin: '
+                  'largest friction margin', choices=('min_force', 'max_margin')),
+    ParameterSpec('solver', 'daqp', 'QP solver', choices=SOLVERS),
+    ParameterSpec('min_normal_force', 1.0, 'smallest normal force per contact [N]', 0.0,
+                  20.0),
+    ParameterSpec('max_normal_force', 5.0, 'largest normal force per contact [N] '
+                  '(max_margin)', 0.01, 50.0),
+    ParameterSpec('effort_margin', 0.8, 'fraction of the servo effort limits the forces may '
+                  'use [-]', 0.01, 1.0),
+]
+
+
+class GraspForceOptimizerNode(ControllerNode):
+    """Publishes the optimised grasp forces and efforts of every sample on /cosam/grasp_forces."""
+
+    def __init__(self):
+        super().__init__('grasp_force_optimizer', PARAMETERS)
+        p = self.params
+        self.block = GraspForceOptimizer(
+            self.hand, friction=p['friction'], min_normal_force=p['min_normal_force'],
+            max_normal_force=p['max_normal_force'], objective=p['objective'],
+            solver=p['solver'], effort_margin=p['effort_margin'])
+        self.publisher = self.create_publisher(GraspForces, topics.GRASP_FORCES,
+                                               topics.COMMAND_QOS)
+
+    def compute(self, k, inputs, grasp, path):
+        # F^d(k+1) is planned in the desired object frame; express it in the measured one.
+        i = path.index(k + 1)
+        R = grasp.T_world_object.rotation.T @ path.poses[i].rotation
+        planned = path.wrenches[i]
+        wrench = np.concatenate([R @ planned[:3], R @ planned[3:]])
+        result, held = self.block.step(grasp, wrench)
+        msg = GraspForces(sample=k, feasible=bool(result.feasible and not held), held=held)
+        msg.header.stamp = self.stamp(k)
+        msg.header.frame_id = topics.OBJECT_FRAME
+        msg.contact_models = [GraspForces.CONTACT_POINT_WITH_FRICTION] * 3
+        msg.contact_forces = result.x.tolist()
+        msg.joint_names = self.joint_names
+        msg.joint_efforts = (result.tau.tolist() if result.tau is not None
+                             else [0.0] * len(self.joint_names))
+        msg.object_wrench.force = vector3(result.wrench[:3])
+        msg.object_wrench.torque = vector3(result.wrench[3:])
+        msg.desired_wrench.force = vector3(wrench[:3])
+        msg.desired_wrench.torque = vector3(wrench[3:])
+        msg.friction_margins = result.margins.tolist()
+        msg.friction_margin = float(np.min(result.margins))
+        msg.objective = result.objective_name
+        msg.solver_status = f'{result.solver}: {result.status}'
+        msg.solve_time = float(result.solve_time)
+        if held:
+            self.get_logger().warn(f'sample {k}: force problem infeasible ({result.status}); '
+                                   'holding the last feasible forces', throttle_duration_sec=1.0)
+        self.publisher.publish(msg)
+
+
+def main():
+    run_node(GraspForceOptimizerNode)
+
+
+if __name__ == '__main__':
+    main()

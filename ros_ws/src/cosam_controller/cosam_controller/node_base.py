@@ -1,0 +1,161 @@
+"""What the four controller nodes share: parameters, inputs of sample k, the desired path.
+
+Every node ticks on the joint states of sample k, combines them with the tactile contacts
+of the same k, the newest camera frame of the object at k and (per node) the outputs of
+upstream blocks for k, and runs its block once for k. A node never mixes samples; when an
+input of k is missing it does not answer k (the simulator then holds the last command).
+Without a path it holds the object where it first saw it.
+"""
+
+from typing import Optional
+
+from geometry_msgs.msg import PoseStamped
+import numpy as np
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from cosam_controller.blocks import DesiredPath, MeasuredGrasp, gravity_compensation_wrench
+from cosam_controller.messages import contact_forces, desired_path
+from cosam_core.exceptions import CosamError, InvalidInputError
+from cosam_core.hand_model import load_hand_model
+from cosam_msgs.msg import ContactArray, GraspPath
+from cosam_ros import topics
+from cosam_ros.conversions import sample_from_time, se3_from_pose, time_from_sample
+from cosam_ros.parameters import ParameterError, ParameterSpec, declare_parameters
+from cosam_ros.sync import SampleSynchronizer, vision_sample
+
+COMMON_PARAMETERS = [
+    ParameterSpec('control_period', 0.002, 'T0, the control sampling period [s]', 1e-4, 0.1),
+    ParameterSpec('object_radius', 0.035, 'radius R of the grasped ball in the model [m]',
+                  0.005, 0.1),
+    ParameterSpec('object_mass', 0.08, 'mass of the grasped ball in the model [kg]', 0.001,
+                  2.0),
+    ParameterSpec('friction', 0.9, 'friction coefficient μ of the model [-]', 0.05, 3.0),
+    ParameterSpec('lock_spin_joints', False, 'the distal spin joints are locked (3-joint '
+                  'fingers): contacts cannot roll'),
+    ParameterSpec('vision_period', 0.002, 'period of the camera frames of the object [s] '
+                  '(a multiple of T0)', 1e-4, 1.0),
+    ParameterSpec('vision_latency', 0.0, 'camera latency, capture to delivery [s] (a '
+                  'multiple of T0)', 0.0, 1.0),
+]
+
+
+def _samples(value: float, period: float, name: str) -> int:
+    ratio = value / period
+    if abs(ratio - round(ratio)) > 1e-6:
+        raise ParameterError(f'{name} = {value} s is not a multiple of control_period')
+    return int(round(ratio))
+
+
+class ControllerNode(Node):
+    """Base of the controller nodes: subclasses set UPSTREAM and implement `compute`."""
+
+    # Upstream block outputs needed for a sample: {name: (message type, topic)}.
+    UPSTREAM: dict = {}
+
+    def __init__(self, name: str, parameters: list):
+        super().__init__(name)
+        self.params = declare_parameters(self, COMMON_PARAMETERS + parameters)
+        T0 = self.params['control_period']
+        self.period_ns = int(round(T0 * 1e9))
+        frame_period = max(1, _samples(self.params['vision_period'], T0, 'vision_period'))
+        latency = _samples(self.params['vision_latency'], T0, 'vision_latency')
+        self.hand = load_hand_model()
+        self.joint_names = list(self.hand.joint_names)
+        self.path: Optional[DesiredPath] = None
+        others = {'contacts': None,
+                  'pose': lambda k: vision_sample(k, frame_period, latency)}
+        others.update({n: None for n in self.UPSTREAM})
+        self.sync = SampleSynchronizer('joint_states', others, self._on_sample)
+        self.create_subscription(PoseStamped, topics.OBJECT_POSE,
+                                 lambda m: self._add('pose', m), topics.SENSOR_QOS)
+        self.create_subscription(ContactArray, topics.CONTACTS,
+                                 lambda m: self._add('contacts', m), topics.SENSOR_QOS)
+        for input_name, (msg_type, topic) in self.UPSTREAM.items():
+            self.create_subscription(msg_type, topic,
+                                     lambda m, n=input_name: self._add(n, m),
+                                     topics.COMMAND_QOS)
+        self.create_subscription(GraspPath, topics.PATH, self._on_path, topics.LATCHED_QOS)
+        self.create_subscription(JointState, topics.JOINT_STATES,
+                                 lambda m: self._add('joint_states', m), topics.SENSOR_QOS)
+
+    # -- inputs --------------------------------------------------------------------------
+
+    def _add(self, name: str, msg) -> None:
+        self.sync.add(name, sample_from_time(msg.header.stamp, self.period_ns), msg)
+
+    def _on_path(self, msg: GraspPath) -> None:
+        try:
+            self.path = desired_path(msg, self.period_ns, self.joint_names)
+        except (CosamError, ValueError) as error:
+            self.get_logger().error(f'path {msg.path_id} rejected: {error}')
+            return
+        self.on_new_path(self.path)
+        self.get_logger().info(f'following path {msg.path_id} ({len(self.path)} samples from '
+                               f'sample {self.path.start_sample})')
+
+    def on_new_path(self, path: DesiredPath) -> None:
+        """Called when a new path replaces the current one (subclasses reset block state)."""
+
+    def _on_sample(self, k: int, inputs: dict) -> None:
+        try:
+            grasp = self.measured_grasp(inputs)
+        except (CosamError, ValueError) as error:
+            self.get_logger().warn(f'sample {k}: bad measurement, holding: {error}',
+                                   throttle_duration_sec=1.0)
+            return
+        if self.path is None:
+            wrench = gravity_compensation_wrench(grasp.T_world_object,
+                                                 self.params['object_mass'])
+            self.path = DesiredPath.hold(grasp.T_world_object, grasp.eta, grasp.q, wrench,
+                                         start_sample=k)
+        try:
+            self.compute(k, inputs, grasp, self.path)
+        except (CosamError, ValueError) as error:
+            self.get_logger().error(f'sample {k}: {error}', throttle_duration_sec=1.0)
+
+    def measured_grasp(self, inputs: dict) -> MeasuredGrasp:
+        """The grasp of sample k from joint states, camera frame and tactile contacts."""
+        joint_state = inputs['joint_states']
+        index = {n: i for i, n in enumerate(joint_state.name)}
+        missing = [n for n in self.joint_names if n not in index]
+        if missing:
+            raise InvalidInputError(f'joint states lack {missing}')
+        q = np.array([joint_state.position[index[n]] for n in self.joint_names])
+        if not np.all(np.isfinite(q)):
+            raise InvalidInputError('joint positions are not finite')
+        pose = inputs['pose']
+        if pose.header.frame_id != topics.WORLD_FRAME:
+            raise InvalidInputError(f'object pose in frame {pose.header.frame_id!r}, '
+                                    f'expected {topics.WORLD_FRAME!r}')
+        T_world_object = se3_from_pose(pose.pose)
+        forces, in_contact = contact_forces(inputs['contacts'])
+        return MeasuredGrasp.from_measurements(self.hand, q, T_world_object,
+                                               self.params['object_radius'], forces,
+                                               in_contact)
+
+    def stamp(self, k: int):
+        return time_from_sample(k, self.period_ns)
+
+    def compute(self, k: int, inputs: dict, grasp: MeasuredGrasp, path: DesiredPath) -> None:
+        raise NotImplementedError
+
+
+def run_node(node_class) -> None:
+    """main() of a controller node: the Jazzy spin pattern; bad parameters exit 2."""
+    rclpy.init()
+    node = None
+    try:
+        node = node_class()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ParameterError, CosamError) as error:
+        print(f'[{node_class.__name__}] cannot start: {error}', flush=True)
+        raise SystemExit(2) from error
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()

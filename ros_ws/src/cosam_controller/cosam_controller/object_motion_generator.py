@@ -1,0 +1,42 @@
+"""Object motion generator node: V_po^d(k) by eq. (12) (see blocks.ObjectMotionGenerator)."""
+
+from geometry_msgs.msg import TwistStamped
+
+from cosam_controller.blocks import ObjectMotionGenerator
+from cosam_controller.messages import twist_message
+from cosam_controller.node_base import ControllerNode, run_node
+from cosam_ros import topics
+from cosam_ros.parameters import ParameterSpec
+
+PARAMETERS = [
+    ParameterSpec('time_constant', 0.1, 'T_c of the pose correction of eq. (12) [s]; T0 '
+                  'gives eq. (12) verbatim', 1e-4, 10.0),
+    ParameterSpec('max_linear_speed', 0.05, 'largest object speed commanded [m/s]', 1e-4,
+                  1.0),
+    ParameterSpec('max_angular_speed', 1.0, 'largest object rotation rate commanded [rad/s]',
+                  1e-4, 10.0),
+]
+
+
+class ObjectMotionGeneratorNode(ControllerNode):
+    """Publishes the desired object twist of every sample on /cosam/object_twist."""
+
+    def __init__(self):
+        super().__init__('object_motion_generator', PARAMETERS)
+        p = self.params
+        self.block = ObjectMotionGenerator(p['control_period'], p['time_constant'],
+                                           p['max_linear_speed'], p['max_angular_speed'])
+        self.publisher = self.create_publisher(TwistStamped, topics.OBJECT_TWIST,
+                                               topics.COMMAND_QOS)
+
+    def compute(self, k, inputs, grasp, path):
+        twist = self.block.step(k, grasp.T_world_object, path)
+        self.publisher.publish(twist_message(twist, self.stamp(k), topics.OBJECT_FRAME))
+
+
+def main():
+    run_node(ObjectMotionGeneratorNode)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,48 @@
+"""Watching the grasp for the safe hold: friction limit, lost contacts, infeasible forces."""
+
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+
+from cosam_controller.blocks import MeasuredGrasp
+
+
+@dataclass
+class GraspMonitor:
+    """Names the first fault that lasted `fault_samples` samples, else None; then latches.
+
+    friction: μ of the model [-]; friction_use_limit: largest accepted ‖f_t‖ / (μ f_n) [-].
+    """
+
+    friction: float
+    friction_use_limit: float = 0.95
+    fault_samples: int = 25
+    counts: dict = field(default_factory=dict)
+    latched: Optional[str] = None
+
+    def reset(self) -> None:
+        self.counts = {}
+        self.latched = None
+
+    def update(self, grasp: MeasuredGrasp, forces_feasible: bool) -> Optional[str]:
+        if self.latched is not None:
+            return self.latched
+        faults = []
+        for i in range(3):
+            f = grasp.forces[i]
+            if not grasp.in_contact[i]:
+                faults.append(f'finger {i + 1} lost contact')
+            elif np.linalg.norm(f[:2]) > self.friction_use_limit * self.friction * f[2]:
+                faults.append(f'finger {i + 1} at its friction limit (slipping)')
+        if not forces_feasible:
+            faults.append('grasp force problem infeasible')
+        for fault in list(self.counts):
+            if fault not in faults:
+                del self.counts[fault]
+        for fault in faults:
+            self.counts[fault] = self.counts.get(fault, 0) + 1
+            if self.counts[fault] >= self.fault_samples:
+                self.latched = fault
+                return fault
+        return None

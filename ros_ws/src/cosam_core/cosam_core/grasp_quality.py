@@ -1,0 +1,86 @@
+"""Grasp quality measures: the paper's contact triangle area (footnote 1) and classic ones.
+
+- `triangle_area` and `triangle_area_gradient`: the area of the triangle of three contact
+  points, the quality the paper's Example 1 and §5 use, and its gradient, which the contact
+  motion generator climbs (chain it with ∂p/∂η for contact coordinates).
+- `optimal_triangle_area`: its largest value for a ball, an equilateral triangle on a great
+  circle, 3√3/4 R².
+- `smallest_singular_value`: σ_min(G), how far the grasp map is from losing a wrench
+  direction.
+- `is_force_closure`: whether internal forces strictly inside the friction cones exist and G
+  spans every wrench (Murray, Li and Sastry, Prop. 5.2).
+"""
+
+import numpy as np
+
+from cosam_core.contact_models import ContactModel
+from cosam_core.exceptions import InvalidInputError
+from cosam_core.grasp_forces import GraspForceProblem, solve_grasp_forces
+
+
+def _points(points: np.ndarray) -> np.ndarray:
+    p = np.asarray(points, dtype=float)
+    if p.shape != (3, 3) or not np.all(np.isfinite(p)):
+        raise InvalidInputError('three finite contact points (3, 3) [m] are needed', points)
+    return p
+
+
+def triangle_area(points: np.ndarray) -> float:
+    """Area [m²] of the triangle of three contact points (3, 3) [m] (paper, footnote 1)."""
+    p = _points(points)
+    return float(0.5 * np.linalg.norm(np.cross(p[1] - p[0], p[2] - p[0])))
+
+
+def triangle_area_gradient(points: np.ndarray, degenerate_tolerance: float = 1e-12) -> np.ndarray:
+    """∂A/∂p_i (3, 3) [m]: row i is the gradient of the area with respect to point i.
+
+    For the unit normal u of the triangle, ∂A/∂p_i = ½ u × (p_{i+2} − p_{i+1}) (indices mod
+    3): it lies in the triangle's plane, perpendicular to the opposite edge, pointing away
+    from it. A degenerate triangle (area below `degenerate_tolerance` [m²]) has no defined
+    normal: InvalidInputError.
+    """
+    p = _points(points)
+    normal = np.cross(p[1] - p[0], p[2] - p[0])
+    twice_area = np.linalg.norm(normal)
+    if 0.5 * twice_area < degenerate_tolerance:
+        raise InvalidInputError('the contact triangle is degenerate (collinear points)', p)
+    u = normal / twice_area
+    return np.array([0.5 * np.cross(u, p[(i + 2) % 3] - p[(i + 1) % 3]) for i in range(3)])
+
+
+def optimal_triangle_area(object_radius: float) -> float:
+    """Largest contact triangle area on a ball of radius R [m]: 3√3/4 R² [m²]."""
+    if not (np.isfinite(object_radius) and object_radius > 0.0):
+        raise InvalidInputError('object radius must be positive [m]', object_radius)
+    return float(3.0 * np.sqrt(3.0) / 4.0 * object_radius**2)
+
+
+def smallest_singular_value(G: np.ndarray) -> float:
+    """σ_min of the grasp map G (6 × m) [N/N or m, mixed]: 0 when a wrench is not reachable."""
+    G = np.asarray(G, dtype=float)
+    if G.ndim != 2 or G.shape[0] != 6 or not np.all(np.isfinite(G)):
+        raise InvalidInputError('G must be a finite 6 × m matrix', G)
+    singular = np.linalg.svd(G, compute_uv=False)
+    return float(singular[-1]) if G.shape[1] >= 6 else 0.0
+
+
+def is_force_closure(
+    G: np.ndarray,
+    models: list,
+    mu: np.ndarray,
+    rank_tolerance: float = 1e-9,
+    margin_tolerance: float = 1e-9,
+) -> bool:
+    """Force closure: G has rank 6 and some x with G x = 0 lies strictly inside the cones.
+
+    Decided with the grasp force optimiser: the largest friction margin of an internal force
+    (F = 0) with normal forces at most 1 N must be positive. mu: (k,) friction coefficients.
+    """
+    G = np.asarray(G, dtype=float)
+    models = [ContactModel.from_name(m) for m in models]
+    if smallest_singular_value(G) <= rank_tolerance:
+        return False
+    problem = GraspForceProblem(F=np.zeros(6), G=G, models=models, mu=np.asarray(mu, float),
+                                max_normal_force=1.0)
+    result = solve_grasp_forces(problem, objective='max_margin')
+    return bool(result.feasible and np.min(result.margins) > margin_tolerance)

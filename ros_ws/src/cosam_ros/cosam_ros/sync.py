@@ -1,0 +1,72 @@
+"""Combine the inputs of one control sample k, and only of the same k (eq. (11) stamps).
+
+Each controller node registers the inputs it needs for a sample. Every input is stored under
+the sample index of its own stamp; for sample k the synchronizer looks input `name` up at
+`key(k)` (k itself for data sampled every period; the newest camera frame for vision, see
+`vision_sample`). When all inputs of sample k are there, the callback runs once for k. A
+sample still incomplete when a later one completes is dropped (its inputs are stale): the
+node holds, it does not guess.
+"""
+
+from collections.abc import Callable
+from typing import Any, Optional
+
+
+def vision_sample(k: int, frame_period: int, latency: int) -> int:
+    """Sample index of the newest camera frame available at sample k.
+
+    frame_period: samples between frames (≥ 1); latency: samples from capture to delivery.
+    Frames are captured at multiples of `frame_period` and stamped with their capture time.
+    """
+    seen = k - latency
+    return -1 if seen < 0 else seen - seen % frame_period
+
+
+class SampleSynchronizer:
+    """Calls `callback(k, inputs)` once per control sample k whose required inputs all came.
+
+    tick: the input that exists at every sample (e.g. joint states); others: {name: key}
+    with key(k) the sample index under which that input of sample k is stored (None: k);
+    history: how many samples of inputs are kept.
+    """
+
+    def __init__(self, tick: str, others: dict, callback: Callable[[int, dict], Any],
+                 history: int = 200):
+        self.tick = tick
+        self.keys: dict = {name: (key or (lambda k: k)) for name, key in others.items()}
+        self.callback = callback
+        self.history = history
+        self.store: dict = {tick: {}, **{name: {} for name in others}}
+        self.last_done = -1
+        self.dropped = 0
+
+    def add(self, name: str, sample: int, msg: Any) -> None:
+        """Store input `name` stamped at sample `sample`; run the callback if that completes
+        a sample (the newest complete one; older incomplete ones are dropped)."""
+        if sample < 0:
+            return  # not a sample instant
+        self.store[name].setdefault(sample, msg)
+        complete: Optional[int] = None
+        for k in sorted(self.store[self.tick], reverse=True):
+            if k <= self.last_done:
+                break
+            if all(self.keys[n](k) in self.store[n] for n in self.keys):
+                complete = k
+                break
+        if complete is None:
+            self._prune(sample)
+            return
+        inputs = {self.tick: self.store[self.tick][complete]}
+        inputs.update({n: self.store[n][self.keys[n](complete)] for n in self.keys})
+        self.dropped += sum(1 for j in self.store[self.tick] if self.last_done < j < complete)
+        self.last_done = complete
+        self._prune(complete)
+        self.callback(complete, inputs)
+
+    def _prune(self, newest: int) -> None:
+        oldest = min(newest, self.last_done) - self.history
+        for table in self.store.values():
+            for k in [k for k in table if k < oldest]:
+                del table[k]
+        for k in [k for k in self.store[self.tick] if k <= self.last_done]:
+            del self.store[self.tick][k]
