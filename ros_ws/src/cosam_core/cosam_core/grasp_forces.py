@@ -54,6 +54,7 @@ Units: forces [N], torques and joint efforts [N·m] (or [N] for prismatic joints
 in the object frame, contact forces in their contact frames.
 """
 
+import bisect
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 import math
@@ -66,6 +67,7 @@ import numpy as np
 from cosam_core.contact_models import (
     ContactModel,
     check_friction_coefficients,
+    cone_margin,
     friction_margin,
 )
 from cosam_core.exceptions import InvalidInputError
@@ -73,7 +75,7 @@ from cosam_core.exceptions import InvalidInputError
 OBJECTIVES = ('min_force', 'max_margin')
 # Solvers reached through qpsolvers, plus 'proxsuite' (proxsuite.proxqp.dense used directly).
 QPSOLVERS_SOLVERS = ('daqp', 'quadprog', 'proxqp', 'osqp', 'clarabel', 'highs')
-SOLVERS = QPSOLVERS_SOLVERS + ('proxsuite',)
+SOLVERS = QPSOLVERS_SOLVERS + ('proxsuite', 'daqp-direct')
 # Fastest solver that was always right in benchmarks/bench_grasp_forces.py.
 DEFAULT_SOLVER = 'daqp'
 # Solvers with exact (active-set) constraint satisfaction; the others get eps_abs.
@@ -99,7 +101,7 @@ class SolverTolerances:
     eps_rel: float = 0.0
     eps_primal_inf: float = 1e-9
     daqp_tol: float = 1e-12
-    gap_rtol: float = 1e-6
+    gap_rtol: float = 5e-5
     gap_floor: float = 1e-9
     feasibility_rtol: float = 1e-7
     cone_rtol: float = 1e-9
@@ -108,15 +110,19 @@ class SolverTolerances:
 
 
 def _finite_array(value: object, name: str, shape: tuple[int, ...]) -> np.ndarray:
-    try:
-        array = np.array(value, dtype=float)
-    except (TypeError, ValueError) as error:
-        raise InvalidInputError(f'{name} must be a numeric array: {error}', value) from None
-    if array.shape != shape:
-        raise InvalidInputError(f'{name} must have shape {shape}, got {array.shape}', value)
-    if np.any(np.isnan(array)):
+    """A read-only float copy of value (or value itself if it already is one), NaN-free."""
+    if not (isinstance(value, np.ndarray) and value.dtype == np.float64
+            and not value.flags.writeable):
+        try:
+            value = np.array(value, dtype=float)
+        except (TypeError, ValueError) as error:
+            raise InvalidInputError(f'{name} must be a numeric array: {error}', value) from None
+        value.setflags(write=False)
+    if value.shape != shape:
+        raise InvalidInputError(f'{name} must have shape {shape}, got {value.shape}', value)
+    if np.isnan(value).any():
         raise InvalidInputError(f'{name} contains NaN', value)
-    return array
+    return value
 
 
 @dataclass
@@ -196,8 +202,14 @@ class GraspForceProblem:
             )
             if np.any(self.tau_lower > self.tau_upper):
                 raise InvalidInputError('tau_lower must be <= tau_upper', self.tau_lower)
-        minimum = _finite_array(np.broadcast_to(self.min_normal_force, (k,)), 'min_normal_force',
-                                (k,))
+        minimum = self.min_normal_force
+        if not (isinstance(minimum, np.ndarray) and minimum.shape == (k,)):
+            try:
+                minimum = np.broadcast_to(np.asarray(minimum, dtype=float), (k,)).copy()
+            except (TypeError, ValueError) as error:
+                raise InvalidInputError(f'min_normal_force must be a scalar or ({k},) [N]: '
+                                        f'{error}', minimum) from None
+        minimum = _finite_array(minimum, 'min_normal_force', (k,))
         if not np.all(np.isfinite(minimum)) or np.any(minimum < 0.0):
             raise InvalidInputError('min_normal_force must be finite and >= 0 [N]', minimum)
         self.min_normal_force = minimum
@@ -214,6 +226,12 @@ class GraspForceProblem:
             self.force_weights = _finite_array(self.force_weights, 'force_weights', (m,))
             if not np.all(np.isfinite(self.force_weights)) or np.any(self.force_weights <= 0):
                 raise InvalidInputError('force_weights must be finite and > 0', self.force_weights)
+
+        for name in ('F', 'G', 'mu', 'torsional_friction', 'J', 'g_ext', 'tau_lower',
+                     'tau_upper', 'min_normal_force', 'force_weights'):
+            value = getattr(self, name)
+            if isinstance(value, np.ndarray) and value.flags.writeable:
+                value.setflags(write=False)
 
     @property
     def force_dimension(self) -> int:
@@ -245,7 +263,7 @@ class GraspForceResult:
     iterations: number of QPs solved; cuts: rays added by refinement;
     solve_time: wall time of the whole call [s];
     wrench_residual: ||G x - F|| [N, N·m]; effort_violation: largest tau limit excess [N·m];
-    cone_angles: ray angles [rad] of each contact's polyhedral cone (for warm starts).
+    cone_angles: ray angles [rad] kept per friction contact for a warm start (property).
     """
 
     x: np.ndarray
@@ -262,7 +280,14 @@ class GraspForceResult:
     solve_time: float
     wrench_residual: float = 0.0
     effort_violation: float = 0.0
-    cone_angles: tuple = field(default_factory=tuple)
+    _structure: object = field(default=None, repr=False, compare=False)
+    # Per friction contact: (sorted ray angles [rad], facet normals for mu = 1), for warm starts.
+    _rays: tuple = field(default=(), repr=False, compare=False)
+
+    @property
+    def cone_angles(self) -> tuple:
+        """Ray angles [rad] of each friction contact's polyhedral cone kept for warm starts."""
+        return tuple(np.array(angles) for angles, _ in self._rays)
 
     @property
     def margin(self) -> float:
@@ -272,36 +297,59 @@ class GraspForceResult:
 
 # Rays of the first polyhedral cone: a square pyramid, rotated by 45° so its facets face ±x, ±y.
 _BASE_ANGLES = np.array([0.25, 0.75, 1.25, 1.75]) * math.pi
-# First refinement half-width [rad] and its shrink factor per iteration.
-_FIRST_DELTA = math.pi / 8.0
-_DELTA_SHRINK = 0.2
 # mu is shrunk by this relative amount in the polyhedra so rounding stays inside the cone.
 _MU_SHRINK = 1e-10
+# Tikhonov weight on x in the elastic problem (keeps its QP strictly convex).
 _ELASTIC_REGULARISATION = 1e-8
+# Rays closer than this [rad] to an existing one are not added.
+_RAY_RESOLUTION = 1e-7
+_TWO_PI = 2.0 * math.pi
 
 
-class _Layout:
-    """Indices of the QP variables and the constant constraint rows of one problem."""
+class _Workspace:
+    """Per-solve constants: scaling, the friction contacts and their cone parameters."""
 
-    def __init__(self, problem: GraspForceProblem, objective: str, scale: float):
+    def __init__(self, problem: GraspForceProblem, scale: float):
         self.problem = problem
-        self.objective = objective
         self.scale = scale
         self.m = problem.force_dimension
         self.slices = problem.contact_slices
-        self.friction_contacts = [
-            index for index, model in enumerate(problem.models)
-            if model is not ContactModel.FRICTIONLESS
-        ]
-        mu = problem.mu
-        self.mu_inner = mu * (1.0 - _MU_SHRINK)
+        friction = [i for i, model in enumerate(problem.models)
+                    if model is not ContactModel.FRICTIONLESS]
+        self.friction_contacts = friction
+        self.cone_start = [self.slices[i].start for i in friction]
+        self.cone_mu = [float(problem.mu[i]) for i in friction]
+        self.cone_mu_inner = [mu * (1.0 - _MU_SHRINK) for mu in self.cone_mu]
         # Margin shift of the normal force: x - s t e_3 in the cone <=> d_i(x) >= t.
-        with np.errstate(divide='ignore'):
-            self.shift = np.where(mu > 0, np.sqrt(1.0 + mu**2) / np.where(mu > 0, mu, 1.0), 1.0)
+        self.cone_shift = [math.sqrt(1.0 + mu * mu) / mu for mu in self.cone_mu]
         self.has_limits = problem.J is not None and bool(
-            np.any(np.isfinite(problem.tau_lower)) or np.any(np.isfinite(problem.tau_upper))
-        )
+            np.isfinite(problem.tau_lower).any() or np.isfinite(problem.tau_upper).any())
         self.n = problem.J.shape[1] if problem.J is not None else 0
+
+
+@dataclass
+class _Family:
+    """One QP family (main or elastic): fixed P, q, C0 z <= d0, A z = b; facets vary.
+
+    P_inverse_diagonal is set when P is diagonal (then P_inverse is unused).
+    """
+
+    P: np.ndarray
+    q: np.ndarray
+    C0: np.ndarray
+    d0: np.ndarray
+    A: np.ndarray
+    b: np.ndarray
+    margin_column: Optional[int]
+    P_inverse: Optional[np.ndarray] = None
+    P_inverse_diagonal: Optional[np.ndarray] = None
+    P_diagonal: Optional[np.ndarray] = None
+
+    def inverse_quadratic(self, r: np.ndarray) -> float:
+        """r' P^-1 r."""
+        if self.P_inverse_diagonal is not None:
+            return float(r @ (r * self.P_inverse_diagonal))
+        return float(r @ self.P_inverse @ r)
 
 
 def _equality(problem: GraspForceProblem, scale: float) -> tuple[np.ndarray, np.ndarray, float]:
@@ -311,99 +359,165 @@ def _equality(problem: GraspForceProblem, scale: float) -> tuple[np.ndarray, np.
     F = problem.F / scale
     projected = U[:, :rank].T @ F
     residual = float(np.linalg.norm(F - U[:, :rank] @ projected))
-    if rank == 6:
-        return problem.G, F, residual
     return S[:rank, None] * Vt[:rank], projected, residual
 
 
-def _constant_rows(layout: _Layout, n_extra: int, margin_column: Optional[int],
+def _constant_rows(work: _Workspace, n_var: int, margin_column: Optional[int],
                    slack_columns: Optional[slice]) -> tuple[np.ndarray, np.ndarray]:
-    """Inequality rows C z <= d that do not change during refinement (normalised units)."""
-    problem, scale = layout.problem, layout.scale
-    n_var = layout.m + n_extra
-    rows, bounds = [], []
-    if layout.has_limits:
+    """Inequality rows C0 z <= d0 that do not change during refinement (d0 in [N], [N·m]).
+
+    Effort limits eq. (2) (minus slacks v in the elastic problem), normal force bounds,
+    frictionless f_n >= 0 (>= t for 'max_margin') and the soft-finger torsion wedge.
+    """
+    problem, m = work.problem, work.m
+    limit_rows, limit_bounds = [], []
+    if work.has_limits:
         JT = problem.J.T
-        upper = (problem.tau_upper - problem.g_ext) / scale
-        lower = (problem.tau_lower - problem.g_ext) / scale
+        upper = problem.tau_upper - problem.g_ext
+        lower = problem.tau_lower - problem.g_ext
         for sign, bound in ((1.0, upper), (-1.0, -lower)):
             finite = np.isfinite(bound)
-            block = np.zeros((int(finite.sum()), n_var))
-            block[:, : layout.m] = sign * JT[finite]
+            every = bool(finite.all())
+            block = np.zeros((bound.size if every else int(finite.sum()), n_var))
+            block[:, :m] = sign * (JT if every else JT[finite])
             if slack_columns is not None:
-                block[:, slack_columns] = -np.eye(layout.n)[finite]
-            rows.append(block)
-            bounds.append(bound[finite])
+                block[:, slack_columns] = -(np.eye(work.n) if every else np.eye(work.n)[finite])
+            limit_rows.append(block)
+            limit_bounds.append(bound if every else bound[finite])
+    entries, bounds = [], []  # (row, column, value) of the per-contact rows, and their bounds
     for index, model in enumerate(problem.models):
-        normal = layout.slices[index].start + model.normal_index
-        # Smallest normal force (and f_n >= 0 for frictionless contacts, or >= t).
-        row = np.zeros(n_var)
-        row[normal] = -1.0
+        normal = work.slices[index].start + model.normal_index
+        row = len(bounds)
+        entries.append((row, normal, -1.0))
         if margin_column is not None and model is ContactModel.FRICTIONLESS:
-            row[margin_column] = 1.0
-        rows.append(row[None])
-        bounds.append(np.array([-problem.min_normal_force[index] / scale]))
+            entries.append((row, margin_column, 1.0))
+        bounds.append(-float(problem.min_normal_force[index]))
         if problem.max_normal_force is not None:
-            row = np.zeros(n_var)
-            row[normal] = 1.0
-            rows.append(row[None])
-            bounds.append(np.array([problem.max_normal_force / scale]))
+            entries.append((len(bounds), normal, 1.0))
+            bounds.append(problem.max_normal_force)
         if model is ContactModel.SOFT_FINGER:
-            gamma = problem.torsional_friction[index]
-            torque = layout.slices[index].start + 3
+            gamma = float(problem.torsional_friction[index])
             for sign in (1.0, -1.0):
-                row = np.zeros(n_var)
-                row[torque] = sign
-                row[normal] = -gamma
+                row = len(bounds)
+                entries += [(row, work.slices[index].start + 3, sign), (row, normal, -gamma)]
                 if margin_column is not None:
-                    row[margin_column] = math.sqrt(2.0) * gamma
-                rows.append(row[None])
-                bounds.append(np.zeros(1))
-    if not rows:
-        return np.zeros((0, n_var)), np.zeros(0)
-    return np.vstack(rows), np.concatenate(bounds)
+                    entries.append((row, margin_column, math.sqrt(2.0) * gamma))
+                bounds.append(0.0)
+    n_limits = sum(block.shape[0] for block in limit_rows)
+    C0 = np.zeros((n_limits + len(bounds), n_var))
+    d0 = np.empty(n_limits + len(bounds))
+    row = 0
+    for block, bound in zip(limit_rows, limit_bounds, strict=True):
+        C0[row: row + block.shape[0]] = block
+        d0[row: row + block.shape[0]] = bound
+        row += block.shape[0]
+    for entry_row, column, value in entries:
+        C0[n_limits + entry_row, column] = value
+    d0[n_limits:] = bounds
+    return C0, d0
 
 
-def _facets(layout: _Layout, angles: list[np.ndarray]) -> list[np.ndarray]:
-    """Outward facet normals a_j (N_i, 3) of each inscribed polyhedral cone, a_j' u_i <= 0."""
-    normals = []
-    for slot, index in enumerate(layout.friction_contacts):
-        theta = angles[slot]
-        gap = np.mod(np.roll(theta, -1) - theta, 2.0 * math.pi)
-        middle = theta + 0.5 * gap
-        normals.append(np.column_stack(
-            [np.cos(middle), np.sin(middle), -layout.mu_inner[index] * np.cos(0.5 * gap)]))
-    return normals
+def _facet_normal(theta_a: float, theta_b: float, mu_inner: float) -> list[float]:
+    """Outward normal a of the facet between rays theta_a < theta_b (gap < π), a' u <= 0.
+
+    The facet is cos(mid) x_1 + sin(mid) x_2 <= mu cos(gap / 2) x_3: it contains both rays,
+    which lie on the exact cone, so the polyhedral cone is inscribed in it.
+    """
+    half_gap = 0.5 * (theta_b - theta_a)
+    middle = theta_a + half_gap
+    return [math.cos(middle), math.sin(middle), -mu_inner * math.cos(half_gap)]
 
 
-def _facet_rows(layout: _Layout, normals: list[np.ndarray], n_extra: int,
-                margin_column: Optional[int]) -> np.ndarray:
-    """Facet rows (C z <= 0) on u_i = (x_1, x_2, x_3 - s_i t) of every friction contact."""
-    n_var = layout.m + n_extra
-    blocks = []
-    for slot, index in enumerate(layout.friction_contacts):
-        a = normals[slot]
-        block = np.zeros((a.shape[0], n_var))
-        start = layout.slices[index].start
-        block[:, start: start + 3] = a
-        if margin_column is not None:
-            block[:, margin_column] = -a[:, 2] * layout.shift[index]
-        blocks.append(block)
-    if not blocks:
-        return np.zeros((0, n_var))
-    return np.vstack(blocks)
+def _facet_normals(theta: list[float], mu_inner: float) -> list[list[float]]:
+    """Facet normals of the cone spanned by rays at sorted angles theta [rad] in [0, 2π)."""
+    following = theta[1:] + [theta[0] + _TWO_PI]
+    return [_facet_normal(a, b, mu_inner) for a, b in zip(theta, following, strict=True)]
 
 
-def _merge_angles(theta: np.ndarray, new: list[float], max_rays: int) -> np.ndarray:
-    """Add new ray angles [rad] to a sorted set, skipping near-duplicates (< 1e-7 rad)."""
-    merged = theta
-    for angle in np.mod(np.asarray(new, dtype=float), 2.0 * math.pi):
-        if merged.size >= max_rays:
-            break
-        distance = np.abs(np.angle(np.exp(1j * (merged - angle))))
-        if distance.min() > 1e-7:
-            merged = np.sort(np.append(merged, angle))
-    return merged
+_BASE_ANGLE_LIST = tuple(_BASE_ANGLES.tolist())
+_BASE_UNIT_NORMALS = np.array(_facet_normals(list(_BASE_ANGLE_LIST), 1.0))
+
+
+# Warm-start ray template [rad], relative to the last force direction, sorted in [0, 2π);
+# the facet normals of the template for mu = 1, and the cyclic orders starting at each ray.
+_WARM_RAYS = (0.0, 0.01, 0.05, 0.5 * math.pi, math.pi, 1.5 * math.pi, _TWO_PI - 0.05,
+              _TWO_PI - 0.01)
+_WARM_UNIT_NORMALS = np.array(_facet_normals(list(_WARM_RAYS), 1.0))
+_WARM_ORDERS = [np.roll(np.arange(len(_WARM_RAYS)), -first) for first in range(len(_WARM_RAYS))]
+
+
+def _angle_distance(a: float, b: float) -> float:
+    return abs((a - b + math.pi) % _TWO_PI - math.pi)
+
+
+class _Cones:
+    """The polyhedral inner approximations of every friction cone, refined in place.
+
+    angles[slot]: sorted ray angles [rad] in [0, 2π); normals[slot][j]: the facet between
+    rays j and j + 1 (cyclically). Plain lists: a few rays per contact, updated one at a time.
+    """
+
+    def __init__(self, work: _Workspace, rays: Optional[tuple], max_rays: int):
+        """rays: per contact (angles, facet normals for mu = 1) of a previous solve, or None
+        for the base pyramid."""
+        self.work = work
+        self.max_rays = max_rays
+        if rays is None:
+            rays = [(_BASE_ANGLE_LIST, _BASE_UNIT_NORMALS)] * len(work.cone_start)
+        self.angles = [list(angles) for angles, _ in rays]
+        self.arrays = []
+        for (_, unit), mu in zip(rays, work.cone_mu_inner, strict=True):
+            normals = unit.copy()
+            normals[:, 2] *= mu
+            self.arrays.append(normals)
+        self.normals = [None] * len(self.arrays)  # list forms, made when a contact is refined
+
+    def add(self, slot: int, new: list[float]) -> int:
+        """Add rays [rad] to one contact's cone, skipping near-duplicates; returns the count."""
+        if self.normals[slot] is None:
+            self.normals[slot] = self.arrays[slot].tolist()
+        theta, normals = self.angles[slot], self.normals[slot]
+        mu_inner = self.work.cone_mu_inner[slot]
+        added = 0
+        for angle in new:
+            if len(theta) >= self.max_rays:
+                break
+            angle %= _TWO_PI
+            position = bisect.bisect(theta, angle)
+            before, after = theta[position - 1], theta[position % len(theta)]
+            if min(_angle_distance(angle, before), _angle_distance(angle, after)) <= (
+                    _RAY_RESOLUTION):
+                continue
+            # The new ray splits the facet between its neighbours into two.
+            if position == len(theta):
+                after += _TWO_PI
+            if position == 0:
+                before -= _TWO_PI
+            theta.insert(position, angle)
+            facet = (position - 1) % (len(theta) - 1)
+            normals[facet: facet + 1] = [_facet_normal(before, angle, mu_inner),
+                                         _facet_normal(angle, after, mu_inner)]
+            if position == 0:
+                # The wrapped facet was the last one; keep facet j between rays j and j + 1.
+                normals.insert(0, normals.pop())
+            added += 1
+        if added:
+            self.arrays[slot] = np.array(normals)
+        return added
+
+    def count(self) -> int:
+        return sum(a.shape[0] for a in self.arrays)
+
+    def fill(self, C: np.ndarray, first_row: int, margin_column: Optional[int]) -> None:
+        """Write the facet rows (C z <= 0) on u_i = (x_1, x_2, x_3 - s_i t) into C."""
+        row = first_row
+        for slot, a in enumerate(self.arrays):
+            start = self.work.cone_start[slot]
+            end = row + a.shape[0]
+            C[row:end, start: start + 3] = a
+            if margin_column is not None:
+                C[row:end, margin_column] = -self.work.cone_shift[slot] * a[:, 2]
+            row = end
 
 
 def _solve_qp(P: np.ndarray, q: np.ndarray, C: np.ndarray, d: np.ndarray, A: np.ndarray,
@@ -416,6 +530,8 @@ def _solve_qp(P: np.ndarray, q: np.ndarray, C: np.ndarray, d: np.ndarray, A: np.
     try:
         if solver == 'proxsuite':
             return _solve_proxsuite(P, q, C, d, A, b, tolerances, initvals)
+        if solver == 'daqp-direct':
+            return _solve_daqp(P, q, C, d, A, b, tolerances, initvals)
         import qpsolvers
 
         options: dict = {}
@@ -448,6 +564,29 @@ def _solve_qp(P: np.ndarray, q: np.ndarray, C: np.ndarray, d: np.ndarray, A: np.
         return None, None, None, f'{solver} raised {type(error).__name__}: {error}'
 
 
+def _solve_daqp(P, q, C, d, A, b, tolerances, initvals):
+    """DAQP through its own API: the call qpsolvers makes, without its problem checks."""
+    import ctypes
+
+    import daqp
+
+    n_in, n_eq = d.size, b.size
+    rows = np.empty((n_in + n_eq, q.size))
+    rows[:n_in] = C
+    rows[n_in:] = A
+    upper = np.concatenate([d, b])
+    lower = np.concatenate([np.full(n_in, -1e30), b])
+    sense = np.zeros(n_in + n_eq, dtype=ctypes.c_int)
+    sense[n_in:] = 5  # equality rows
+    x, _, exitflag, info = daqp.solve(P, q, rows, upper, lower, sense, primal_start=initvals,
+                                      primal_tol=tolerances.daqp_tol,
+                                      dual_tol=tolerances.daqp_tol)
+    if exitflag <= 0 or not np.all(np.isfinite(x)):
+        return None, None, None, f'daqp exit flag {exitflag} (infeasible or failed)'
+    lam = info['lam']
+    return np.asarray(x, dtype=float), lam[n_in:], lam[:n_in], 'solved'
+
+
 def _solve_proxsuite(P, q, C, d, A, b, tolerances, initvals):
     """ProxQP dense used directly, with eps_primal_inf set (qpsolvers cannot pass it)."""
     from proxsuite import proxqp
@@ -478,159 +617,147 @@ def _solve_proxsuite(P, q, C, d, A, b, tolerances, initvals):
     return np.array(qp.results.x, dtype=float), y, lam, 'solved'
 
 
-def _project_dual_cone(nu: np.ndarray, mu: float) -> np.ndarray:
-    """Projection of nu onto the dual cone K* = {mu ||nu_t|| <= nu_n} of eq. (3)'s cone."""
+def _dual_cone_projection(n1: float, n2: float, n3: float, mu: float):
+    """Projection of (n1, n2, n3) onto the dual cone K* = {mu ||nu_t|| <= nu_n} of eq. (3)."""
     c = 1.0 / mu
-    r = math.hypot(nu[0], nu[1])
-    if r <= c * nu[2]:
-        return nu.copy()
-    alpha = (c * r + nu[2]) / (1.0 + c * c)
+    r = math.hypot(n1, n2)
+    if r <= c * n3:
+        return n1, n2, n3
+    alpha = (c * r + n3) / (1.0 + c * c)
     if alpha <= 0.0:
-        return np.zeros(3)
-    scale = c * alpha / r
-    return np.array([nu[0] * scale, nu[1] * scale, alpha])
+        return 0.0, 0.0, 0.0
+    ratio = c * alpha / r
+    return n1 * ratio, n2 * ratio, alpha
 
 
-@dataclass
-class _Family:
-    """One QP family (main or elastic): fixed P, q, C0, d0, A, b; facets vary."""
-
-    P: np.ndarray
-    q: np.ndarray
-    C0: np.ndarray
-    d0: np.ndarray
-    A: np.ndarray
-    b: np.ndarray
-    n_extra: int
-    margin_column: Optional[int]
-    P_diagonal: bool
-
-
-def _cone_points(layout, family, z) -> list[np.ndarray]:
-    """u_i = M_i z = (x_1, x_2, x_3 - s_i t) of each friction contact (t = 0 unless margin)."""
-    column = family.margin_column
-    t = z[column] if column is not None else 0.0
-    points = []
-    for index in layout.friction_contacts:
-        start = layout.slices[index].start
-        shift = layout.shift[index] if column is not None else 0.0
-        points.append(np.array([z[start], z[start + 1], z[start + 2] - shift * t]))
-    return points
-
-
-def _dual_gap(layout, family, z, y, lam0, nus, points) -> float:
+def _lagrangian_gap(work, family, stationarity, nus, points) -> float:
     """f(z) - g(y, lam0, nu): duality gap of z for the EXACT-cone problem (weak duality).
 
     g is the Lagrangian dual function of the exact problem at multipliers y (equalities),
     lam0 >= 0 (constant rows) and nu_i ∈ K*_i (cones, term -nu_i' M_i z), in closed form since
-    P is positive definite: g = L(z) - ½ r' P^-1 r with r the Lagrangian gradient at z.
+    P is positive definite: g = L(z) - ½ r' P^-1 r, r the Lagrangian gradient at z. With z
+    feasible and complementary for the rows of the QP (to solver precision, neglected),
+    f(z) - L(z) = Σ nu_i' u_i, so the gap is Σ nu_i' u_i + ½ r' P^-1 r.
+    stationarity: P z + q + A' y + C0' lam0; nus, points: per friction contact 3-tuples.
     """
-    P, q = family.P, family.q
-    residual = P @ z + q + family.A.T @ y + family.C0.T @ lam0
-    lagrangian = 0.5 * z @ P @ z + q @ z + y @ (family.A @ z - family.b) + lam0 @ (
-        family.C0 @ z - family.d0)
+    residual = stationarity.copy()
     column = family.margin_column
-    for slot, index in enumerate(layout.friction_contacts):
-        nu = nus[slot]
-        start = layout.slices[index].start
-        residual[start: start + 3] -= nu
+    cone_term = 0.0
+    for slot, (nu, u) in enumerate(zip(nus, points, strict=True)):
+        start = work.cone_start[slot]
+        residual[start] -= nu[0]
+        residual[start + 1] -= nu[1]
+        residual[start + 2] -= nu[2]
         if column is not None:
-            residual[column] += layout.shift[index] * nu[2]
-        lagrangian -= nu @ points[slot]
-    if family.P_diagonal:
-        correction = 0.5 * float(residual @ (residual / np.diag(P)))
-    else:
-        correction = 0.5 * float(residual @ np.linalg.solve(P, residual))
-    return float(0.5 * z @ P @ z + q @ z - (lagrangian - correction))
+            residual[column] += work.cone_shift[slot] * nu[2]
+        cone_term += nu[0] * u[0] + nu[1] * u[1] + nu[2] * u[2]
+    return cone_term + 0.5 * family.inverse_quadratic(residual)
 
 
-def _polished_gap(layout, family, z, lam0, points, touching, tolerance) -> float:
+def _polished_gap(work, family, z, gradient, points, selection) -> float:
     """Duality gap with multipliers re-fitted to the exact cone normals (dual polish).
 
     When a force sits on a polyhedron vertex (a ray on the exact cone) the QP's multipliers
-    are not unique and rarely the exact-cone ones. Fitting y, the active constant-row
-    multipliers and one multiplier beta_i >= 0 per contact along the exact cone's normal at
-    u_i, by least squares on the stationarity condition, recovers them when z is optimal.
-    touching: per friction contact, whether its polyhedron constraint is active.
+    are not unique and rarely the exact-cone ones. Refitting y and one multiplier beta_i >= 0
+    per selected contact along the exact cone's normal at u_i, by least squares on the
+    stationarity condition (lam0 kept), recovers them when z is optimal.
+    gradient: P z + q + C0' lam0.
     """
-    slack = family.C0 @ z - family.d0
-    active = np.flatnonzero((slack >= -tolerance) | (lam0 > 0.0))
-    columns = [family.A.T, family.C0[active].T]
-    directions = []
     column = family.margin_column
-    for slot, index in enumerate(layout.friction_contacts):
-        u = points[slot]
-        mu = layout.problem.mu[index]
-        tangential = math.hypot(u[0], u[1])
-        direction = np.zeros(3)
-        # Exact multiplier nu = beta (-cos phi, -sin phi, mu) ∈ K* at a boundary point u.
-        if touching[slot] and tangential > 0.0:
-            direction = np.array([-u[0] / tangential, -u[1] / tangential, mu])
-        directions.append(direction)
-        block = np.zeros(z.size)
-        start = layout.slices[index].start
-        block[start: start + 3] = -direction
-        if column is not None:
-            block[column] = layout.shift[index] * direction[2]
-        columns.append(block[:, None])
-    basis = np.hstack(columns)
-    gradient = family.P @ z + family.q
-    solution = np.linalg.lstsq(basis, -gradient, rcond=None)[0]
     n_eq = family.A.shape[0]
+    slots = [slot for slot in selection if math.hypot(points[slot][0], points[slot][1]) > 0.0]
+    basis = np.zeros((z.size, n_eq + len(slots)))
+    basis[:, :n_eq] = family.A.T
+    directions = []
+    for column_index, slot in enumerate(slots, start=n_eq):
+        u = points[slot]
+        tangential = math.hypot(u[0], u[1])
+        # Exact multiplier nu = beta (-cos phi, -sin phi, mu) ∈ K* at a boundary point u.
+        direction = (-u[0] / tangential, -u[1] / tangential, work.cone_mu[slot])
+        directions.append(direction)
+        start = work.cone_start[slot]
+        basis[start: start + 3, column_index] = [-direction[0], -direction[1], -direction[2]]
+        if column is not None:
+            basis[column, column_index] = work.cone_shift[slot] * direction[2]
+    normal = basis.T @ basis
+    normal.flat[:: normal.shape[0] + 1] += 1e-14 * (1.0 + float(np.trace(normal)))
+    try:
+        solution = np.linalg.solve(normal, -(basis.T @ gradient))
+    except np.linalg.LinAlgError:
+        return math.inf
     y = solution[:n_eq]
-    lam_fit = np.zeros_like(lam0)
-    lam_fit[active] = np.maximum(solution[n_eq: n_eq + active.size], 0.0)
-    betas = np.maximum(solution[n_eq + active.size:], 0.0)
-    nus = [beta * direction for beta, direction in zip(betas, directions, strict=True)]
-    return _dual_gap(layout, family, z, y, lam_fit, nus, points)
+    nus = [(0.0, 0.0, 0.0)] * len(points)
+    for offset, slot in enumerate(slots):
+        beta = max(float(solution[n_eq + offset]), 0.0)
+        direction = directions[offset]
+        nus[slot] = (beta * direction[0], beta * direction[1], beta * direction[2])
+    return _lagrangian_gap(work, family, gradient + family.A.T @ y, nus, points)
 
 
-def _certify(layout, family, normals, z, y, lam, target):
+def _cone_points(work: _Workspace, family: _Family, z: np.ndarray) -> list[tuple]:
+    """u_i = M_i z = (x_1, x_2, x_3 - s_i t) of each friction contact."""
+    values = z.tolist()
+    t = values[family.margin_column] if family.margin_column is not None else 0.0
+    return [(values[start], values[start + 1], values[start + 2] - shift * t)
+            for start, shift in zip(work.cone_start, work.cone_shift, strict=True)]
+
+
+def _certify(work, family, facets, z, y, lam, objective, target, polish):
     """Certified duality gap of z for the exact-cone problem, and the rays the duals ask for.
 
     First the polyhedral multipliers s_i = Σ lam_ij a_ij projected onto the dual cones K*_i;
-    if that bound is not within `target`, the dual polish. Returns (gap, [(slot, theta*)])
-    with theta* the tangential direction of s_i for each contact whose s_i is not in -K*_i:
-    the ray of the exact cone that most improves the objective (column-generation pricing).
+    if that bound misses `target` and `polish`, the dual polish. Returns (gap, points,
+    pricing): u_i per contact and, for each contact whose s_i is not in -K*_i, (slot, theta*)
+    with theta* the tangential direction of s_i: the exact-cone ray that most improves the
+    objective (column-generation pricing). facets: the facet rows of the QP (z-space).
     """
     n0 = family.d0.size
     lam0 = lam[:n0]
-    points = _cone_points(layout, family, z)
-    pricing, nus, touching = [], [], []
-    offset = n0
-    for slot, index in enumerate(layout.friction_contacts):
-        a = normals[slot]
-        s = lam[offset: offset + a.shape[0]] @ a
-        offset += a.shape[0]
-        mu = layout.problem.mu[index]
-        nus.append(_project_dual_cone(-s, mu))
-        touching.append(bool(np.any(s)))
-        if mu * math.hypot(s[0], s[1]) + s[2] > 0.0:
-            pricing.append((slot, math.atan2(s[1], s[0])))
-    gap = _dual_gap(layout, family, z, y, lam0, nus, points)
+    points = _cone_points(work, family, z)
+    nus, pricing, touching = [], [], []
+    # Facet multipliers mapped to z: their x_i entries are s_i = Σ lam_ij a_ij.
+    facet_force = (lam[n0:] @ facets).tolist()
+    for slot, start in enumerate(work.cone_start):
+        s1, s2, s3 = facet_force[start: start + 3]
+        mu = work.cone_mu[slot]
+        nus.append(_dual_cone_projection(-s1, -s2, -s3, mu))
+        if mu * math.hypot(s1, s2) + s3 > 0.0:
+            pricing.append((slot, math.atan2(s2, s1)))
+        touching.append(s1 != 0.0 or s2 != 0.0 or s3 != 0.0)
+    gradient = family.P_diagonal * z if family.P_diagonal is not None else family.P @ z
+    gradient += family.q + lam0 @ family.C0
+    gap = _lagrangian_gap(work, family, gradient + family.A.T @ y, nus, points)
     if gap > target and pricing:
-        # Fit the exact normals at contacts on a ray (vertex), then at every active contact.
-        on_ray = [
-            abs(layout.problem.mu[index] * u[2] - math.hypot(u[0], u[1]))
-            <= 1e-9 * (abs(u[2]) + 1e-12)
-            for index, u in zip(layout.friction_contacts, points, strict=True)
-        ]
-        for selection in (on_ray, touching):
-            if gap > target and any(selection):
-                gap = min(gap, _polished_gap(layout, family, z, lam0, points, selection, 1e-9))
-    return gap, pricing
+        on_ray = [slot for slot, u in enumerate(points)
+                  if abs(work.cone_mu[slot] * u[2] - math.hypot(u[0], u[1]))
+                  <= 1e-9 * (abs(u[2]) + 1e-12)]
+        # Exact normals at contacts on a ray (vertex), then, near the optimum, at every
+        # active contact.
+        if on_ray:
+            gap = min(gap, _polished_gap(work, family, z, gradient, points, on_ray))
+        if gap > target and polish:
+            active = sorted(set(on_ray) | {slot for slot, flag in enumerate(touching) if flag})
+            if active != on_ray:
+                gap = min(gap, _polished_gap(work, family, z, gradient, points, active))
+    return gap, points, pricing
 
 
-def _stage(layout, angles, family, solver, tolerances, initvals):
-    """Solve-and-refine loop of one QP family; returns (z, objective, gap, status, qps, rays)."""
+def _stage(work, cones, family, solver, tolerances, initvals, warm=False):
+    """Solve-and-refine loop of one QP family; returns (z, objective, gap, status, qps, rays).
+
+    warm: the cones come from a previous solve, so the first QP is probably near-optimal.
+    """
     z_best, objective_best, gap_best, status = None, math.inf, math.inf, 'not run'
     qps = rays = 0
     column = family.margin_column
+    n_var = family.q.size
+    n0 = family.d0.size
     for _ in range(tolerances.max_iterations):
-        normals = _facets(layout, angles)
-        facets = _facet_rows(layout, normals, family.n_extra, column)
-        C = np.vstack([family.C0, facets])
-        d = np.concatenate([family.d0, np.zeros(facets.shape[0])])
+        C = np.zeros((n0 + cones.count(), n_var))
+        C[:n0] = family.C0
+        cones.fill(C, n0, column)
+        d = np.zeros(C.shape[0])
+        d[:n0] = family.d0
         z, y, lam, status = _solve_qp(family.P, family.q, C, d, family.A, family.b, solver,
                                       tolerances, initvals)
         qps += 1
@@ -638,42 +765,75 @@ def _stage(layout, angles, family, solver, tolerances, initvals):
             if z_best is not None:
                 status = f'solved to duality gap {gap_best:.3g} ({status} when refining)'
             return z_best, objective_best, gap_best, status, qps, rays
-        objective = float(0.5 * z @ family.P @ z + family.q @ z)
+        objective = float(0.5 * z @ (family.P @ z) + family.q @ z)
         target = tolerances.gap_rtol * max(abs(objective), tolerances.gap_floor)
-        gap, pricing = _certify(layout, family, normals, z, y, lam, target)
+        # The polish pays off near the optimum: when the last refinement changed little.
+        polish = (warm and qps == 1) or objective_best - objective <= 1e3 * target
+        gap, points, pricing = _certify(work, family, C[n0:], z, y, lam, objective, target,
+                                        polish)
         z_best, objective_best, gap_best, initvals = z, objective, gap, z
         if gap <= target:
             return z, objective, gap, 'optimal', qps, rays
         added = 0
-        t = z[column] if column is not None else 0.0
         for slot, theta in pricing:
-            index = layout.friction_contacts[slot]
-            start = layout.slices[index].start
-            x3 = z[start + 2] - (layout.shift[index] * t if column is not None else 0.0)
+            u = points[slot]
             new = [theta]
-            if math.hypot(z[start], z[start + 1]) > 1e-9 * max(abs(x3), 1e-12):
-                new.append(math.atan2(z[start + 1], z[start]))
-            before = angles[slot].size
-            angles[slot] = _merge_angles(angles[slot], new, tolerances.max_rays)
-            added += angles[slot].size - before
+            if math.hypot(u[0], u[1]) > 1e-9 * max(abs(u[2]), 1e-12):
+                # The primal direction phi and the pricing direction theta* bracket the
+                # optimum's direction; the ray halfway between them is usually closest.
+                phi = math.atan2(u[1], u[0])
+                middle = phi + 0.5 * ((theta - phi + math.pi) % _TWO_PI - math.pi)
+                new += [middle, phi]
+            added += cones.add(slot, new)
         rays += added
         if added == 0:
             return z, objective, gap, f'solved to duality gap {gap:.3g} (no ray left)', qps, rays
-    return z_best, objective_best, gap_best, f'solved to duality gap {gap_best:.3g} ' \
-        '(iteration limit)', qps, rays
+    return z_best, objective_best, gap_best, (
+        f'solved to duality gap {gap_best:.3g} (iteration limit)'), qps, rays
 
 
-def _initial_angles(layout: _Layout, warm_start: Optional[GraspForceResult]) -> list[np.ndarray]:
-    count = len(layout.friction_contacts)
-    if (
-        warm_start is not None
-        and len(warm_start.cone_angles) == count
-        and all(np.asarray(a).ndim == 1 and np.asarray(a).size >= 3
-                for a in warm_start.cone_angles)
-    ):
-        return [np.sort(np.mod(np.asarray(a, dtype=float), 2 * math.pi))
-                for a in warm_start.cone_angles]
-    return [_BASE_ANGLES.copy() for _ in range(count)]
+class _Structure:
+    """What a solve derives from a problem's fixed data (all but F): workspace, constant rows.
+
+    Carried by results so a warm-started solve of a problem built with dataclasses.replace
+    (same read-only arrays, new F) skips rebuilding it; `matches` checks object identity of
+    the read-only arrays, which then cannot have changed.
+    """
+
+    def __init__(self, problem: GraspForceProblem, objective: str):
+        self.arrays = _structure_arrays(problem)
+        self.settings = (problem.models, problem.max_normal_force, objective)
+        self.work = _Workspace(problem, 1.0)
+        m = self.work.m
+        self.margin_column = None if objective == 'min_force' else m
+        n_var = m + (0 if self.margin_column is None else 1)
+        self.C0, self.d0 = _constant_rows(self.work, n_var, self.margin_column, None)
+
+    def matches(self, problem: GraspForceProblem, objective: str) -> bool:
+        arrays = _structure_arrays(problem)
+        return (
+            all(a is b for a, b in zip(arrays, self.arrays, strict=True))
+            and all(a is None or not a.flags.writeable for a in arrays)
+            and self.settings == (problem.models, problem.max_normal_force, objective)
+        )
+
+
+def _structure_arrays(problem: GraspForceProblem) -> tuple:
+    return (problem.G, problem.J, problem.g_ext, problem.tau_lower, problem.tau_upper,
+            problem.mu, problem.torsional_friction, problem.min_normal_force,
+            problem.force_weights)
+
+
+def _force_scale(problem: GraspForceProblem) -> float:
+    """A force scale [N] that normalises the QP to O(1) numbers."""
+    values = problem.F.tolist() + problem.min_normal_force.tolist()
+    if problem.max_normal_force is not None:
+        values.append(problem.max_normal_force)
+    if problem.J is not None:
+        values += problem.g_ext.tolist() + problem.tau_lower.tolist() + (
+            problem.tau_upper.tolist())
+    scale = max((abs(v) for v in values if math.isfinite(v)), default=0.0)
+    return scale if scale > 1e-9 else 1.0
 
 
 def solve_grasp_forces(
@@ -711,154 +871,193 @@ def solve_grasp_forces(
         if not (math.isfinite(margin_regularisation) and margin_regularisation > 0):
             raise InvalidInputError('margin_regularisation must be finite and > 0',
                                     margin_regularisation)
+    if warm_start is not None and not isinstance(warm_start, GraspForceResult):
+        raise InvalidInputError('warm_start must be a GraspForceResult or None', warm_start)
 
     scale = _force_scale(problem)
-    layout = _Layout(problem, objective, scale)
-    A_eq, b_eq, range_residual = _equality(problem, scale)
-    m = layout.m
-    angles = _initial_angles(layout, warm_start)
-    total_qps = total_rays = 0
+    structure = warm_start._structure if warm_start is not None else None
+    if structure is None or not structure.matches(problem, objective):
+        structure = _Structure(problem, objective)
+    work = structure.work
+    work.scale = scale
+    m = work.m
+    margin_column = structure.margin_column
+    rays = warm_start._rays if warm_start is not None else ()
+    if len(rays) != len(work.friction_contacts):
+        rays = None
+    cones = _Cones(work, rays, tolerances.max_rays)
     initvals = None
-    if warm_start is not None and warm_start.x.shape == (m,) and warm_start.objective_name == (
-            objective):
+    if (warm_start is not None and warm_start.feasible and warm_start.x.shape == (m,)
+            and warm_start.objective_name == objective):
         initvals = warm_start.x / scale
         if objective == 'max_margin':
             initvals = np.append(initvals, warm_start.margin / scale)
 
     # QP variables z = x / scale (and t / scale for 'max_margin'); objectives in those units.
-    weights = problem.force_weights
     if objective == 'min_force':
-        margin_column = None
-        n_extra = 0
-        P = np.diag(2.0 * weights)
+        P_diagonal = 2.0 * problem.force_weights
         q = np.zeros(m)
     else:
-        margin_column = m
-        n_extra = 1
-        regulariser = margin_regularisation / (problem.max_normal_force / scale)
-        P = regulariser * np.eye(m + 1)
+        regulariser = margin_regularisation * scale / problem.max_normal_force
+        P_diagonal = np.full(m + 1, regulariser)
         q = np.zeros(m + 1)
         q[m] = -1.0
+    n_var = q.size
+    P = np.diag(P_diagonal)
+    C0 = structure.C0
+    d0 = structure.d0 / scale
 
-    C0, d0 = _constant_rows(layout, n_extra, margin_column, None)
-    A_main = np.hstack([A_eq, np.zeros((A_eq.shape[0], n_extra))])
-    main = _Family(P, q, C0, d0, A_main, b_eq, n_extra, margin_column, P_diagonal=True)
+    def main_family(A_eq: np.ndarray, b_eq: np.ndarray) -> _Family:
+        A_main = np.zeros((A_eq.shape[0], n_var))
+        A_main[:, :m] = A_eq
+        return _Family(P, q, C0, d0, A_main, b_eq, margin_column,
+                       P_inverse_diagonal=1.0 / P_diagonal, P_diagonal=P_diagonal)
 
-    z, value, status = None, math.inf, 'infeasible'
-    if range_residual <= tolerances.feasibility_rtol:
-        z, value, _, status, qps, rays = _stage(layout, angles, main, solver, tolerances,
-                                                initvals)
-        total_qps += qps
-        total_rays += rays
-    elastic_x = None
+    qps = rays = 0
+
+    def run(family: _Family, start: Optional[np.ndarray], warm: bool = False):
+        nonlocal qps, rays
+        z, value, _, status, stage_qps, stage_rays = _stage(work, cones, family, solver,
+                                                            tolerances, start, warm)
+        qps += stage_qps
+        rays += stage_rays
+        return z, value, status
+
+    # G is used as is first; only if that fails is it reduced to its range (rank-deficient G).
+    main = main_family(problem.G, problem.F / scale)
+    z, value, status = run(main, initvals, rays is not None)
+    range_residual = 0.0
+    if z is None:
+        A_eq, b_eq, range_residual = _equality(problem, scale)
+        if A_eq.shape[0] < 6 and range_residual <= tolerances.feasibility_rtol:
+            main = main_family(A_eq, b_eq)
+            z, value, status = run(main, None)
     if z is None:
         # Always-feasible elastic problem: least wrench residual and effort-limit excess; its
         # rays seed one more attempt at the original problem.
-        elastic_x, elastic_status, qps, rays = _solve_elastic(layout, angles, solver,
-                                                              tolerances)
-        total_qps += qps
-        total_rays += rays
-        if elastic_x is None:
-            return _result(problem, layout, np.zeros(m), None, math.nan, objective, solver,
-                           f'solver failed: {elastic_status}', total_qps, total_rays, angles,
-                           start_time, feasible_claim=False)
+        elastic = _elastic_family(work)
+        z_elastic, _, elastic_status = run(elastic, None)
+        if z_elastic is None:
+            return _result(work, np.zeros(m), None, math.nan, objective, solver,
+                           f'solver failed: {elastic_status}', qps, rays, cones, start_time,
+                           feasible_claim=False)
         if range_residual <= tolerances.feasibility_rtol:
-            z, value, _, status, qps, rays = _stage(layout, angles, main, solver, tolerances,
-                                                    None)
-            total_qps += qps
-            total_rays += rays
-    if z is None:
-        return _result(problem, layout, elastic_x * scale, None, math.nan, objective, solver,
-                       'infeasible', total_qps, total_rays, angles, start_time,
-                       feasible_claim=False)
+            z, value, status = run(main, None)
+        if z is None:
+            return _result(work, z_elastic[:m] * scale, None, math.nan, objective, solver,
+                           'infeasible', qps, rays, cones, start_time, feasible_claim=False)
     x = z[:m] * scale
     claim = True
+    margin_variable = None
     if objective == 'min_force':
         value *= scale**2
     else:
         value *= scale
-        claim = bool(z[m] >= 0.0)
+        margin_variable = float(z[m]) * scale
+        claim = margin_variable >= 0.0
         if not claim:
             status = 'infeasible'
-    return _result(problem, layout, x, z[m] * scale if objective == 'max_margin' else None,
-                   value, objective, solver, status, total_qps, total_rays, angles,
-                   start_time, feasible_claim=claim)
+    result = _result(work, x, margin_variable, value, objective, solver, status, qps, rays,
+                     cones, start_time, feasible_claim=claim)
+    result._structure = structure
+    return result
 
 
-def _force_scale(problem: GraspForceProblem) -> float:
-    """A force scale [N] that normalises the QP to O(1) numbers."""
-    candidates = [np.max(np.abs(problem.F)), np.max(problem.min_normal_force)]
-    if problem.max_normal_force is not None:
-        candidates.append(problem.max_normal_force)
-    if problem.J is not None:
-        candidates.append(np.max(np.abs(problem.g_ext), initial=0.0))
-        for bound in (problem.tau_lower, problem.tau_upper):
-            finite = bound[np.isfinite(bound)]
-            candidates.append(np.max(np.abs(finite), initial=0.0))
-    scale = float(max(candidates))
-    return scale if scale > 1e-9 else 1.0
+def _elastic_family(work: _Workspace) -> _Family:
+    """Least ||G x - F||² + ||v||² with x in the polyhedral cones, tau within limits ± v.
 
-
-def _solve_elastic(layout, angles, solver, tolerances):
-    """Least ||G x - F||² + ||v||² with x in the polyhedral cones, tau within limits ± v."""
-    problem, scale, m = layout.problem, layout.scale, layout.m
-    n_slack = layout.n if layout.has_limits else 0
+    Normalised units; v [N·m] relaxes the effort limits eq. (2); a 1e-8 Tikhonov term on x
+    keeps the QP strictly convex. Always feasible (x = 0, large v) unless the normal force
+    bounds contradict each other, which validation rules out.
+    """
+    problem, scale, m = work.problem, work.scale, work.m
+    n_slack = work.n if work.has_limits else 0
     G = problem.G
-    F = problem.F / scale
     P = np.zeros((m + n_slack, m + n_slack))
     P[:m, :m] = 2.0 * (G.T @ G) + 2.0 * _ELASTIC_REGULARISATION * np.eye(m)
     P[m:, m:] = 2.0 * np.eye(n_slack)
     q = np.zeros(m + n_slack)
-    q[:m] = -2.0 * G.T @ F
+    q[:m] = -2.0 * G.T @ (problem.F / scale)
     slacks = slice(m, m + n_slack) if n_slack else None
-    C0, d0 = _constant_rows(layout, n_slack, None, slacks)
-    family = _Family(P, q, C0, d0, np.zeros((0, m + n_slack)), np.zeros(0), n_slack, None,
-                     P_diagonal=False)
-    z, _, _, status, qps, rays = _stage(layout, angles, family, solver, tolerances, None)
-    return (None if z is None else z[:m]), status, qps, rays
+    C0, d0 = _constant_rows(work, m + n_slack, None, slacks)
+    d0 = d0 / scale
+    return _Family(P, q, C0, d0, np.zeros((0, m + n_slack)), np.zeros(0), None,
+                   P_inverse=np.linalg.inv(P))
 
 
-def _result(problem, layout, x, margin_variable, value, objective, solver, status, qps, rays,
-            angles, start_time, feasible_claim) -> GraspForceResult:
+def _warm_start_rays(work: _Workspace, z: np.ndarray) -> tuple:
+    """Rays worth keeping for the next solve, with their facet normals for mu = 1.
+
+    Per contact, the template _WARM_RAYS rotated to the final force direction phi: fine rays
+    at phi + (0, ±0.01, ±0.05) rad, where the next optimum usually is, and three coarse ones
+    closing the cone. Rotating a fixed template keeps this to a few operations per contact.
+    """
+    kept = []
+    values = z.tolist()
+    for start in work.cone_start:
+        if values[start] == 0.0 and values[start + 1] == 0.0:
+            kept.append((_BASE_ANGLE_LIST, _BASE_UNIT_NORMALS))
+            continue
+        phi = math.atan2(values[start + 1], values[start])
+        angles = [(angle + phi) % _TWO_PI for angle in _WARM_RAYS]
+        first = angles.index(min(angles))
+        order = _WARM_ORDERS[first]
+        c, s = math.cos(phi), math.sin(phi)
+        unit = _WARM_UNIT_NORMALS[order]
+        rotated = unit.copy()
+        rotated[:, 0] = c * unit[:, 0] - s * unit[:, 1]
+        rotated[:, 1] = s * unit[:, 0] + c * unit[:, 1]
+        kept.append((tuple(angles[first:] + angles[:first]), rotated))
+    return tuple(kept)
+
+
+def _result(work, x, margin_variable, value, objective, solver, status, qps, rays, cones,
+            start_time, feasible_claim) -> GraspForceResult:
     """Evaluate x exactly (cones, eq. (1), eq. (2)) and package the result."""
+    problem = work.problem
     wrench = problem.G @ x
-    residual = float(np.linalg.norm(wrench - problem.F))
+    residual = math.sqrt(sum(v * v for v in (wrench - problem.F).tolist()))
     tau = None
     violation = 0.0
     if problem.J is not None:
-        tau = problem.J.T @ x + problem.g_ext
-        excess = np.concatenate([tau - problem.tau_upper, problem.tau_lower - tau])
-        violation = float(max(np.max(excess[np.isfinite(excess)], initial=0.0), 0.0))
-    margins = np.array([
-        friction_margin(model, x[piece], problem.mu[index], problem.torsional_friction[index])
-        for index, (model, piece) in enumerate(zip(problem.models, layout.slices, strict=True))
-    ])
-    tolerances_scale = layout.scale
+        tau = x @ problem.J + problem.g_ext
+        violation = max(max((tau - problem.tau_upper).tolist()),
+                        max((problem.tau_lower - tau).tolist()), 0.0)
+    values = x.tolist()
+    margin_list, sizes = [], []
+    for index, (model, piece) in enumerate(zip(problem.models, work.slices, strict=True)):
+        force = values[piece]
+        sizes.append(math.sqrt(sum(v * v for v in force)))
+        if model is ContactModel.PCWF:
+            margin_list.append(cone_margin(force, float(problem.mu[index])))
+        else:
+            margin_list.append(friction_margin(model, np.array(force), problem.mu[index],
+                                               problem.torsional_friction[index]))
+    margins = np.array(margin_list)
+    tolerance = 1e-7 * work.scale
     feasible = feasible_claim
     if feasible:
-        problems = []
-        for index, piece in enumerate(layout.slices):
-            size = float(np.linalg.norm(x[piece]))
-            if margins[index] < -1e-9 * max(size, 1e-12):
-                problems.append(f'contact {index} outside its friction cone by '
-                                f'{-margins[index]:.3g} N')
-        if residual > 1e-7 * tolerances_scale:
-            problems.append(f'wrench residual {residual:.3g}')
-        if violation > 1e-7 * tolerances_scale:
-            problems.append(f'effort limits exceeded by {violation:.3g} N·m')
-        if problems:
+        issues = []
+        for index, size in enumerate(sizes):
+            if margin_list[index] < -1e-9 * max(size, 1e-12):
+                issues.append(f'contact {index} outside its friction cone by '
+                              f'{-margins[index]:.3g} N')
+        if residual > tolerance:
+            issues.append(f'wrench residual {residual:.3g}')
+        if violation > tolerance:
+            issues.append(f'effort limits exceeded by {violation:.3g} N·m')
+        if issues:
             feasible = False
-            status = 'inaccurate: ' + '; '.join(problems)
+            status = 'inaccurate: ' + '; '.join(issues)
     elif status == 'infeasible':
         reasons = []
-        if residual > 1e-7 * tolerances_scale:
+        if residual > tolerance:
             reasons.append(f'best wrench residual ||G x - F|| = {residual:.4g}')
-        if violation > 1e-7 * tolerances_scale:
+        if violation > tolerance:
             reasons.append(f'effort limits exceeded by {violation:.4g} N·m')
-        if np.min(margins) < 0.0 and not reasons:
-            reasons.append(f'friction cones violated (best margin {np.min(margins):.4g} N)')
-        if margin_variable is not None and margin_variable < 0 and not reasons:
-            reasons.append(f'friction cones violated (best margin {margin_variable:.4g} N)')
+        if margin_variable is not None and margin_variable < 0.0 and not reasons:
+            reasons.append(f'friction cones cannot hold the wrench (best margin '
+                           f'{margin_variable:.4g} N)')
         status = 'infeasible: ' + ('; '.join(reasons) if reasons else
                                    'no force within the cones, effort and normal-force limits')
     return GraspForceResult(
@@ -866,5 +1065,5 @@ def _result(problem, layout, x, margin_variable, value, objective, solver, statu
         objective=float(value), objective_name=objective, solver=solver, status=status,
         iterations=qps, cuts=rays, solve_time=time.perf_counter() - start_time,
         wrench_residual=residual, effort_violation=violation,
-        cone_angles=tuple(a.copy() for a in angles),
+        _rays=_warm_start_rays(work, x),
     )
