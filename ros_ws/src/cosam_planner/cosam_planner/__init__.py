@@ -1,0 +1,1 @@
+"""CoSAM² manipulation planner (paper §3): feasibility, planning and the planner node."""

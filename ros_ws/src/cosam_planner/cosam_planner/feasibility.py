@@ -1,0 +1,477 @@
+"""Feasible configurations of the manipulation system: Definition 1 of the paper (§3).
+
+A configuration c = (g_po, η, θ, F) is feasible when
+
+* the system is collision free: no hand link, palm, object or scene obstacle closer than a
+  clearance to another (the fingertip spheres touching the ball are the grasp itself), checked
+  with MuJoCo on the same scene MJCF the simulator runs, plus obstacles added at run time;
+* (g_po, η, θ) satisfy the closure constraints (8) within tolerance (closure_residual);
+* θ and η are within the limits (7): joint position limits, contact latitude on the object,
+  contact on the tip's hemispherical cap;
+* a grasp force exists for F (Problem 1): eq. (1) F = G x, τ = Jᵀx + g_ext, the effort
+  limits (2) and the exact friction cones (4) (cosam_core.grasp_forces.solve_grasp_forces).
+
+A failed check names the constraint it violates, e.g. 'collision: finger2_distal_collision-
+obstacle', 'joint_limit: finger3_abduction', 'closure: finger1', 'grasp_force: infeasible ...'.
+
+Frames: world = palm frame (z up); the object frame has its origin at the ball centre. Units:
+SI, angles in radians.
+"""
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+import threading
+from typing import Optional
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+
+from cosam_core.contact_kinematics import (
+    closure_residual,
+    contact_frame,
+    sphere_direction,
+)
+from cosam_core.contact_models import ContactModel
+from cosam_core.exceptions import InvalidInputError
+from cosam_core.grasp_forces import GraspForceProblem, GraspForceResult, solve_grasp_forces
+from cosam_core.grasp_map import grasp_map
+from cosam_core.hand_jacobian import hand_jacobian
+from cosam_core.hand_model import HandModel, fingertip_poses, gravity_torques
+from cosam_description import scene_path
+
+BALL_GEOM = 'ball_geom'
+BALL_BODY = 'ball'
+BALL_JOINT = 'ball_joint'
+OBSTACLE_SHAPES = ('box', 'sphere', 'cylinder', 'ellipsoid')
+_SHAPE_TYPES = {
+    'box': mujoco.mjtGeom.mjGEOM_BOX,
+    'sphere': mujoco.mjtGeom.mjGEOM_SPHERE,
+    'cylinder': mujoco.mjtGeom.mjGEOM_CYLINDER,
+    'ellipsoid': mujoco.mjtGeom.mjGEOM_ELLIPSOID,
+}
+_SIZE_LENGTHS = {'box': 3, 'sphere': 1, 'cylinder': 2, 'ellipsoid': 3}
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A static obstacle added at run time (world frame).
+
+    name: unique name (the planner node uses 'marker:<ns>/<id>'); shape: one of OBSTACLE_SHAPES;
+    size: MuJoCo geom size [m]: box half extents (3), sphere radius (1), cylinder (radius,
+    half height) (2), ellipsoid semi-axes (3); pose: the shape's frame in the world frame
+    (cylinder axis along its z).
+    """
+
+    name: str
+    shape: str
+    size: tuple
+    pose: pin.SE3
+
+    def __post_init__(self) -> None:
+        if self.shape not in OBSTACLE_SHAPES:
+            raise InvalidInputError(f'obstacle {self.name!r}: unknown shape {self.shape!r} '
+                                    f'(one of {OBSTACLE_SHAPES})', self.shape)
+        size = np.asarray(self.size, dtype=float)
+        if size.shape != (_SIZE_LENGTHS[self.shape],) or not np.all(np.isfinite(size)) or (
+                np.any(size <= 0.0)):
+            raise InvalidInputError(f'obstacle {self.name!r}: a {self.shape} needs '
+                                    f'{_SIZE_LENGTHS[self.shape]} positive finite sizes [m], '
+                                    f'got {self.size!r}', self.size)
+        if not np.all(np.isfinite(self.pose.homogeneous)):
+            raise InvalidInputError(f'obstacle {self.name!r}: pose is not finite', self.pose)
+        object.__setattr__(self, 'size', tuple(float(s) for s in size))
+
+
+@dataclass(frozen=True)
+class Collision:
+    """Two geoms closer than the clearance: names and signed distance [m] (< 0: overlap)."""
+
+    geom1: str
+    geom2: str
+    distance: float
+
+    def __str__(self) -> str:
+        return f'{self.geom1}-{self.geom2}'
+
+
+class CollisionScene:
+    """The scene MJCF compiled by MuJoCo with the ball radius and run-time obstacles.
+
+    Immutable once built (with_obstacles returns a new scene), so a planner thread can keep
+    using the scene it started with while obstacles change. One scratch MjData per thread.
+
+    scene: name of a cosam_description scene ('scene', 'scene_obstacle') or an MJCF path;
+    ball_radius [m]; obstacles: run-time obstacles; clearance: smallest accepted distance
+    between two geoms [m] (MuJoCo reports every pair closer than the geom margin, set to it);
+    ignored_geoms: environment geoms never checked (the floor under the palm touches the posts).
+    """
+
+    def __init__(
+        self,
+        scene: str | Path = 'scene',
+        ball_radius: float = 0.035,
+        obstacles: Sequence[Obstacle] = (),
+        clearance: float = 0.002,
+        ignored_geoms: Sequence[str] = ('floor',),
+    ):
+        if not (np.isfinite(ball_radius) and ball_radius > 0.0):
+            raise InvalidInputError(f'ball_radius must be positive [m], got {ball_radius}')
+        if not (np.isfinite(clearance) and clearance >= 0.0):
+            raise InvalidInputError(f'clearance must be >= 0 [m], got {clearance}')
+        self.scene = scene
+        self.ball_radius = float(ball_radius)
+        self.clearance = float(clearance)
+        self.ignored_geoms = tuple(ignored_geoms)
+        self.obstacles = tuple(obstacles)
+        names = [o.name for o in self.obstacles]
+        if len(set(names)) != len(names):
+            raise InvalidInputError(f'obstacle names must be unique, got {names}', names)
+        path = Path(scene) if str(scene).endswith('.xml') else scene_path(str(scene))
+        spec = mujoco.MjSpec.from_file(str(path))
+        spec.geom(BALL_GEOM).size[0] = self.ball_radius
+        for obstacle in self.obstacles:
+            geom = spec.worldbody.add_geom()
+            geom.name = obstacle.name
+            geom.type = _SHAPE_TYPES[obstacle.shape]
+            size = list(obstacle.size) + [0.0] * (3 - len(obstacle.size))
+            geom.size = size
+            geom.pos = obstacle.pose.translation
+            q = pin.Quaternion(obstacle.pose.rotation)
+            geom.quat = [q.w, q.x, q.y, q.z]
+        self.model = spec.compile()
+        # Contacts are reported for pairs closer than the margin: the clearance.
+        self.model.geom_margin[:] = self.clearance
+        self.model.geom_gap[:] = 0.0
+        m = self.model
+        self.ball_geom = m.geom(BALL_GEOM).id
+        ball_joint = m.joint(BALL_JOINT)
+        self._ball_qpos = int(ball_joint.qposadr[0])
+        self._hand_qpos = None
+        self.tip_geoms = frozenset(
+            g for g in range(m.ngeom) if m.geom(g).name.endswith('_tip_collision'))
+        ignored = set()
+        for name in self.ignored_geoms:
+            gid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)
+            if gid >= 0:
+                ignored.add(gid)
+        self._ignored = frozenset(ignored)
+        self._ball_body = m.body(BALL_BODY).id
+        # Geoms of the environment (world body and bodies welded to it), which the ball and
+        # the moving links must clear.
+        self.static_geoms = frozenset(
+            g for g in range(m.ngeom) if m.body_weldid[m.geom_bodyid[g]] == 0
+            and m.geom_contype[g] | m.geom_conaffinity[g])
+        self._local = threading.local()
+
+    def with_obstacles(self, obstacles: Sequence[Obstacle]) -> 'CollisionScene':
+        """A new scene: the same MJCF and settings with these run-time obstacles."""
+        return CollisionScene(self.scene, self.ball_radius, obstacles, self.clearance,
+                              self.ignored_geoms)
+
+    def _data(self) -> mujoco.MjData:
+        data = getattr(self._local, 'data', None)
+        if data is None:
+            data = mujoco.MjData(self.model)
+            self._local.data = data
+        return data
+
+    def set_hand_joints(self, joint_names: Sequence[str]) -> None:
+        """Map the hand's joint order (HandModel.joint_names) to MuJoCo qpos addresses."""
+        self._hand_qpos = np.array([self.model.joint(n).qposadr[0] for n in joint_names])
+
+    def _place(self, q: Optional[np.ndarray], T_world_object: pin.SE3) -> mujoco.MjData:
+        data = self._data()
+        m = self.model
+        if q is not None:
+            if self._hand_qpos is None:
+                raise InvalidInputError('set_hand_joints must be called before placing q')
+            data.qpos[self._hand_qpos] = q
+        p = T_world_object.translation
+        quat = pin.Quaternion(T_world_object.rotation)
+        data.qpos[self._ball_qpos:self._ball_qpos + 3] = p
+        data.qpos[self._ball_qpos + 3:self._ball_qpos + 7] = [quat.w, quat.x, quat.y, quat.z]
+        mujoco.mj_kinematics(m, data)
+        mujoco.mj_collision(m, data)
+        return data
+
+    def collisions(self, q: np.ndarray, T_world_object: pin.SE3) -> list[Collision]:
+        """Pairs closer than the clearance, closest first, with the hand at q [rad] and the
+        ball at T_world_object; the fingertip spheres touching the ball are allowed.
+        """
+        data = self._place(q, T_world_object)
+        return self._report(data, hand=True)
+
+    def object_collisions(self, T_world_object: pin.SE3) -> list[Collision]:
+        """Pairs of the ball with the environment (palm, scene and run-time obstacles) closer
+        than the clearance, wherever the hand is: a pose the ball itself cannot take.
+        """
+        data = self._place(None, T_world_object)
+        return self._report(data, hand=False)
+
+    def _report(self, data: mujoco.MjData, hand: bool) -> list[Collision]:
+        if data.ncon == 0:
+            return []
+        geoms = data.contact.geom[:data.ncon]
+        dist = data.contact.dist[:data.ncon]
+        m = self.model
+        found = []
+        for (g1, g2), distance in zip(geoms.tolist(), dist.tolist(), strict=True):
+            if distance >= self.clearance or g1 in self._ignored or g2 in self._ignored:
+                continue
+            if g1 == self.ball_geom or g2 == self.ball_geom:
+                other = g2 if g1 == self.ball_geom else g1
+                if other in self.tip_geoms:
+                    continue  # the grasp itself
+                if not hand and other not in self.static_geoms:
+                    continue
+            elif not hand:
+                continue
+            found.append(Collision(m.geom(g1).name, m.geom(g2).name, distance))
+        found.sort(key=lambda c: c.distance)
+        return found
+
+    def geom_distance(self, q: np.ndarray, T_world_object: pin.SE3, geom1: str, geom2: str,
+                      distmax: float = 0.1) -> float:
+        """Signed distance [m] between two named geoms (mj_geomDistance, up to distmax)."""
+        data = self._place(q, T_world_object)
+        return float(mujoco.mj_geomDistance(self.model, data, self.model.geom(geom1).id,
+                                            self.model.geom(geom2).id, distmax, None))
+
+
+@dataclass(frozen=True)
+class GraspState:
+    """A configuration c = (g_po, η, θ, F) of the manipulation system (paper §3).
+
+    object_pose: g_po, object frame in the world (palm) frame; contact_coordinates: η, (k, 5)
+    [rad]; joint_positions: θ, (nq,) [rad]; object_wrench: F, (6,) [N, N·m], the wrench the
+    fingers apply to the object, object frame (eq. (1)); penetration: depth of each tip sphere
+    into the ball [m], (k,) (the squeeze under position servos; 0 for touching).
+    """
+
+    object_pose: pin.SE3
+    contact_coordinates: np.ndarray
+    joint_positions: np.ndarray
+    object_wrench: np.ndarray
+    penetration: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+
+@dataclass(frozen=True)
+class FeasibilityConfig:
+    """Limits and tolerances of Definition 1 (SI units, angles in radians).
+
+    ball_radius [m]; ball_mass [kg]; friction: μ of every contact [-]; min_normal_force: least
+    normal force per contact of a grasp force [N]; effort_fraction: share of each joint's
+    effort limit (2) the grasp force may use [-]; closure_tolerance: accepted position part of
+    the closure residual (8) [m]; closure_rotation_tolerance: accepted rotation part [rad];
+    joint_limit_tolerance: accepted excess over a position limit (7) [rad];
+    max_contact_latitude: largest |latitude| of a contact on the object [rad];
+    max_tip_contact_angle: largest angle between a contact's tip normal and the distal link's
+    axis (the hemispherical cap is ≤ π/2) [rad]; check_rotation_closure: also check the rotation
+    part of (8) (off when η's contact angle and tip coordinates are not tracked).
+    """
+
+    ball_radius: float = 0.035
+    ball_mass: float = 0.08
+    friction: float = 0.9
+    min_normal_force: float = 0.1
+    effort_fraction: float = 0.9
+    closure_tolerance: float = 1e-5
+    closure_rotation_tolerance: float = 1e-4
+    joint_limit_tolerance: float = 1e-9
+    max_contact_latitude: float = 1.0
+    max_tip_contact_angle: float = 2.2
+    check_rotation_closure: bool = True
+
+    def __post_init__(self) -> None:
+        positive = ('ball_radius', 'ball_mass', 'friction', 'effort_fraction',
+                    'closure_tolerance', 'closure_rotation_tolerance', 'max_contact_latitude',
+                    'max_tip_contact_angle')
+        for name in positive:
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0.0):
+                raise InvalidInputError(f'{name} must be positive and finite, got {value!r}')
+        for name in ('min_normal_force', 'joint_limit_tolerance'):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0.0):
+                raise InvalidInputError(f'{name} must be >= 0 and finite, got {value!r}')
+        if self.effort_fraction > 1.0:
+            raise InvalidInputError('effort_fraction must be <= 1', self.effort_fraction)
+
+
+@dataclass(frozen=True)
+class FeasibilityResult:
+    """Outcome of a Definition 1 check.
+
+    feasible: all constraints met; violated: '' or the first violated constraint, as
+    '<kind>: <what>' with kind one of 'input', 'collision', 'joint_limit', 'contact_limit',
+    'closure', 'grasp_force'; details: human-readable numbers; grasp_forces: the Problem 1
+    result when it was solved; collisions: every pair closer than the clearance.
+    """
+
+    feasible: bool
+    violated: str = ''
+    details: str = ''
+    grasp_forces: Optional[GraspForceResult] = None
+    collisions: tuple = ()
+
+    @property
+    def kind(self) -> str:
+        """The violated constraint's kind ('' when feasible)."""
+        return self.violated.split(':', 1)[0]
+
+    def __str__(self) -> str:
+        if self.feasible:
+            return 'feasible'
+        return f'{self.violated} ({self.details})' if self.details else self.violated
+
+
+class FeasibilityChecker:
+    """Definition 1 for one hand, scene and set of limits (see the module docstring).
+
+    hand: the hand model (its scratch data makes a checker single-threaded; the planner node
+    gives every thread its own); scene: the collision scene (replace it with set_scene when
+    obstacles change); config: limits and tolerances.
+    """
+
+    def __init__(self, hand: HandModel, scene: CollisionScene,
+                 config: FeasibilityConfig = FeasibilityConfig()):
+        if abs(scene.ball_radius - config.ball_radius) > 1e-12:
+            raise InvalidInputError('scene and config disagree on the ball radius',
+                                    (scene.ball_radius, config.ball_radius))
+        self.hand = hand
+        self.config = config
+        self.scene = scene
+        scene.set_hand_joints(hand.joint_names)
+        self.gravity = np.array(scene.model.opt.gravity, dtype=float)
+        self.tau_limit = config.effort_fraction * hand.effort_limit
+        self.models = [ContactModel.PCWF] * hand.num_fingers
+        self._cap_axes = [self._cap_axis(i) for i in range(hand.num_fingers)]
+
+    def set_scene(self, scene: CollisionScene) -> None:
+        """Use another collision scene (e.g. with new run-time obstacles)."""
+        scene.set_hand_joints(self.hand.joint_names)
+        self.scene = scene
+
+    def _cap_axis(self, finger: int) -> np.ndarray:
+        """Axis of the tip's hemispherical cap in the tip frame: the distal link's direction,
+        from the joint before the tip body to the tip centre (read from the model)."""
+        model = self.hand.model
+        frame = model.frames[self.hand.tip_frame_ids[finger]]
+        joint = frame.parentJoint
+        placement = model.jointPlacements[joint] * frame.placement
+        if np.linalg.norm(placement.translation) < 1e-9:
+            # The tip frame sits on its own (spin) joint: use the parent joint's offset.
+            placement = model.jointPlacements[joint]
+        direction = placement.translation / np.linalg.norm(placement.translation)
+        return placement.rotation.T @ direction
+
+    def object_wrench(self, T_world_object: pin.SE3,
+                      extra_wrench: Optional[np.ndarray] = None) -> np.ndarray:
+        """F [N, N·m], object frame: the wrench that holds the ball against gravity (−m g,
+        from the MJCF's gravity), plus extra_wrench (object frame) if given."""
+        force_world = -self.config.ball_mass * self.gravity
+        F = np.concatenate([T_world_object.rotation.T @ force_world, np.zeros(3)])
+        if extra_wrench is not None:
+            extra = np.asarray(extra_wrench, dtype=float)
+            if extra.shape != (6,) or not np.all(np.isfinite(extra)):
+                raise InvalidInputError('extra_wrench must be 6 finite numbers [N, N·m]', extra)
+            F = F + extra
+        return F
+
+    def grasp_force_problem(self, state: GraspState) -> GraspForceProblem:
+        """Problem 1 at c: G, J, g_ext, effort limits (2) and the cones (4) for F = c.F."""
+        hand, R = self.hand, self.config.ball_radius
+        q = state.joint_positions
+        T_wo = state.object_pose
+        tips = fingertip_poses(hand, q)
+        frames = [contact_frame(T_wo, tip, R, hand.tip_radius[i]) for i, tip in enumerate(tips)]
+        local = [T_wo.actInv(f) for f in frames]
+        G = grasp_map(np.array([f.translation for f in local]),
+                      np.array([f.rotation for f in local]), self.models)
+        bases = [model.wrench_basis for model in self.models]
+        J = hand_jacobian(hand, q, np.array([f.translation for f in frames]),
+                          np.array([f.rotation for f in frames]), bases)
+        return GraspForceProblem(
+            F=state.object_wrench, G=G, models=self.models,
+            mu=np.full(hand.num_fingers, self.config.friction), J=J,
+            g_ext=gravity_torques(hand, q), tau_lower=-self.tau_limit, tau_upper=self.tau_limit,
+            min_normal_force=self.config.min_normal_force)
+
+    def check(self, state: GraspState, check_forces: bool = True,
+              check_collisions: bool = True, check_closure: bool = True,
+              warm_start: Optional[GraspForceResult] = None) -> FeasibilityResult:
+        """Definition 1 for c = state; cheap checks first, the grasp force problem last.
+
+        check_forces / check_collisions / check_closure: skip those parts (e.g. where they were checked at the
+        planning resolution already); warm_start: a Problem 1 result of a nearby configuration.
+        """
+        hand, cfg = self.hand, self.config
+        k = hand.num_fingers
+        q = np.asarray(state.joint_positions, dtype=float)
+        eta = np.asarray(state.contact_coordinates, dtype=float)
+        F = np.asarray(state.object_wrench, dtype=float)
+        depth = np.asarray(state.penetration, dtype=float)
+        if q.shape != (hand.nq,) or eta.shape != (k, 5) or F.shape != (6,) or (
+                depth.shape != (k,)):
+            return FeasibilityResult(False, 'input: shapes',
+                                     f'θ {q.shape}, η {eta.shape}, F {F.shape}, '
+                                     f'penetration {depth.shape}')
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(eta)) and np.all(np.isfinite(F))
+                and np.all(np.isfinite(depth)) and np.all(np.isfinite(
+                    state.object_pose.homogeneous))):
+            return FeasibilityResult(False, 'input: not finite', 'NaN or infinite values')
+        # Limits (7): joint positions, then the contacts on the object and on the tip cap.
+        tol = cfg.joint_limit_tolerance
+        for j in range(hand.nq):
+            if q[j] < hand.q_lower[j] - tol or q[j] > hand.q_upper[j] + tol:
+                return FeasibilityResult(
+                    False, f'joint_limit: {hand.joint_names[j]}',
+                    f'{q[j]:.4f} rad outside [{hand.q_lower[j]:.4f}, {hand.q_upper[j]:.4f}]')
+        for i in range(k):
+            if abs(eta[i, 0]) > cfg.max_contact_latitude:
+                return FeasibilityResult(
+                    False, f'contact_limit: {hand.finger_names[i]} latitude',
+                    f'|{eta[i, 0]:.4f}| rad > {cfg.max_contact_latitude:.4f} rad')
+            angle = float(np.arccos(np.clip(
+                sphere_direction(eta[i, 3:5]) @ self._cap_axes[i], -1.0, 1.0)))
+            if angle > cfg.max_tip_contact_angle:
+                return FeasibilityResult(
+                    False, f'contact_limit: {hand.finger_names[i]} tip',
+                    f'contact {angle:.3f} rad off the cap axis > {cfg.max_tip_contact_angle:.3f}')
+        # Closure (8): every finger's tip frame times g_fo(η) must give g_po.
+        tips = fingertip_poses(hand, q) if check_closure else []
+        for i, tip in enumerate(tips):
+            try:
+                residual = closure_residual(state.object_pose, tip, eta[i], cfg.ball_radius,
+                                            hand.tip_radius[i], gap=-float(depth[i]))
+            except InvalidInputError as error:
+                return FeasibilityResult(False, f'closure: {hand.finger_names[i]}', str(error))
+            position, rotation = np.linalg.norm(residual[:3]), np.linalg.norm(residual[3:])
+            if position > cfg.closure_tolerance or (
+                    cfg.check_rotation_closure and rotation > cfg.closure_rotation_tolerance):
+                return FeasibilityResult(
+                    False, f'closure: {hand.finger_names[i]}',
+                    f'residual {position * 1e3:.4f} mm, {rotation:.2e} rad (tolerance '
+                    f'{cfg.closure_tolerance * 1e3:.4f} mm, '
+                    f'{cfg.closure_rotation_tolerance:.1e} rad)')
+        # Collisions, from the same MJCF.
+        if check_collisions:
+            found = self.scene.collisions(q, state.object_pose)
+            if found:
+                worst = found[0]
+                return FeasibilityResult(
+                    False, f'collision: {worst}',
+                    f'distance {worst.distance * 1e3:.2f} mm < clearance '
+                    f'{self.scene.clearance * 1e3:.2f} mm', collisions=tuple(found))
+        # Problem 1: eq. (1), (2), (4).
+        result = None
+        if check_forces:
+            result = solve_grasp_forces(self.grasp_force_problem(state), warm_start=warm_start)
+            if not result.feasible:
+                return FeasibilityResult(False, f'grasp_force: {result.status}',
+                                         f'min normal force {cfg.min_normal_force} N, '
+                                         f'μ {cfg.friction}, effort ≤ {cfg.effort_fraction:g} '
+                                         'of the limits', grasp_forces=result)
+        return FeasibilityResult(True, grasp_forces=result)
