@@ -35,6 +35,29 @@ def _pyplot():
     return plt
 
 
+def with_gaps(times: np.ndarray, values: np.ndarray) -> tuple:
+    """`times`, `values` with NaN inserted where samples are missing (a step over 5 times the
+    median step), so a gap in the recording shows as a gap, not as a straight line."""
+    times, values = np.asarray(times, dtype=float), np.asarray(values, dtype=float)
+    if times.size < 3:
+        return times, values
+    steps = np.diff(times)
+    positive = steps[steps > 0]
+    if not positive.size:
+        return times, values
+    breaks = np.nonzero(steps > 5 * np.median(positive))[0] + 1
+    return np.insert(times, breaks, np.nan), np.insert(values, breaks, np.nan)
+
+
+def min_span(ax, span: float) -> None:
+    """Widen the y range of `ax` to at least `span` (no magnified noise, no offset)."""
+    low, high = ax.get_ylim()
+    if high - low < span:
+        middle = 0.5 * (low + high)
+        ax.set_ylim(middle - span / 2, middle + span / 2)
+    ax.ticklabel_format(axis='y', useOffset=False, style='plain')
+
+
 def _finger_label(finger: int) -> str:
     return f'Finger {("One", "Two", "Three")[finger - 1]}' if 1 <= finger <= 3 \
         else f'finger {finger}'
@@ -100,8 +123,8 @@ class Plotter:
         for i, finger in enumerate(c.fingers):
             colour = FINGER_COLOURS[i % 3]
             label = _finger_label(finger)
-            ax_lon.plot(c.times, np.degrees(lon[:, i]), color=colour, label=label)
-            ax_lat.plot(c.times, np.degrees(lat[:, i]), color=colour, label=label)
+            ax_lon.plot(*with_gaps(c.times, np.degrees(lon[:, i])), color=colour, label=label)
+            ax_lat.plot(*with_gaps(c.times, np.degrees(lat[:, i])), color=colour, label=label)
             x = np.cos(lat[:, i]) * np.cos(c.eta[:, i, 1])
             y = np.cos(lat[:, i]) * np.sin(c.eta[:, i, 1])
             ax_top.plot(x, y, color=colour, label=label, linewidth=2)
@@ -120,7 +143,8 @@ class Plotter:
         ax_lon.set_ylabel('longitude [deg]')
         ax_lat.set_title('contact latitude on the ball')
         ax_lat.set_ylabel('latitude [deg]')
-        for ax in (ax_lon, ax_lat):
+        for ax, span in ((ax_lon, 10.0), (ax_lat, 2.0)):
+            min_span(ax, span)
             ax.set_xlabel('time [s]')
             ax.grid(True, alpha=0.3)
         ax_lon.legend(loc='best', fontsize='small')
@@ -154,11 +178,13 @@ class Plotter:
                 if measured is not None:
                     f = measured.forces[:, i, :]
                     values = f[:, 2] if col == 0 else np.hypot(f[:, 0], f[:, 1])
-                    ax.plot(measured.times, values, color=colour, label='measured')
+                    ax.plot(*with_gaps(measured.times, values), color=colour,
+                            label='measured')
                 if desired is not None:
                     values = normal_d[:, i] if col == 0 else tangential_d[:, i]
-                    ax.plot(t_d, values, color='black', linestyle='--', linewidth=1.2,
-                            label='desired')
+                    ax.plot(*with_gaps(t_d, values), color='black', linestyle='--',
+                            linewidth=1.2, label='desired')
+                min_span(ax, 0.2)
                 ax.set_ylabel(f'{_finger_label(fingers[i])}\n{name} [N]')
                 ax.grid(True, alpha=0.3)
                 if i == 0:
@@ -221,10 +247,10 @@ class Plotter:
         fig, ax = plt.subplots(figsize=(9, 4))
         if self.contacts is not None:
             q = [grasp_quality(p, self.radius) for p in self.contacts.points]
-            ax.plot(self.contacts.times, q, color='tab:blue',
+            ax.plot(*with_gaps(self.contacts.times, q), color='tab:blue',
                     label=f'contact triangle area / (3√3/4 R²), R = {1e3 * self.radius:.1f} mm')
         if status is not None:
-            ax.plot(status.times, [m.grasp_quality for m in status.messages],
+            ax.plot(*with_gaps(status.times, [m.grasp_quality for m in status.messages]),
                     color='tab:red', linestyle='--', label='/cosam/status grasp_quality')
         ax.axhline(1.0, color='0.5', linewidth=1, linestyle=':', label='optimum')
         ax.set_xlabel('time [s]')
@@ -246,10 +272,11 @@ class Plotter:
         plt = _pyplot()
         fig, (ax_p, ax_o) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
         if status is not None:
-            ax_p.plot(status.times, [1e3 * m.position_error for m in status.messages],
+            ax_p.plot(*with_gaps(status.times, [1e3 * m.position_error
+                                                for m in status.messages]),
                       color='tab:red', label='/cosam/status')
-            ax_o.plot(status.times,
-                      [math.degrees(m.orientation_error) for m in status.messages],
+            ax_o.plot(*with_gaps(status.times, [math.degrees(m.orientation_error)
+                                                for m in status.messages]),
                       color='tab:red', label='/cosam/status')
         if against_path is not None:
             t, position_error, orientation_error = against_path
@@ -296,9 +323,11 @@ class Plotter:
         return data[:, 0], data[:, 1], data[:, 2]
 
 
-def plot_recording(path: Path, output: Path, radius: float = None) -> tuple:
-    """Write every figure the recording allows to `output`; (written paths, notes)."""
-    raw = rec.read_raw(path)
+def plot_recording(path: Path, output: Path, radius: float = None,
+                   topics: tuple = rec.TOPICS) -> tuple:
+    """Write every figure the recording allows (reading only `topics`) to `output`;
+    (written paths, notes)."""
+    raw = rec.read_raw(path, topics)
     if raw.total == 0:
         raise CliError(f'{path} holds no messages')
     plotter = Plotter(raw, output, radius)

@@ -42,7 +42,7 @@ from cosam_msgs.msg import ContactArray, ManipulationStatus
 from . import goal as goal_tool
 from .graph import CliError
 from .graphcheck import missing_conditions
-from .metrics import DEFAULT_BALL_RADIUS, ball_radius, grasp_quality
+from .metrics import DEFAULT_BALL_RADIUS, grasp_quality
 from .scenario import (
     CONTROLLER_NODES,
     DEFAULT_SCENARIO,
@@ -245,16 +245,20 @@ class Monitor(Node):
         'status': ('/cosam/status', ManipulationStatus),
         'contacts': ('/hand/contacts', ContactArray),
         'truth_contacts': ('/sim/ground_truth/contacts', ContactArray),
-        'truth_pose': ('/sim/ground_truth/object_pose', PoseStamped),
         'pose': ('/object/pose', PoseStamped),
     }
 
-    def __init__(self):
+    def __init__(self, ground_truth: bool, need_pose: bool):
+        """Subscribes (raw, best effort) to /clock, /cosam/status, one contact topic (the
+        ground truth if `ground_truth`) and, if `need_pose`, /object/pose until released."""
         super().__init__('cosam_run')
         self._raw = {}
-        for key, (topic, cls) in self.TOPICS.items():
-            self.create_subscription(cls, topic, self._keeper(key), qos_profile_sensor_data,
-                                     raw=True)
+        self._subscriptions = {}
+        keys = ['clock', 'status', 'truth_contacts' if ground_truth else 'contacts']
+        for key in keys + (['pose'] if need_pose else []):
+            topic, cls = self.TOPICS[key]
+            self._subscriptions[key] = self.create_subscription(
+                cls, topic, self._keeper(key), qos_profile_sensor_data, raw=True)
         self.action = ActionClient(self, Manipulate, goal_tool.ACTION)
         self.feedback: Optional[Manipulate.Feedback] = None
         self.result: Optional[Manipulate.Result] = None
@@ -262,6 +266,12 @@ class Monitor(Node):
         self.result_future = None
         self.rejected = False
         self.parameter_futures = {}
+
+    def release(self, key: str) -> None:
+        """Stop listening to `key` (TOPICS) (less work for the run script)."""
+        sub = self._subscriptions.pop(key, None)
+        if sub is not None:
+            self.destroy_subscription(sub)
 
     def _keeper(self, key: str):
         def keep(data: bytes) -> None:
@@ -449,7 +459,7 @@ class Run:
     def watch_contacts(self, monitor: Monitor) -> None:
         contacts = monitor.latest('truth_contacts') or monitor.latest('contacts')
         if contacts is None:
-            return
+            return None
         t = contacts.header.stamp.sec + 1e-9 * contacts.header.stamp.nanosec
         touching = 0
         for contact in contacts.contacts:
@@ -470,12 +480,7 @@ class Run:
             return None
         points = np.array([[c.point_world.x, c.point_world.y, c.point_world.z]
                            for c in contacts.contacts])
-        pose = monitor.latest('truth_pose')
-        radius = self.radius
-        if pose is not None:
-            p = pose.pose.position
-            radius = ball_radius(points, np.array([[p.x, p.y, p.z]] * 3))
-        return grasp_quality(points, radius)
+        return grasp_quality(points, self.radius)
 
     def status_text(self, monitor: Monitor) -> str:
         t = monitor.sim_time()
@@ -505,7 +510,11 @@ class Run:
         os.environ['ROS_DOMAIN_ID'] = str(self.domain_id)
         rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
         previous = {s: signal.signal(s, self.on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-        monitor = Monitor()
+        simulator = self.scenario.node('simulator')
+        ground_truth = simulator is not None and simulator.parameters.get(
+            'publish_ground_truth', True) is not False
+        goal = self.scenario.goal
+        monitor = Monitor(ground_truth, goal is not None and goal.relative)
         started = time.monotonic()
         self.out.line(f'run: scenario {self.scenario.name} on ROS domain {self.domain_id} '
                       f'(export ROS_DOMAIN_ID={self.domain_id} to talk to it); run folder '
@@ -602,6 +611,7 @@ class Run:
                     self.failure = 'no object pose on /object/pose to place the goal'
                 return False
         goal = goal_tool.make_goal(g.position, g.rpy, g.duration, g.frame, current)
+        monitor.release('pose')
         self.out.line(f'goal: {goal_tool.target_text(goal)}', sys.stderr)
         monitor.send_goal(goal)
         self.goal = goal

@@ -1,0 +1,137 @@
+"""`cosam plot` on a recording made here: the run script with the simulator alone, driven in
+lockstep by a synthetic controller that also publishes grasp forces and status, stopped by
+--duration; the figures are real images with the expected curves; damaged files are handled."""
+
+from matplotlib import image
+import numpy as np
+import pytest
+from runutil import run_script, wait_ready
+from toolutil import PEER, TIMEOUT, log_text, run_cosam, tool_env
+
+from cosam_cli import recording as rec
+from cosam_cli.plot import plot_recording
+from rosutil import managed_process, next_domain_id, python_args
+
+CONTROLLER = PEER.with_name('synthetic_controller.py')
+DURATION = '0.4'   # [s] simulated
+FIGURES = ('fig4_top_view.png', 'fig7_contact_trajectories.png', 'fig8_grasp_forces.png',
+           'grasp_quality.png', 'tracking_error.png')
+FINGER_RGB = {'tab:blue': (31, 119, 180), 'tab:orange': (255, 127, 14),
+              'tab:green': (44, 160, 44)}
+RED_RGB = (214, 39, 40)     # tab:red: the /cosam/status curves
+ENV = tool_env(next_domain_id())  # cosam plot talks to no graph
+
+
+@pytest.fixture(scope='module')
+def recorded_run(tmp_path_factory):
+    """(run dir, run log) of a sim-only run with the synthetic controller, ended by
+    --duration after DURATION simulated seconds."""
+    tmp_path = tmp_path_factory.mktemp('plot')
+    with run_script(tmp_path, '--scenario', 'sim_only', '--duration', DURATION) \
+            as (proc, log, env, run_dir):
+        wait_ready(proc, log)
+        with managed_process(python_args(CONTROLLER), env, tmp_path / 'controller.log'):
+            assert proc.wait(timeout=TIMEOUT * 3) == 0, log_text(log)
+    return run_dir, log
+
+
+def pixels(path) -> np.ndarray:
+    """The RGB pixels of a PNG as integers 0..255, shape (H, W, 3)."""
+    data = image.imread(str(path))
+    assert data.ndim == 3 and data.shape[0] > 100 and data.shape[1] > 100
+    return (np.asarray(data[:, :, :3]) * 255).round().astype(int)
+
+
+def colour_fraction(rgb: np.ndarray, colour: tuple, tolerance: int = 12) -> float:
+    """Fraction of pixels within `tolerance` of `colour` in every channel."""
+    return float(np.mean(np.all(np.abs(rgb - np.array(colour)) <= tolerance, axis=-1)))
+
+
+def test_the_run_stops_itself_and_plots(recorded_run):
+    run_dir, log = recorded_run
+    text = log_text(log)
+    assert f'stopped: {DURATION} s simulated' in text, text
+    for name in FIGURES:
+        assert f'plot: {run_dir / name}' in text, text
+        assert (run_dir / name).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    assert 'grasp quality from the contacts: 0.80' in text   # the §5 grasp: 0.80 of optimum
+
+
+def test_cosam_plot_draws_the_expected_curves(recorded_run, tmp_path):
+    run_dir, _ = recorded_run
+    out = tmp_path / 'plots'
+    result = run_cosam(['plot', str(run_dir / 'recording.mcap'), '-o', str(out)],
+                       env=ENV)
+    assert result.returncode == 0, result.stderr
+    assert sorted(result.stdout.split()) == sorted(str(out / n) for n in FIGURES)
+    for name in FIGURES:
+        rgb = pixels(out / name)
+        not_white = float(np.mean(np.any(rgb < 245, axis=-1)))
+        assert 0.01 < not_white < 0.9, (name, not_white)
+        assert len(np.unique(rgb.reshape(-1, 3) // 16, axis=0)) > 8, name
+    # One curve per finger (its colour) in figures 4, 7 and 8.
+    for name in ('fig4_top_view.png', 'fig7_contact_trajectories.png',
+                 'fig8_grasp_forces.png'):
+        rgb = pixels(out / name)
+        for colour, value in FINGER_RGB.items():
+            assert colour_fraction(rgb, value) > 1e-4, (name, colour)
+    # Figure 8: the desired forces (black dashes) drawn too.
+    assert colour_fraction(pixels(out / 'fig8_grasp_forces.png'), (0, 0, 0), 30) > 1e-3
+    # Quality and tracking: the synthetic controller's /cosam/status curve.
+    for name in ('grasp_quality.png', 'tracking_error.png'):
+        assert colour_fraction(pixels(out / name), RED_RGB) > 1e-4, name
+
+
+def test_truncated_recording_plots_what_it_can(recorded_run, tmp_path):
+    run_dir, _ = recorded_run
+    data = (run_dir / 'recording.mcap').read_bytes()
+    cut = tmp_path / 'cut.mcap'
+    cut.write_bytes(data[:int(len(data) * 0.6)])
+    result = run_cosam(['plot', str(cut), '-o', str(tmp_path / 'cut')], env=ENV)
+    assert result.returncode == 0, result.stderr
+    assert 'is truncated or damaged' in result.stderr and 'Traceback' not in result.stderr
+    assert (tmp_path / 'cut' / 'fig7_contact_trajectories.png').exists()
+
+
+@pytest.mark.parametrize('content, message', [
+    (b'', 'is not an MCAP file'),
+    (b'this is not a recording at all', 'is not an MCAP file'),
+    (b'\x89MCAP0\r\n\x01\xff\xff\xff', 'nothing readable'),
+])
+def test_corrupt_recordings_are_one_line_errors(tmp_path, content, message):
+    bad = tmp_path / 'bad.mcap'
+    bad.write_bytes(content)
+    result = run_cosam(['plot', str(bad)], env=ENV)
+    assert result.returncode == 1
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0] and 'Traceback' not in result.stderr, \
+        result.stderr
+
+
+def test_missing_file_and_topics(tmp_path, recorded_run):
+    result = run_cosam(['plot', str(tmp_path / 'none.mcap')], env=ENV)
+    assert result.returncode == 1 and 'no such file' in result.stderr
+    run_dir, _ = recorded_run
+    # A damaged chunk in the middle: the file reads up to it.
+    data = bytearray((run_dir / 'recording.mcap').read_bytes())
+    middle = len(data) // 2
+    data[middle:middle + 64] = bytes(64)
+    damaged = tmp_path / 'damaged.mcap'
+    damaged.write_bytes(bytes(data))
+    result = run_cosam(['plot', str(damaged), '-o', str(tmp_path / 'd')], env=ENV)
+    assert 'Traceback' not in result.stderr
+    if result.returncode == 0:
+        assert 'truncated or damaged' in result.stderr
+    else:  # the damage hit the first chunk
+        assert result.returncode == 1 and len(result.stderr.strip().splitlines()) == 1
+
+
+def test_recording_without_controller_topics_skips_with_notes(recorded_run, tmp_path):
+    """Only the simulator's topics: figure 8 from the measured forces alone, tracking error
+    skipped, each with a note."""
+    run_dir, _ = recorded_run
+    written, notes = plot_recording(run_dir / 'recording.mcap', tmp_path,
+                                    topics=(rec.CONTACTS, rec.TRUTH_POSE))
+    assert sorted(p.name for p in written) == sorted(set(FIGURES) - {'tracking_error.png'})
+    assert any('measured forces only' in n for n in notes), notes
+    assert any(n.startswith('tracking error skipped') for n in notes), notes
