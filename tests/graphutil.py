@@ -15,7 +15,23 @@ from rosutil import REPO, isolated_env, managed_process, next_domain_id
 
 CONFIG_DIRS = {
     'cosam_sim': REPO / 'ros_ws' / 'src' / 'cosam_sim' / 'config',
+    'cosam_controller': REPO / 'ros_ws' / 'src' / 'cosam_controller' / 'config',
 }
+CONTROLLER_NODES = ('object_motion_generator', 'contact_motion_generator',
+                    'grasp_force_optimizer', 'compliant_motion_control')
+
+
+def simulator_node(**overrides) -> tuple:
+    """(name, command) of the simulator with its config and `overrides`."""
+    params = CONFIG_DIRS['cosam_sim'] / 'simulator.yaml'
+    return ('simulator', node_command('cosam_sim', 'simulator_node', params, overrides))
+
+
+def controller_nodes(**overrides) -> list:
+    """(name, command) of the four controller nodes, each with `overrides`."""
+    params = CONFIG_DIRS['cosam_controller'] / 'controller.yaml'
+    return [(name, node_command('cosam_controller', name, params, overrides))
+            for name in CONTROLLER_NODES]
 
 
 def node_command(package: str, module: str, params_file: Path, overrides: dict) -> list:
