@@ -36,8 +36,13 @@ def benchmark_problem(seed: int = 7):
     J = well_conditioned_jacobian(rng, 9, 12, condition=4.0, length=0.08)
     g_ext = rng.normal(0.0, 0.01, 12)
     return ball_three_contacts(
-        mass=MASS, mu=0.5, J=J, g_ext=g_ext, tau_lower=np.full(12, -EFFORT_LIMIT),
-        tau_upper=np.full(12, EFFORT_LIMIT), max_normal_force=20.0,
+        mass=MASS,
+        mu=0.5,
+        J=J,
+        g_ext=g_ext,
+        tau_lower=np.full(12, -EFFORT_LIMIT),
+        tau_upper=np.full(12, EFFORT_LIMIT),
+        max_normal_force=20.0,
     )
 
 
@@ -45,8 +50,9 @@ def random_wrenches(count: int, seed: int = 1) -> np.ndarray:
     """Gravity compensation plus random disturbances: forces ~0.5 N, torques ~5 mN·m."""
     rng = np.random.default_rng(seed)
     base = np.array([0.0, 0.0, MASS * GRAVITY, 0.0, 0.0, 0.0])
-    noise = np.concatenate([rng.normal(0.0, 0.5, (count, 3)), rng.normal(0.0, 0.005, (count, 3))],
-                           axis=1)
+    noise = np.concatenate(
+        [rng.normal(0.0, 0.5, (count, 3)), rng.normal(0.0, 0.005, (count, 3))], axis=1
+    )
     return base + noise
 
 
@@ -55,8 +61,13 @@ def smooth_wrenches(count: int) -> np.ndarray:
     steps = np.arange(count)
     tilt = 0.3 * np.sin(2 * math.pi * steps / count)
     heading = 2 * math.pi * steps / count
-    force = MASS * GRAVITY * np.column_stack(
-        [np.sin(tilt) * np.cos(heading), np.sin(tilt) * np.sin(heading), np.cos(tilt)])
+    force = (
+        MASS
+        * GRAVITY
+        * np.column_stack(
+            [np.sin(tilt) * np.cos(heading), np.sin(tilt) * np.sin(heading), np.cos(tilt)]
+        )
+    )
     torque = 0.003 * np.column_stack([np.sin(heading), np.cos(heading), np.zeros(count)])
     return np.hstack([force, torque])
 
@@ -73,8 +84,7 @@ def time_ours(problem, wrenches, solver, warm):
     previous = None
     for instance in problems:
         start = time.perf_counter()
-        result = solve_grasp_forces(instance, solver=solver,
-                                    warm_start=previous if warm else None)
+        result = solve_grasp_forces(instance, solver=solver, warm_start=previous if warm else None)
         times.append(time.perf_counter() - start)
         previous = result
         feasible += result.feasible
@@ -89,7 +99,7 @@ def time_cvxpy(problem, wrenches):
     wrench = cp.Parameter(6)
     tau = problem.J.T @ x + problem.g_ext
     constraints = [problem.G @ x == wrench, tau <= problem.tau_upper, tau >= problem.tau_lower]
-    constraints += [cp.SOC(problem.mu[i] * x[3 * i + 2], x[3 * i: 3 * i + 2]) for i in range(3)]
+    constraints += [cp.SOC(problem.mu[i] * x[3 * i + 2], x[3 * i : 3 * i + 2]) for i in range(3)]
     program = cp.Problem(cp.Minimize(cp.sum_squares(x)), constraints)
     times, values = [], []
     for value in wrenches:
@@ -115,10 +125,14 @@ def main() -> None:
     cvx_times, cvx_values = time_cvxpy(problem, wrenches)
     cvx_median, cvx_p99 = summary(cvx_times)
     print(f'{args.count} wrenches, three PCWF contacts, J 9 x 12, effort limits ±{EFFORT_LIMIT}')
-    print(f'CVXPY + Clarabel, exact cone, full problem.solve() call: median {cvx_median:.0f} us,'
-          f' p99 {cvx_p99:.0f} us')
-    print(f'{"solver":<12} {"mode":<5} {"median us":>10} {"p99 us":>9} {"QPs":>5} '
-          f'{"feasible":>9} {"max rel obj err":>16} {"x CVXPY":>8}')
+    print(
+        f'CVXPY + Clarabel, exact cone, full problem.solve() call: median {cvx_median:.0f} us,'
+        f' p99 {cvx_p99:.0f} us'
+    )
+    print(
+        f'{"solver":<12} {"mode":<5} {"median us":>10} {"p99 us":>9} {"QPs":>5} '
+        f'{"feasible":>9} {"max rel obj err":>16} {"x CVXPY":>8}'
+    )
     for solver in args.solvers or SOLVERS:
         if solver in ('osqp', 'clarabel', 'highs', 'quadprog') and args.count > 200:
             count = 200
@@ -130,17 +144,26 @@ def main() -> None:
             error = math.nan
             if not warm:
                 ours = [solve_grasp_forces(p, solver=solver) for p in instances[:50]]
-                errors = [abs(r.objective - v) / abs(v) for r, v in zip(ours, cvx_values[:50])
-                          if r.feasible and math.isfinite(v)]
-                verdicts = sum(r.feasible != math.isfinite(v)
-                               for r, v in zip(ours, cvx_values[:50]))
+                errors = [
+                    abs(r.objective - v) / abs(v)
+                    for r, v in zip(ours, cvx_values[:50], strict=True)
+                    if r.feasible and math.isfinite(v)
+                ]
+                verdicts = sum(
+                    r.feasible != math.isfinite(v)
+                    for r, v in zip(ours, cvx_values[:50], strict=True)
+                )
                 error = max(errors) if errors else math.nan
-                error_text = f'{error:.1e}' + (f' ({verdicts} verdicts differ)' if verdicts else '')
+                error_text = f'{error:.1e}' + (
+                    f' ({verdicts} verdicts differ)' if verdicts else ''
+                )
             else:
                 error_text = '-'
-            print(f'{solver:<12} {"warm" if warm else "cold":<5} {median:>10.0f} {p99:>9.0f} '
-                  f'{qps:>5.2f} {feasible:>5}/{count:<4} {error_text:>16} '
-                  f'{cvx_median / median:>7.1f}x')
+            print(
+                f'{solver:<12} {"warm" if warm else "cold":<5} {median:>10.0f} {p99:>9.0f} '
+                f'{qps:>5.2f} {feasible:>5}/{count:<4} {error_text:>16} '
+                f'{cvx_median / median:>7.1f}x'
+            )
 
 
 if __name__ == '__main__':

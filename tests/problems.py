@@ -46,8 +46,9 @@ def ball_three_contacts(
     return GraspForceProblem(F=F, G=G, models=models, mu=np.full(3, mu), **problem_options)
 
 
-def well_conditioned_jacobian(rng: np.random.Generator, m: int = 9, n: int = 12,
-                              condition: float = 5.0, length: float = 0.1) -> np.ndarray:
+def well_conditioned_jacobian(
+    rng: np.random.Generator, m: int = 9, n: int = 12, condition: float = 5.0, length: float = 0.1
+) -> np.ndarray:
     """A random m × n hand Jacobian [m/rad] with singular values in [length/condition, length]."""
     U, _ = np.linalg.qr(rng.standard_normal((m, m)))
     V, _ = np.linalg.qr(rng.standard_normal((n, n)))
@@ -57,21 +58,26 @@ def well_conditioned_jacobian(rng: np.random.Generator, m: int = 9, n: int = 12,
     return U @ S @ V.T
 
 
-def random_sphere_grasp(rng: np.random.Generator, k: int = 3, radius: float = 0.05,
-                        spread: float = 1.0):
+def random_sphere_grasp(
+    rng: np.random.Generator, k: int = 3, radius: float = 0.05, spread: float = 1.0
+):
     """Random contact frames on a sphere: p_oc (k, 3) [m], R_oc (k, 3, 3), well spread."""
     base = np.radians(np.array([90.0, 210.0, 330.0, 30.0, 150.0, 270.0]))[:k]
     azimuth = base + spread * rng.uniform(-0.6, 0.6, k)
     elevation = spread * rng.uniform(-0.6, 0.6, k)
     directions = np.column_stack(
-        [np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth),
-         np.sin(elevation)]
+        [
+            np.cos(elevation) * np.cos(azimuth),
+            np.cos(elevation) * np.sin(azimuth),
+            np.sin(elevation),
+        ]
     )
     return contact_frames(radius * directions, -directions)
 
 
-def random_interior_forces(rng: np.random.Generator, models: list, mu: np.ndarray,
-                           gamma: np.ndarray, scale: float = 5.0) -> np.ndarray:
+def random_interior_forces(
+    rng: np.random.Generator, models: list, mu: np.ndarray, gamma: np.ndarray, scale: float = 5.0
+) -> np.ndarray:
     """Random contact forces strictly inside their friction sets [N, N·m]."""
     forces = []
     for index, model in enumerate(models):
@@ -88,8 +94,13 @@ def random_interior_forces(rng: np.random.Generator, models: list, mu: np.ndarra
     return np.concatenate([np.asarray(f, dtype=float) for f in forces])
 
 
-def random_problem(seed: int, feasible: Optional[bool] = None, with_hand: bool = True,
-                   models: Optional[list] = None, k: int = 3) -> GraspForceProblem:
+def random_problem(
+    seed: int,
+    feasible: Optional[bool] = None,
+    with_hand: bool = True,
+    models: Optional[list] = None,
+    k: int = 3,
+) -> GraspForceProblem:
     """A seeded random grasp force problem on a sphere, with a 9 × 12 J and effort limits.
 
     feasible=True: built around interior forces x0 (F = G x0, tau(x0) strictly within the
@@ -118,15 +129,20 @@ def random_problem(seed: int, feasible: Optional[bool] = None, with_hand: bool =
         J = well_conditioned_jacobian(rng, m, n)
         g_ext = rng.normal(0.0, 0.02, n)
         tau0 = J.T @ x0 + g_ext
-        width = rng.uniform(0.05, 0.5, (2, n)) if feasible is not False else rng.uniform(
-            0.0, 0.1, (2, n))
+        width = (
+            rng.uniform(0.05, 0.5, (2, n))
+            if feasible is not False
+            else rng.uniform(0.0, 0.1, (2, n))
+        )
         options = dict(J=J, g_ext=g_ext, tau_lower=tau0 - width[0], tau_upper=tau0 + width[1])
-    return GraspForceProblem(F=F, G=G, models=models, mu=mu, torsional_friction=gamma,
-                             max_normal_force=50.0, **options)
+    return GraspForceProblem(
+        F=F, G=G, models=models, mu=mu, torsional_friction=gamma, max_normal_force=50.0, **options
+    )
 
 
-def reference_solve(problem: GraspForceProblem, objective: str = 'min_force',
-                    margin_regularisation: float = 1e-3):
+def reference_solve(
+    problem: GraspForceProblem, objective: str = 'min_force', margin_regularisation: float = 1e-3
+):
     """CVXPY + Clarabel with the exact cones: returns (status, x or None, objective value).
 
     Same problem and objective definitions as `solve_grasp_forces` (see its docstring).
@@ -138,7 +154,9 @@ def reference_solve(problem: GraspForceProblem, objective: str = 'min_force',
     t = cp.Variable()
     constraints = [problem.G @ x == problem.F]
     margin = objective == 'max_margin'
-    for index, (model, piece) in enumerate(zip(problem.models, problem.contact_slices)):
+    for index, (model, piece) in enumerate(
+        zip(problem.models, problem.contact_slices, strict=True)
+    ):
         start = piece.start
         mu = problem.mu[index]
         if model is ContactModel.FRICTIONLESS:
@@ -147,7 +165,7 @@ def reference_solve(problem: GraspForceProblem, objective: str = 'min_force',
         else:
             normal = x[start + 2]
             shift = math.sqrt(1.0 + mu**2) * t if margin else 0.0
-            constraints.append(cp.SOC(mu * normal - shift, x[start: start + 2]))
+            constraints.append(cp.SOC(mu * normal - shift, x[start : start + 2]))
             if model is ContactModel.SOFT_FINGER:
                 gamma = problem.torsional_friction[index]
                 bound = gamma * normal - (math.sqrt(2.0) * gamma * t if margin else 0.0)

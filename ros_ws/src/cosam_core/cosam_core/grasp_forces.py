@@ -56,13 +56,16 @@ in the object frame, contact forces in their contact frames.
 
 import bisect
 from collections.abc import Sequence
+import ctypes
 from dataclasses import dataclass, field
 import math
 import time
 from typing import Optional
 import warnings
 
+import daqp
 import numpy as np
+import qpsolvers
 
 from cosam_core.contact_models import (
     ContactModel,
@@ -111,8 +114,9 @@ class SolverTolerances:
 
 def _finite_array(value: object, name: str, shape: tuple[int, ...]) -> np.ndarray:
     """A read-only float copy of value (or value itself if it already is one), NaN-free."""
-    if not (isinstance(value, np.ndarray) and value.dtype == np.float64
-            and not value.flags.writeable):
+    if not (
+        isinstance(value, np.ndarray) and value.dtype == np.float64 and not value.flags.writeable
+    ):
         try:
             value = np.array(value, dtype=float)
         except (TypeError, ValueError) as error:
@@ -207,8 +211,9 @@ class GraspForceProblem:
             try:
                 minimum = np.broadcast_to(np.asarray(minimum, dtype=float), (k,)).copy()
             except (TypeError, ValueError) as error:
-                raise InvalidInputError(f'min_normal_force must be a scalar or ({k},) [N]: '
-                                        f'{error}', minimum) from None
+                raise InvalidInputError(
+                    f'min_normal_force must be a scalar or ({k},) [N]: {error}', minimum
+                ) from None
         minimum = _finite_array(minimum, 'min_normal_force', (k,))
         if not np.all(np.isfinite(minimum)) or np.any(minimum < 0.0):
             raise InvalidInputError('min_normal_force must be finite and >= 0 [N]', minimum)
@@ -227,8 +232,18 @@ class GraspForceProblem:
             if not np.all(np.isfinite(self.force_weights)) or np.any(self.force_weights <= 0):
                 raise InvalidInputError('force_weights must be finite and > 0', self.force_weights)
 
-        for name in ('F', 'G', 'mu', 'torsional_friction', 'J', 'g_ext', 'tau_lower',
-                     'tau_upper', 'min_normal_force', 'force_weights'):
+        for name in (
+            'F',
+            'G',
+            'mu',
+            'torsional_friction',
+            'J',
+            'g_ext',
+            'tau_lower',
+            'tau_upper',
+            'min_normal_force',
+            'force_weights',
+        ):
             value = getattr(self, name)
             if isinstance(value, np.ndarray) and value.flags.writeable:
                 value.setflags(write=False)
@@ -314,8 +329,9 @@ class _Workspace:
         self.scale = scale
         self.m = problem.force_dimension
         self.slices = problem.contact_slices
-        friction = [i for i, model in enumerate(problem.models)
-                    if model is not ContactModel.FRICTIONLESS]
+        friction = [
+            i for i, model in enumerate(problem.models) if model is not ContactModel.FRICTIONLESS
+        ]
         self.friction_contacts = friction
         self.cone_start = [self.slices[i].start for i in friction]
         self.cone_mu = [float(problem.mu[i]) for i in friction]
@@ -323,7 +339,8 @@ class _Workspace:
         # Margin shift of the normal force: x - s t e_3 in the cone <=> d_i(x) >= t.
         self.cone_shift = [math.sqrt(1.0 + mu * mu) / mu for mu in self.cone_mu]
         self.has_limits = problem.J is not None and bool(
-            np.isfinite(problem.tau_lower).any() or np.isfinite(problem.tau_upper).any())
+            np.isfinite(problem.tau_lower).any() or np.isfinite(problem.tau_upper).any()
+        )
         self.n = problem.J.shape[1] if problem.J is not None else 0
 
 
@@ -362,8 +379,9 @@ def _equality(problem: GraspForceProblem, scale: float) -> tuple[np.ndarray, np.
     return S[:rank, None] * Vt[:rank], projected, residual
 
 
-def _constant_rows(work: _Workspace, n_var: int, margin_column: Optional[int],
-                   slack_columns: Optional[slice]) -> tuple[np.ndarray, np.ndarray]:
+def _constant_rows(
+    work: _Workspace, n_var: int, margin_column: Optional[int], slack_columns: Optional[slice]
+) -> tuple[np.ndarray, np.ndarray]:
     """Inequality rows C0 z <= d0 that do not change during refinement (d0 in [N], [N·m]).
 
     Effort limits eq. (2) (minus slacks v in the elastic problem), normal force bounds,
@@ -408,8 +426,8 @@ def _constant_rows(work: _Workspace, n_var: int, margin_column: Optional[int],
     d0 = np.empty(n_limits + len(bounds))
     row = 0
     for block, bound in zip(limit_rows, limit_bounds, strict=True):
-        C0[row: row + block.shape[0]] = block
-        d0[row: row + block.shape[0]] = bound
+        C0[row : row + block.shape[0]] = block
+        d0[row : row + block.shape[0]] = bound
         row += block.shape[0]
     for entry_row, column, value in entries:
         C0[n_limits + entry_row, column] = value
@@ -440,8 +458,16 @@ _BASE_UNIT_NORMALS = np.array(_facet_normals(list(_BASE_ANGLE_LIST), 1.0))
 
 # Warm-start ray template [rad], relative to the last force direction, sorted in [0, 2π);
 # the facet normals of the template for mu = 1, and the cyclic orders starting at each ray.
-_WARM_RAYS = (0.0, 0.01, 0.05, 0.5 * math.pi, math.pi, 1.5 * math.pi, _TWO_PI - 0.05,
-              _TWO_PI - 0.01)
+_WARM_RAYS = (
+    0.0,
+    0.01,
+    0.05,
+    0.5 * math.pi,
+    math.pi,
+    1.5 * math.pi,
+    _TWO_PI - 0.05,
+    _TWO_PI - 0.01,
+)
 _WARM_UNIT_NORMALS = np.array(_facet_normals(list(_WARM_RAYS), 1.0))
 _WARM_ORDERS = [np.roll(np.arange(len(_WARM_RAYS)), -first) for first in range(len(_WARM_RAYS))]
 
@@ -486,7 +512,8 @@ class _Cones:
             position = bisect.bisect(theta, angle)
             before, after = theta[position - 1], theta[position % len(theta)]
             if min(_angle_distance(angle, before), _angle_distance(angle, after)) <= (
-                    _RAY_RESOLUTION):
+                _RAY_RESOLUTION
+            ):
                 continue
             # The new ray splits the facet between its neighbours into two.
             if position == len(theta):
@@ -495,8 +522,10 @@ class _Cones:
                 before -= _TWO_PI
             theta.insert(position, angle)
             facet = (position - 1) % (len(theta) - 1)
-            normals[facet: facet + 1] = [_facet_normal(before, angle, mu_inner),
-                                         _facet_normal(angle, after, mu_inner)]
+            normals[facet : facet + 1] = [
+                _facet_normal(before, angle, mu_inner),
+                _facet_normal(angle, after, mu_inner),
+            ]
             if position == 0:
                 # The wrapped facet was the last one; keep facet j between rays j and j + 1.
                 normals.insert(0, normals.pop())
@@ -514,15 +543,23 @@ class _Cones:
         for slot, a in enumerate(self.arrays):
             start = self.work.cone_start[slot]
             end = row + a.shape[0]
-            C[row:end, start: start + 3] = a
+            C[row:end, start : start + 3] = a
             if margin_column is not None:
                 C[row:end, margin_column] = -self.work.cone_shift[slot] * a[:, 2]
             row = end
 
 
-def _solve_qp(P: np.ndarray, q: np.ndarray, C: np.ndarray, d: np.ndarray, A: np.ndarray,
-              b: np.ndarray, solver: str, tolerances: SolverTolerances,
-              initvals: Optional[np.ndarray]):
+def _solve_qp(
+    P: np.ndarray,
+    q: np.ndarray,
+    C: np.ndarray,
+    d: np.ndarray,
+    A: np.ndarray,
+    b: np.ndarray,
+    solver: str,
+    tolerances: SolverTolerances,
+    initvals: Optional[np.ndarray],
+):
     """min ½ z'Pz + q'z, C z <= d, A z = b; returns (z, y, lam, status), z None on failure.
 
     Duals follow qpsolvers: P z + q + C' lam + A' y = 0, lam >= 0. Never raises.
@@ -532,7 +569,6 @@ def _solve_qp(P: np.ndarray, q: np.ndarray, C: np.ndarray, d: np.ndarray, A: np.
             return _solve_proxsuite(P, q, C, d, A, b, tolerances, initvals)
         if solver == 'daqp-direct':
             return _solve_daqp(P, q, C, d, A, b, tolerances, initvals)
-        import qpsolvers
 
         options: dict = {}
         if solver == 'daqp':
@@ -542,18 +578,31 @@ def _solve_qp(P: np.ndarray, q: np.ndarray, C: np.ndarray, d: np.ndarray, A: np.
             if solver == 'osqp':
                 options.update(polish=True, max_iter=100000)
         elif solver == 'clarabel':
-            options = {'tol_feas': tolerances.eps_abs, 'tol_gap_abs': tolerances.eps_abs,
-                       'tol_gap_rel': max(tolerances.eps_rel, 1e-12)}
+            options = {
+                'tol_feas': tolerances.eps_abs,
+                'tol_gap_abs': tolerances.eps_abs,
+                'tol_gap_rel': max(tolerances.eps_rel, 1e-12),
+            }
         elif solver == 'highs':
-            options = {'primal_feasibility_tolerance': tolerances.eps_abs,
-                       'dual_feasibility_tolerance': tolerances.eps_abs}
-        problem = qpsolvers.Problem(P, q, C if C.shape[0] else None, d if d.size else None,
-                                    A if A.shape[0] else None, b if b.size else None)
+            options = {
+                'primal_feasibility_tolerance': tolerances.eps_abs,
+                'dual_feasibility_tolerance': tolerances.eps_abs,
+            }
+        problem = qpsolvers.Problem(
+            P,
+            q,
+            C if C.shape[0] else None,
+            d if d.size else None,
+            A if A.shape[0] else None,
+            b if b.size else None,
+        )
         with warnings.catch_warnings():
             warnings.simplefilter('ignore')
             solution = qpsolvers.solve_problem(
-                problem, solver=solver,
-                initvals=initvals if solver == 'daqp' else None, **options,
+                problem,
+                solver=solver,
+                initvals=initvals if solver == 'daqp' else None,
+                **options,
             )
         if not solution.found or solution.x is None or not np.all(np.isfinite(solution.x)):
             return None, None, None, f'{solver} found no solution (infeasible or failed)'
@@ -566,10 +615,6 @@ def _solve_qp(P: np.ndarray, q: np.ndarray, C: np.ndarray, d: np.ndarray, A: np.
 
 def _solve_daqp(P, q, C, d, A, b, tolerances, initvals):
     """DAQP through its own API: the call qpsolvers makes, without its problem checks."""
-    import ctypes
-
-    import daqp
-
     n_in, n_eq = d.size, b.size
     rows = np.empty((n_in + n_eq, q.size))
     rows[:n_in] = C
@@ -578,9 +623,17 @@ def _solve_daqp(P, q, C, d, A, b, tolerances, initvals):
     lower = np.concatenate([np.full(n_in, -1e30), b])
     sense = np.zeros(n_in + n_eq, dtype=ctypes.c_int)
     sense[n_in:] = 5  # equality rows
-    x, _, exitflag, info = daqp.solve(P, q, rows, upper, lower, sense, primal_start=initvals,
-                                      primal_tol=tolerances.daqp_tol,
-                                      dual_tol=tolerances.daqp_tol)
+    x, _, exitflag, info = daqp.solve(
+        P,
+        q,
+        rows,
+        upper,
+        lower,
+        sense,
+        primal_start=initvals,
+        primal_tol=tolerances.daqp_tol,
+        dual_tol=tolerances.daqp_tol,
+    )
     if exitflag <= 0 or not np.all(np.isfinite(x)):
         return None, None, None, f'daqp exit flag {exitflag} (infeasible or failed)'
     lam = info['lam']
@@ -598,12 +651,20 @@ def _solve_proxsuite(P, q, C, d, A, b, tolerances, initvals):
     qp.settings.verbose = False
     # User-provided guesses only; WARM_START_WITH_PREVIOUS_RESULT is unsafe in 0.8.0.
     qp.settings.initial_guess = (
-        proxqp.InitialGuess.WARM_START if initvals is not None
+        proxqp.InitialGuess.WARM_START
+        if initvals is not None
         else proxqp.InitialGuess.NO_INITIAL_GUESS
     )
     lower = np.full(d.size, -1e20)
-    qp.init(P, q, A if A.shape[0] else None, b if b.size else None,
-            C if C.shape[0] else None, lower if d.size else None, d if d.size else None)
+    qp.init(
+        P,
+        q,
+        A if A.shape[0] else None,
+        b if b.size else None,
+        C if C.shape[0] else None,
+        lower if d.size else None,
+        d if d.size else None,
+    )
     if initvals is not None:
         qp.solve(initvals, None, None)
     else:
@@ -676,7 +737,7 @@ def _polished_gap(work, family, z, gradient, points, selection) -> float:
         direction = (-u[0] / tangential, -u[1] / tangential, work.cone_mu[slot])
         directions.append(direction)
         start = work.cone_start[slot]
-        basis[start: start + 3, column_index] = [-direction[0], -direction[1], -direction[2]]
+        basis[start : start + 3, column_index] = [-direction[0], -direction[1], -direction[2]]
         if column is not None:
             basis[column, column_index] = work.cone_shift[slot] * direction[2]
     normal = basis.T @ basis
@@ -698,8 +759,10 @@ def _cone_points(work: _Workspace, family: _Family, z: np.ndarray) -> list[tuple
     """u_i = M_i z = (x_1, x_2, x_3 - s_i t) of each friction contact."""
     values = z.tolist()
     t = values[family.margin_column] if family.margin_column is not None else 0.0
-    return [(values[start], values[start + 1], values[start + 2] - shift * t)
-            for start, shift in zip(work.cone_start, work.cone_shift, strict=True)]
+    return [
+        (values[start], values[start + 1], values[start + 2] - shift * t)
+        for start, shift in zip(work.cone_start, work.cone_shift, strict=True)
+    ]
 
 
 def _certify(work, family, facets, z, y, lam, objective, target, polish):
@@ -718,7 +781,7 @@ def _certify(work, family, facets, z, y, lam, objective, target, polish):
     # Facet multipliers mapped to z: their x_i entries are s_i = Σ lam_ij a_ij.
     facet_force = (lam[n0:] @ facets).tolist()
     for slot, start in enumerate(work.cone_start):
-        s1, s2, s3 = facet_force[start: start + 3]
+        s1, s2, s3 = facet_force[start : start + 3]
         mu = work.cone_mu[slot]
         nus.append(_dual_cone_projection(-s1, -s2, -s3, mu))
         if mu * math.hypot(s1, s2) + s3 > 0.0:
@@ -728,9 +791,12 @@ def _certify(work, family, facets, z, y, lam, objective, target, polish):
     gradient += family.q + lam0 @ family.C0
     gap = _lagrangian_gap(work, family, gradient + family.A.T @ y, nus, points)
     if gap > target and pricing:
-        on_ray = [slot for slot, u in enumerate(points)
-                  if abs(work.cone_mu[slot] * u[2] - math.hypot(u[0], u[1]))
-                  <= 1e-9 * (abs(u[2]) + 1e-12)]
+        on_ray = [
+            slot
+            for slot, u in enumerate(points)
+            if abs(work.cone_mu[slot] * u[2] - math.hypot(u[0], u[1]))
+            <= 1e-9 * (abs(u[2]) + 1e-12)
+        ]
         # Exact normals at contacts on a ray (vertex), then, near the optimum, at every
         # active contact.
         if on_ray:
@@ -758,8 +824,9 @@ def _stage(work, cones, family, solver, tolerances, initvals, warm=False):
         cones.fill(C, n0, column)
         d = np.zeros(C.shape[0])
         d[:n0] = family.d0
-        z, y, lam, status = _solve_qp(family.P, family.q, C, d, family.A, family.b, solver,
-                                      tolerances, initvals)
+        z, y, lam, status = _solve_qp(
+            family.P, family.q, C, d, family.A, family.b, solver, tolerances, initvals
+        )
         qps += 1
         if z is None:
             if z_best is not None:
@@ -769,8 +836,7 @@ def _stage(work, cones, family, solver, tolerances, initvals, warm=False):
         target = tolerances.gap_rtol * max(abs(objective), tolerances.gap_floor)
         # The polish pays off near the optimum: when the last refinement changed little.
         polish = (warm and qps == 1) or objective_best - objective <= 1e3 * target
-        gap, points, pricing = _certify(work, family, C[n0:], z, y, lam, objective, target,
-                                        polish)
+        gap, points, pricing = _certify(work, family, C[n0:], z, y, lam, objective, target, polish)
         z_best, objective_best, gap_best, initvals = z, objective, gap, z
         if gap <= target:
             return z, objective, gap, 'optimal', qps, rays
@@ -788,8 +854,14 @@ def _stage(work, cones, family, solver, tolerances, initvals, warm=False):
         rays += added
         if added == 0:
             return z, objective, gap, f'solved to duality gap {gap:.3g} (no ray left)', qps, rays
-    return z_best, objective_best, gap_best, (
-        f'solved to duality gap {gap_best:.3g} (iteration limit)'), qps, rays
+    return (
+        z_best,
+        objective_best,
+        gap_best,
+        (f'solved to duality gap {gap_best:.3g} (iteration limit)'),
+        qps,
+        rays,
+    )
 
 
 class _Structure:
@@ -819,9 +891,17 @@ class _Structure:
 
 
 def _structure_arrays(problem: GraspForceProblem) -> tuple:
-    return (problem.G, problem.J, problem.g_ext, problem.tau_lower, problem.tau_upper,
-            problem.mu, problem.torsional_friction, problem.min_normal_force,
-            problem.force_weights)
+    return (
+        problem.G,
+        problem.J,
+        problem.g_ext,
+        problem.tau_lower,
+        problem.tau_upper,
+        problem.mu,
+        problem.torsional_friction,
+        problem.min_normal_force,
+        problem.force_weights,
+    )
 
 
 def _force_scale(problem: GraspForceProblem) -> float:
@@ -830,8 +910,9 @@ def _force_scale(problem: GraspForceProblem) -> float:
     if problem.max_normal_force is not None:
         values.append(problem.max_normal_force)
     if problem.J is not None:
-        values += problem.g_ext.tolist() + problem.tau_lower.tolist() + (
-            problem.tau_upper.tolist())
+        values += (
+            problem.g_ext.tolist() + problem.tau_lower.tolist() + (problem.tau_upper.tolist())
+        )
     scale = max((abs(v) for v in values if math.isfinite(v)), default=0.0)
     return scale if scale > 1e-9 else 1.0
 
@@ -861,16 +942,18 @@ def solve_grasp_forces(
     if not isinstance(problem, GraspForceProblem):
         raise InvalidInputError('problem must be a GraspForceProblem', problem)
     if objective not in OBJECTIVES:
-        raise InvalidInputError(f'objective must be one of {OBJECTIVES}, got {objective!r}',
-                                objective)
+        raise InvalidInputError(
+            f'objective must be one of {OBJECTIVES}, got {objective!r}', objective
+        )
     if solver not in SOLVERS:
         raise InvalidInputError(f'solver must be one of {SOLVERS}, got {solver!r}', solver)
     if objective == 'max_margin':
         if problem.max_normal_force is None:
             raise InvalidInputError("objective 'max_margin' needs max_normal_force [N]", problem)
         if not (math.isfinite(margin_regularisation) and margin_regularisation > 0):
-            raise InvalidInputError('margin_regularisation must be finite and > 0',
-                                    margin_regularisation)
+            raise InvalidInputError(
+                'margin_regularisation must be finite and > 0', margin_regularisation
+            )
     if warm_start is not None and not isinstance(warm_start, GraspForceResult):
         raise InvalidInputError('warm_start must be a GraspForceResult or None', warm_start)
 
@@ -887,8 +970,12 @@ def solve_grasp_forces(
         rays = None
     cones = _Cones(work, rays, tolerances.max_rays)
     initvals = None
-    if (warm_start is not None and warm_start.feasible and warm_start.x.shape == (m,)
-            and warm_start.objective_name == objective):
+    if (
+        warm_start is not None
+        and warm_start.feasible
+        and warm_start.x.shape == (m,)
+        and warm_start.objective_name == objective
+    ):
         initvals = warm_start.x / scale
         if objective == 'max_margin':
             initvals = np.append(initvals, warm_start.margin / scale)
@@ -910,15 +997,25 @@ def solve_grasp_forces(
     def main_family(A_eq: np.ndarray, b_eq: np.ndarray) -> _Family:
         A_main = np.zeros((A_eq.shape[0], n_var))
         A_main[:, :m] = A_eq
-        return _Family(P, q, C0, d0, A_main, b_eq, margin_column,
-                       P_inverse_diagonal=1.0 / P_diagonal, P_diagonal=P_diagonal)
+        return _Family(
+            P,
+            q,
+            C0,
+            d0,
+            A_main,
+            b_eq,
+            margin_column,
+            P_inverse_diagonal=1.0 / P_diagonal,
+            P_diagonal=P_diagonal,
+        )
 
     qps = rays = 0
 
     def run(family: _Family, start: Optional[np.ndarray], warm: bool = False):
         nonlocal qps, rays
-        z, value, _, status, stage_qps, stage_rays = _stage(work, cones, family, solver,
-                                                            tolerances, start, warm)
+        z, value, _, status, stage_qps, stage_rays = _stage(
+            work, cones, family, solver, tolerances, start, warm
+        )
         qps += stage_qps
         rays += stage_rays
         return z, value, status
@@ -938,14 +1035,37 @@ def solve_grasp_forces(
         elastic = _elastic_family(work)
         z_elastic, _, elastic_status = run(elastic, None)
         if z_elastic is None:
-            return _result(work, np.zeros(m), None, math.nan, objective, solver,
-                           f'solver failed: {elastic_status}', qps, rays, cones, start_time,
-                           feasible_claim=False)
+            return _result(
+                work,
+                np.zeros(m),
+                None,
+                math.nan,
+                objective,
+                solver,
+                f'solver failed: {elastic_status}',
+                qps,
+                rays,
+                cones,
+                start_time,
+                feasible_claim=False,
+            )
         if range_residual <= tolerances.feasibility_rtol:
             z, value, status = run(main, None)
         if z is None:
-            return _result(work, z_elastic[:m] * scale, None, math.nan, objective, solver,
-                           'infeasible', qps, rays, cones, start_time, feasible_claim=False)
+            return _result(
+                work,
+                z_elastic[:m] * scale,
+                None,
+                math.nan,
+                objective,
+                solver,
+                'infeasible',
+                qps,
+                rays,
+                cones,
+                start_time,
+                feasible_claim=False,
+            )
     x = z[:m] * scale
     claim = True
     margin_variable = None
@@ -957,8 +1077,20 @@ def solve_grasp_forces(
         claim = margin_variable >= 0.0
         if not claim:
             status = 'infeasible'
-    result = _result(work, x, margin_variable, value, objective, solver, status, qps, rays,
-                     cones, start_time, feasible_claim=claim)
+    result = _result(
+        work,
+        x,
+        margin_variable,
+        value,
+        objective,
+        solver,
+        status,
+        qps,
+        rays,
+        cones,
+        start_time,
+        feasible_claim=claim,
+    )
     result._structure = structure
     return result
 
@@ -981,8 +1113,9 @@ def _elastic_family(work: _Workspace) -> _Family:
     slacks = slice(m, m + n_slack) if n_slack else None
     C0, d0 = _constant_rows(work, m + n_slack, None, slacks)
     d0 = d0 / scale
-    return _Family(P, q, C0, d0, np.zeros((0, m + n_slack)), np.zeros(0), None,
-                   P_inverse=np.linalg.inv(P))
+    return _Family(
+        P, q, C0, d0, np.zeros((0, m + n_slack)), np.zeros(0), None, P_inverse=np.linalg.inv(P)
+    )
 
 
 def _warm_start_rays(work: _Workspace, z: np.ndarray) -> tuple:
@@ -1011,8 +1144,20 @@ def _warm_start_rays(work: _Workspace, z: np.ndarray) -> tuple:
     return tuple(kept)
 
 
-def _result(work, x, margin_variable, value, objective, solver, status, qps, rays, cones,
-            start_time, feasible_claim) -> GraspForceResult:
+def _result(
+    work,
+    x,
+    margin_variable,
+    value,
+    objective,
+    solver,
+    status,
+    qps,
+    rays,
+    cones,
+    start_time,
+    feasible_claim,
+) -> GraspForceResult:
     """Evaluate x exactly (cones, eq. (1), eq. (2)) and package the result."""
     problem = work.problem
     wrench = problem.G @ x
@@ -1021,8 +1166,9 @@ def _result(work, x, margin_variable, value, objective, solver, status, qps, ray
     violation = 0.0
     if problem.J is not None:
         tau = x @ problem.J + problem.g_ext
-        violation = max(max((tau - problem.tau_upper).tolist()),
-                        max((problem.tau_lower - tau).tolist()), 0.0)
+        violation = max(
+            max((tau - problem.tau_upper).tolist()), max((problem.tau_lower - tau).tolist()), 0.0
+        )
     values = x.tolist()
     margin_list, sizes = [], []
     for index, (model, piece) in enumerate(zip(problem.models, work.slices, strict=True)):
@@ -1031,8 +1177,11 @@ def _result(work, x, margin_variable, value, objective, solver, status, qps, ray
         if model is ContactModel.PCWF:
             margin_list.append(cone_margin(force, float(problem.mu[index])))
         else:
-            margin_list.append(friction_margin(model, np.array(force), problem.mu[index],
-                                               problem.torsional_friction[index]))
+            margin_list.append(
+                friction_margin(
+                    model, np.array(force), problem.mu[index], problem.torsional_friction[index]
+                )
+            )
     margins = np.array(margin_list)
     tolerance = 1e-7 * work.scale
     feasible = feasible_claim
@@ -1040,8 +1189,9 @@ def _result(work, x, margin_variable, value, objective, solver, status, qps, ray
         issues = []
         for index, size in enumerate(sizes):
             if margin_list[index] < -1e-9 * max(size, 1e-12):
-                issues.append(f'contact {index} outside its friction cone by '
-                              f'{-margins[index]:.3g} N')
+                issues.append(
+                    f'contact {index} outside its friction cone by {-margins[index]:.3g} N'
+                )
         if residual > tolerance:
             issues.append(f'wrench residual {residual:.3g}')
         if violation > tolerance:
@@ -1056,14 +1206,28 @@ def _result(work, x, margin_variable, value, objective, solver, status, qps, ray
         if violation > tolerance:
             reasons.append(f'effort limits exceeded by {violation:.4g} N·m')
         if margin_variable is not None and margin_variable < 0.0 and not reasons:
-            reasons.append(f'friction cones cannot hold the wrench (best margin '
-                           f'{margin_variable:.4g} N)')
-        status = 'infeasible: ' + ('; '.join(reasons) if reasons else
-                                   'no force within the cones, effort and normal-force limits')
+            reasons.append(
+                f'friction cones cannot hold the wrench (best margin {margin_variable:.4g} N)'
+            )
+        status = 'infeasible: ' + (
+            '; '.join(reasons)
+            if reasons
+            else 'no force within the cones, effort and normal-force limits'
+        )
     return GraspForceResult(
-        x=x, tau=tau, wrench=wrench, feasible=bool(feasible), margins=margins,
-        objective=float(value), objective_name=objective, solver=solver, status=status,
-        iterations=qps, cuts=rays, solve_time=time.perf_counter() - start_time,
-        wrench_residual=residual, effort_violation=violation,
+        x=x,
+        tau=tau,
+        wrench=wrench,
+        feasible=bool(feasible),
+        margins=margins,
+        objective=float(value),
+        objective_name=objective,
+        solver=solver,
+        status=status,
+        iterations=qps,
+        cuts=rays,
+        solve_time=time.perf_counter() - start_time,
+        wrench_residual=residual,
+        effort_violation=violation,
         _rays=_warm_start_rays(work, x),
     )

@@ -111,5 +111,5 @@ def contact_frames(
             f'and {normals.shape}',
             points,
         )
-    frames = [contact_frame(point, normal) for point, normal in zip(points, normals)]
+    frames = [contact_frame(point, normal) for point, normal in zip(points, normals, strict=True)]
     return np.array([frame[0] for frame in frames]), np.array([frame[1] for frame in frames])
