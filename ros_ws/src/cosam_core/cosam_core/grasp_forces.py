@@ -361,6 +361,10 @@ class _Family:
     P_inverse: Optional[np.ndarray] = None
     P_inverse_diagonal: Optional[np.ndarray] = None
     P_diagonal: Optional[np.ndarray] = None
+    # Added to ½ z'Pz + q'z so the objective is the true one (the elastic residual is >= 0).
+    constant: float = 0.0
+    # Absolute gap accepted near a zero objective; None: tolerances.gap_floor.
+    gap_floor: Optional[float] = None
 
     def inverse_quadratic(self, r: np.ndarray) -> float:
         """r' P^-1 r."""
@@ -649,12 +653,9 @@ def _solve_proxsuite(P, q, C, d, A, b, tolerances, initvals):
     qp.settings.eps_rel = tolerances.eps_rel
     qp.settings.eps_primal_inf = tolerances.eps_primal_inf
     qp.settings.verbose = False
-    # User-provided guesses only; WARM_START_WITH_PREVIOUS_RESULT is unsafe in 0.8.0.
-    qp.settings.initial_guess = (
-        proxqp.InitialGuess.WARM_START
-        if initvals is not None
-        else proxqp.InitialGuess.NO_INITIAL_GUESS
-    )
+    # Cold starts only: WARM_START_WITH_PREVIOUS_RESULT is unsafe in 0.8.0, and a primal-only
+    # WARM_START guess made it report false infeasibility on refined QPs in our tests.
+    qp.settings.initial_guess = proxqp.InitialGuess.NO_INITIAL_GUESS
     lower = np.full(d.size, -1e20)
     qp.init(
         P,
@@ -665,10 +666,7 @@ def _solve_proxsuite(P, q, C, d, A, b, tolerances, initvals):
         lower if d.size else None,
         d if d.size else None,
     )
-    if initvals is not None:
-        qp.solve(initvals, None, None)
-    else:
-        qp.solve()
+    qp.solve()
     status = qp.results.info.status
     if status != proxqp.QPSolverOutput.PROXQP_SOLVED:
         return None, None, None, f'proxsuite status {status.name}'
@@ -828,12 +826,17 @@ def _stage(work, cones, family, solver, tolerances, initvals, warm=False):
             family.P, family.q, C, d, family.A, family.b, solver, tolerances, initvals
         )
         qps += 1
+        if z is not None and family.b.size:
+            # Some solvers return a point for inconsistent (rank-deficient) equalities.
+            if np.max(np.abs(family.A @ z - family.b)) > 1e-9 * (1.0 + np.max(np.abs(family.b))):
+                z, status = None, f'{solver} returned a point violating G x = F'
         if z is None:
             if z_best is not None:
                 status = f'solved to duality gap {gap_best:.3g} ({status} when refining)'
             return z_best, objective_best, gap_best, status, qps, rays
-        objective = float(0.5 * z @ (family.P @ z) + family.q @ z)
-        target = tolerances.gap_rtol * max(abs(objective), tolerances.gap_floor)
+        objective = float(0.5 * z @ (family.P @ z) + family.q @ z) + family.constant
+        floor = tolerances.gap_floor if family.gap_floor is None else family.gap_floor
+        target = tolerances.gap_rtol * max(abs(objective), floor)
         # The polish pays off near the optimum: when the last refinement changed little.
         polish = (warm and qps == 1) or objective_best - objective <= 1e3 * target
         gap, points, pricing = _certify(work, family, C[n0:], z, y, lam, objective, target, polish)
@@ -962,6 +965,8 @@ def solve_grasp_forces(
     if structure is None or not structure.matches(problem, objective):
         structure = _Structure(problem, objective)
     work = structure.work
+    # Only F differs between problems sharing a structure.
+    work.problem = problem
     work.scale = scale
     m = work.m
     margin_column = structure.margin_column
@@ -1032,7 +1037,7 @@ def solve_grasp_forces(
     if z is None:
         # Always-feasible elastic problem: least wrench residual and effort-limit excess; its
         # rays seed one more attempt at the original problem.
-        elastic = _elastic_family(work)
+        elastic = _elastic_family(work, tolerances)
         z_elastic, _, elastic_status = run(elastic, None)
         if z_elastic is None:
             return _result(
@@ -1095,7 +1100,7 @@ def solve_grasp_forces(
     return result
 
 
-def _elastic_family(work: _Workspace) -> _Family:
+def _elastic_family(work: _Workspace, tolerances: SolverTolerances) -> _Family:
     """Least ||G x - F||² + ||v||² with x in the polyhedral cones, tau within limits ± v.
 
     Normalised units; v [N·m] relaxes the effort limits eq. (2); a 1e-8 Tikhonov term on x
@@ -1113,8 +1118,19 @@ def _elastic_family(work: _Workspace) -> _Family:
     slacks = slice(m, m + n_slack) if n_slack else None
     C0, d0 = _constant_rows(work, m + n_slack, None, slacks)
     d0 = d0 / scale
+    F = problem.F / scale
     return _Family(
-        P, q, C0, d0, np.zeros((0, m + n_slack)), np.zeros(0), None, P_inverse=np.linalg.inv(P)
+        P,
+        q,
+        C0,
+        d0,
+        np.zeros((0, m + n_slack)),
+        np.zeros(0),
+        None,
+        P_inverse=np.linalg.inv(P),
+        constant=float(F @ F),
+        # Feasible problems have a zero elastic optimum: certify it to (feasibility_rtol)².
+        gap_floor=tolerances.feasibility_rtol**2 / tolerances.gap_rtol,
     )
 
 
@@ -1188,7 +1204,8 @@ def _result(
     if feasible:
         issues = []
         for index, size in enumerate(sizes):
-            if margin_list[index] < -1e-9 * max(size, 1e-12):
+            # Relative to the contact force; a floor for (near-)zero forces.
+            if margin_list[index] < -1e-9 * max(size, 1e-6 * work.scale):
                 issues.append(
                     f'contact {index} outside its friction cone by {-margins[index]:.3g} N'
                 )
