@@ -84,3 +84,45 @@ def test_force_closure_and_singular_value():
     # Three contacts on one side of the ball cannot squeeze it.
     G_side, _ = grasp_of([0, 20, 40])
     assert not is_force_closure(G_side, models, np.full(3, 0.5))
+
+
+def test_gradient_in_coordinates_matches_finite_differences():
+    """Chain rule through contact coordinates: points on the ball at (longitude, latitude)."""
+    from cosam_core.grasp_quality import triangle_area_gradient_in_coordinates
+
+    R = 0.035
+
+    def point(eta):
+        lon, lat = eta
+        return R * np.array([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)])
+
+    def jacobian(eta):
+        lon, lat = eta
+        return R * np.array([[-np.cos(lat) * np.sin(lon), -np.sin(lat) * np.cos(lon)],
+                             [np.cos(lat) * np.cos(lon), -np.sin(lat) * np.sin(lon)],
+                             [0.0, np.cos(lat)]])
+
+    eta = np.array([0.1, 0.2, 2.0, -0.3, 4.0, 0.1])
+    pairs = eta.reshape(3, 2)
+    gradient = triangle_area_gradient_in_coordinates(
+        np.array([point(e) for e in pairs]), [jacobian(e) for e in pairs])
+    step = 1e-7
+    for j in range(6):
+        up, down = eta.copy(), eta.copy()
+        up[j] += step
+        down[j] -= step
+        numeric = (triangle_area(np.array([point(e) for e in up.reshape(3, 2)]))
+                   - triangle_area(np.array([point(e) for e in down.reshape(3, 2)]))) / (2 * step)
+        assert gradient[j] == pytest.approx(numeric, rel=1e-6, abs=1e-12)
+    with pytest.raises(InvalidInputError):
+        triangle_area_gradient_in_coordinates(np.array([point(e) for e in pairs]),
+                                              [jacobian(pairs[0])] * 2)
+
+
+def test_force_closure_with_soft_fingers():
+    points = ball_points([90, 210, 330], 0.05)
+    frames = [contact_frame(p, -p) for p in points]
+    G = grasp_map(np.array([f[0] for f in frames]), np.array([f[1] for f in frames]),
+                  [ContactModel.SOFT_FINGER] * 3)
+    assert is_force_closure(G, [ContactModel.SOFT_FINGER] * 3, np.full(3, 0.5),
+                            torsional_friction=np.full(3, 0.01))

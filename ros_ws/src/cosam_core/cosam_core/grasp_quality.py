@@ -11,6 +11,8 @@
   spans every wrench (Murray, Li and Sastry, Prop. 5.2).
 """
 
+from typing import Optional
+
 import numpy as np
 
 from cosam_core.contact_models import ContactModel
@@ -48,6 +50,30 @@ def triangle_area_gradient(points: np.ndarray, degenerate_tolerance: float = 1e-
     return np.array([0.5 * np.cross(u, p[(i + 2) % 3] - p[(i + 1) % 3]) for i in range(3)])
 
 
+def triangle_area_gradient_in_coordinates(
+    points: np.ndarray, point_jacobians: list, degenerate_tolerance: float = 1e-12
+) -> np.ndarray:
+    """∂A/∂η [m² per unit of η]: the area gradient chained through the contact coordinates.
+
+    point_jacobians[i] (3 × d_i) is ∂p_i/∂η_i of contact point i [m per unit of η_i] (e.g. the
+    object-surface coordinates α_o of contact i, from the contact kinematics); the result is
+    the concatenation of ∂A/∂η_i = (∂p_i/∂η_i)^T ∂A/∂p_i, shape (Σ d_i,), which the contact
+    motion generator climbs.
+    """
+    gradient = triangle_area_gradient(points, degenerate_tolerance)
+    if len(point_jacobians) != 3:
+        raise InvalidInputError('three point Jacobians (3 × d_i) are needed', point_jacobians)
+    blocks = []
+    for index, jacobian in enumerate(point_jacobians):
+        jacobian = np.asarray(jacobian, dtype=float)
+        if jacobian.ndim != 2 or jacobian.shape[0] != 3 or not np.all(np.isfinite(jacobian)):
+            raise InvalidInputError(
+                f'point_jacobians[{index}] must be a finite 3 × d matrix', jacobian
+            )
+        blocks.append(jacobian.T @ gradient[index])
+    return np.concatenate(blocks)
+
+
 def optimal_triangle_area(object_radius: float) -> float:
     """Largest contact triangle area on a ball of radius R [m]: 3√3/4 R² [m²]."""
     if not (np.isfinite(object_radius) and object_radius > 0.0):
@@ -70,17 +96,19 @@ def is_force_closure(
     mu: np.ndarray,
     rank_tolerance: float = 1e-9,
     margin_tolerance: float = 1e-9,
+    torsional_friction: Optional[np.ndarray] = None,
 ) -> bool:
     """Force closure: G has rank 6 and some x with G x = 0 lies strictly inside the cones.
 
     Decided with the grasp force optimiser: the largest friction margin of an internal force
-    (F = 0) with normal forces at most 1 N must be positive. mu: (k,) friction coefficients.
+    (F = 0) with normal forces at most 1 N must be positive. mu: (k,) friction coefficients;
+    torsional_friction: (k,) gamma [m], needed for soft-finger contacts.
     """
     G = np.asarray(G, dtype=float)
     models = [ContactModel.from_name(m) for m in models]
     if smallest_singular_value(G) <= rank_tolerance:
         return False
     problem = GraspForceProblem(F=np.zeros(6), G=G, models=models, mu=np.asarray(mu, float),
-                                max_normal_force=1.0)
+                                torsional_friction=torsional_friction, max_normal_force=1.0)
     result = solve_grasp_forces(problem, objective='max_margin')
     return bool(result.feasible and np.min(result.margins) > margin_tolerance)
