@@ -144,9 +144,11 @@ def error_line(out: Output, text: str) -> None:
 
 
 def _die_with_parent() -> None:
-    """In the child: get SIGTERM when the run script dies (Linux), so no node is orphaned."""
+    """In the child: get SIGKILL when the run script dies (Linux), so no node is orphaned.
+    SIGKILL, not SIGTERM: a node that ignores signals must not outlive the run either (the
+    run script itself stops its nodes gently, SIGINT first)."""
     try:
-        ctypes.CDLL('libc.so.6', use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+        ctypes.CDLL('libc.so.6', use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
     except OSError:
         pass
 
@@ -177,6 +179,7 @@ class Child:
         self.proc: Optional[subprocess.Popen] = None
         self._reader: Optional[threading.Thread] = None
         self.echo = True
+        self.killed = False   # SIGKILLed by the run script while stopping
 
     def start(self) -> None:
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
@@ -229,6 +232,7 @@ def stop_children(children: list, timeout: float, out: Output) -> None:
             out.line(f'stopping: {child.name} still running {timeout:g} s after SIGINT: '
                      'SIGKILL', sys.stderr)
             child.signal(signal.SIGKILL)
+            child.killed = True
             child.proc.wait()
         child.drain()
 
@@ -253,11 +257,11 @@ class Monitor(Node):
         ground truth if `ground_truth`) and, if `need_pose`, /object/pose until released."""
         super().__init__('cosam_run')
         self._raw = {}
-        self._subscriptions = {}
+        self._raw_subscriptions = {}
         keys = ['clock', 'status', 'truth_contacts' if ground_truth else 'contacts']
         for key in keys + (['pose'] if need_pose else []):
             topic, cls = self.TOPICS[key]
-            self._subscriptions[key] = self.create_subscription(
+            self._raw_subscriptions[key] = self.create_subscription(
                 cls, topic, self._keeper(key), qos_profile_sensor_data, raw=True)
         self.action = ActionClient(self, Manipulate, goal_tool.ACTION)
         self.feedback: Optional[Manipulate.Feedback] = None
@@ -269,7 +273,7 @@ class Monitor(Node):
 
     def release(self, key: str) -> None:
         """Stop listening to `key` (TOPICS) (less work for the run script)."""
-        sub = self._subscriptions.pop(key, None)
+        sub = self._raw_subscriptions.pop(key, None)
         if sub is not None:
             self.destroy_subscription(sub)
 
@@ -445,7 +449,7 @@ class Run:
         stop_children(order, self.args.stop_timeout, self.out)
         for child in order:
             code = child.poll()
-            if code not in (0, None, -signal.SIGINT):
+            if code not in (0, None, -signal.SIGINT) and not child.killed:
                 self.out.line(f'stopping: {child.name} ended with {exit_description(code)}',
                               sys.stderr)
         if self.recorder is not None:

@@ -10,6 +10,7 @@ from toolutil import SCRIPTS, TIMEOUT, log_text, tool_env
 from rosutil import managed_process, next_domain_id, wait_for
 
 RUN = SCRIPTS / 'run'
+NODE_STOP_TIMEOUT = 10.0  # [s] wall: the run script's --stop-timeout in the tests
 
 
 @contextlib.contextmanager
@@ -21,8 +22,10 @@ def run_script(tmp_path: Path, *args: str, name: str = 'run') -> Iterator[tuple]
     run_dir = tmp_path / f'{name}-dir'
     log = tmp_path / f'{name}.log'
     command = [str(RUN), '--headless', '--domain-id', str(domain_id), '--run-dir',
-               str(run_dir), *args]
-    with managed_process(command, env, log) as proc:
+               str(run_dir), '--stop-timeout', str(NODE_STOP_TIMEOUT), *args]
+    # The run script gets time to stop its nodes (SIGKILL after NODE_STOP_TIMEOUT) before the
+    # test would kill it; its nodes die with it in any case (PR_SET_PDEATHSIG).
+    with managed_process(command, env, log, stop_timeout=3 * NODE_STOP_TIMEOUT) as proc:
         yield proc, log, env, run_dir
 
 
