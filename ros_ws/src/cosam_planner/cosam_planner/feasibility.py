@@ -228,6 +228,8 @@ class CollisionScene:
                     continue
             elif not hand:
                 continue
+            if g1 in self.static_geoms and g2 not in self.static_geoms:
+                g1, g2 = g2, g1  # the moving geom first: 'finger2_distal_collision-obstacle'
             found.append(Collision(m.geom(g1).name, m.geom(g2).name, distance))
         found.sort(key=lambda c: c.distance)
         return found
@@ -281,7 +283,7 @@ class FeasibilityConfig:
     closure_rotation_tolerance: float = 1e-4
     joint_limit_tolerance: float = 1e-9
     max_contact_latitude: float = 1.0
-    max_tip_contact_angle: float = 2.2
+    max_tip_contact_angle: float = 2.4
     check_rotation_closure: bool = True
 
     def __post_init__(self) -> None:
@@ -399,13 +401,27 @@ class FeasibilityChecker:
             g_ext=gravity_torques(hand, q), tau_lower=-self.tau_limit, tau_upper=self.tau_limit,
             min_normal_force=self.config.min_normal_force)
 
+    def closure_residuals(self, state: GraspState) -> np.ndarray:
+        """Per finger, the norms of the position [m] and rotation [rad] parts of the closure
+        residual (8) (closure_residual with the state's penetration), shape (k, 2)."""
+        tips = fingertip_poses(self.hand, state.joint_positions)
+        eta = np.asarray(state.contact_coordinates, dtype=float)
+        out = np.zeros((len(tips), 2))
+        for i, tip in enumerate(tips):
+            residual = closure_residual(state.object_pose, tip, eta[i], self.config.ball_radius,
+                                        self.hand.tip_radius[i],
+                                        gap=-float(state.penetration[i]))
+            out[i] = np.linalg.norm(residual[:3]), np.linalg.norm(residual[3:])
+        return out
+
     def check(self, state: GraspState, check_forces: bool = True,
               check_collisions: bool = True, check_closure: bool = True,
               warm_start: Optional[GraspForceResult] = None) -> FeasibilityResult:
         """Definition 1 for c = state; cheap checks first, the grasp force problem last.
 
-        check_forces / check_collisions / check_closure: skip those parts (e.g. where they were checked at the
-        planning resolution already); warm_start: a Problem 1 result of a nearby configuration.
+        check_forces / check_collisions / check_closure: skip those parts (e.g. where they
+        were checked at the planning resolution already); warm_start: a Problem 1 result of a
+        nearby configuration.
         """
         hand, cfg = self.hand, self.config
         k = hand.num_fingers
@@ -441,21 +457,20 @@ class FeasibilityChecker:
                     False, f'contact_limit: {hand.finger_names[i]} tip',
                     f'contact {angle:.3f} rad off the cap axis > {cfg.max_tip_contact_angle:.3f}')
         # Closure (8): every finger's tip frame times g_fo(η) must give g_po.
-        tips = fingertip_poses(hand, q) if check_closure else []
-        for i, tip in enumerate(tips):
+        if check_closure:
             try:
-                residual = closure_residual(state.object_pose, tip, eta[i], cfg.ball_radius,
-                                            hand.tip_radius[i], gap=-float(depth[i]))
+                residuals = self.closure_residuals(state)
             except InvalidInputError as error:
-                return FeasibilityResult(False, f'closure: {hand.finger_names[i]}', str(error))
-            position, rotation = np.linalg.norm(residual[:3]), np.linalg.norm(residual[3:])
-            if position > cfg.closure_tolerance or (
-                    cfg.check_rotation_closure and rotation > cfg.closure_rotation_tolerance):
-                return FeasibilityResult(
-                    False, f'closure: {hand.finger_names[i]}',
-                    f'residual {position * 1e3:.4f} mm, {rotation:.2e} rad (tolerance '
-                    f'{cfg.closure_tolerance * 1e3:.4f} mm, '
-                    f'{cfg.closure_rotation_tolerance:.1e} rad)')
+                return FeasibilityResult(False, 'closure: η', str(error))
+            for i, (position, rotation) in enumerate(residuals):
+                if position > cfg.closure_tolerance or (
+                        cfg.check_rotation_closure
+                        and rotation > cfg.closure_rotation_tolerance):
+                    return FeasibilityResult(
+                        False, f'closure: {hand.finger_names[i]}',
+                        f'residual {position * 1e3:.4f} mm, {rotation:.2e} rad (tolerance '
+                        f'{cfg.closure_tolerance * 1e3:.4f} mm, '
+                        f'{cfg.closure_rotation_tolerance:.1e} rad)')
         # Collisions, from the same MJCF.
         if check_collisions:
             found = self.scene.collisions(q, state.object_pose)

@@ -29,6 +29,7 @@ with a reason, never searched for forever.
 """
 
 from collections.abc import Sequence
+import dataclasses
 from dataclasses import dataclass, field
 import math
 import time
@@ -189,7 +190,7 @@ class _Node:
     forces: object = None
 
 
-class _BudgetExceeded(Exception):
+class _BudgetExceededError(Exception):
     pass
 
 
@@ -200,11 +201,12 @@ class _Search:
     deadline: float
     last_failure: str = ''
     checks: int = 0
+    iterations: int = 0
     failures: dict = field(default_factory=dict)
 
     def tick(self) -> None:
         if time.perf_counter() > self.deadline:
-            raise _BudgetExceeded()
+            raise _BudgetExceededError()
 
     def record(self, result: FeasibilityResult) -> None:
         self.last_failure = str(result)
@@ -409,10 +411,18 @@ class ManipulationPlanner:
     # -- goal contacts -----------------------------------------------------------------------
 
     def goal_contacts(self, goal: pin.SE3, start_alpha: np.ndarray, depth: np.ndarray,
-                      extra_wrench, search: _Search, rng: np.random.Generator,
+                      extra_wrench: Optional[np.ndarray] = None,
+                      search: Optional[_Search] = None,
+                      rng: Optional[np.random.Generator] = None,
                       ) -> tuple[Optional[_Node], str]:
         """The best-quality feasible contacts at the goal: the equilateral optimum, else blends
-        towards the current contacts, else random sets around them. Returns (node, reason)."""
+        towards the current contacts, else random sets around them. Returns (node, reason).
+
+        start_alpha: current contacts (k, 2) [rad]; depth: squeeze per finger [m];
+        search / rng: the budget and random numbers of a plan (default: fresh ones).
+        """
+        search = search or _Search(deadline=time.perf_counter() + self.config.time_budget)
+        rng = rng or np.random.default_rng(self.config.seed)
         target = self.equilateral_contacts(goal)
         target[:, 1] = start_alpha[:, 1] + wrap_angle(target[:, 1] - start_alpha[:, 1])
         first_failure = ''
@@ -477,41 +487,50 @@ class ManipulationPlanner:
                               f'the start configuration is not feasible: {start_check}')
         root = _Node(start.object_pose, start_alpha, np.asarray(start.joint_positions, float),
                      forces=start_check.grasp_forces)
+        sampling = (start, depth, sample_period, duration, max_linear_speed, max_angular_speed,
+                    extra_wrench)
+        path = None
         try:
             goal_node, reason = self.goal_contacts(goal, start_alpha, depth, extra_wrench,
                                                    search, rng)
             if goal_node is None:
                 return PlanResult(UNREACHABLE, reason, planning_time=time.perf_counter() - t0)
-            method, iterations = 'direct', 0
             waypoints = self._direct(root, goal_node, start_alpha, depth, extra_wrench, search)
-            if waypoints is None:
-                method = 'rrt'
-                waypoints, iterations = self._rrt(root, goal_node, depth, extra_wrench, search,
-                                                  rng)
+            if waypoints is not None:
+                path = self._try_sample(waypoints, 'direct', search, *sampling)
+            while path is None:
+                # A sampled path can still fail (the rolling tips reach a limit the search
+                # did not see): search again, with the random numbers going on.
+                waypoints = self._rrt(root, goal_node, depth, extra_wrench, search, rng)
                 waypoints = self._shortcut(waypoints, depth, extra_wrench, search, rng)
-        except _BudgetExceeded:
+                path = self._try_sample(waypoints, 'rrt', search, *sampling)
+        except _BudgetExceededError:
             elapsed = time.perf_counter() - t0
             why = f'; last infeasible configuration: {search.last_failure}' if (
                 search.last_failure) else ''
             return PlanResult(UNREACHABLE, f'no feasible path found within the planning budget '
                               f'of {budget:g} s ({search.checks} configurations checked, '
                               f'failures by constraint {search.failures}){why}',
-                              planning_time=elapsed, iterations=search.checks)
-        except _Exhausted as error:
+                              planning_time=elapsed, iterations=search.iterations)
+        except _ExhaustedError as error:
             return PlanResult(UNREACHABLE, str(error), planning_time=time.perf_counter() - t0,
-                              iterations=error.iterations)
-        try:
-            path = self._sample(start, waypoints, depth, sample_period, duration,
-                                max_linear_speed, max_angular_speed, extra_wrench)
-        except (CosamError, ValueError) as error:
-            return PlanResult(UNREACHABLE, f'sampling the planned path failed: {error}',
-                              planning_time=time.perf_counter() - t0)
+                              iterations=search.iterations)
         elapsed = time.perf_counter() - t0
-        path = PlannedPath(path.times, path.states, path.sample_period, path.waypoints, method,
-                           path.quality, elapsed, iterations, path.max_joint_speed_ratio)
-        return PlanResult(PLANNED, f'{method} path of {path.duration:.2f} s, '
+        path = dataclasses.replace(path, planning_time=elapsed, iterations=search.iterations)
+        return PlanResult(PLANNED, f'{path.method} path of {path.duration:.2f} s, '
                           f'{len(path.states)} samples, planned in {elapsed:.2f} s',
-                          path, elapsed, iterations)
+                          path, elapsed, search.iterations)
+
+    def _try_sample(self, waypoints: list[_Node], method: str, search: _Search, *sampling,
+                    ) -> Optional[PlannedPath]:
+        """_sample, or None (the failure recorded in search) if a sample is infeasible."""
+        try:
+            path = self._sample(*sampling[:2], waypoints, *sampling[2:])
+        except (CosamError, ValueError) as error:
+            search.last_failure = f'sampling the {method} path: {error}'
+            search.failures['sampling'] = search.failures.get('sampling', 0) + 1
+            return None
+        return dataclasses.replace(path, method=method)
 
     def _direct(self, root: _Node, goal: _Node, start_alpha: np.ndarray, depth, extra_wrench,
                 search: _Search) -> Optional[list[_Node]]:
@@ -567,12 +586,14 @@ class ManipulationPlanner:
         return len(tree) - 1, reached
 
     def _rrt(self, root: _Node, goal: _Node, depth, extra_wrench, search: _Search,
-             rng: np.random.Generator) -> tuple[list[_Node], int]:
-        """RRT-Connect (Kuffner & LaValle) between the start and goal configurations."""
+             rng: np.random.Generator) -> list[_Node]:
+        """RRT-Connect (Kuffner & LaValle) between the start and goal configurations; the
+        iterations count in search (max_iterations over all attempts of a plan)."""
         trees = ([_Node(root.pose, root.alpha, root.q, forces=root.forces)],
                  [_Node(goal.pose, goal.alpha, goal.q, forces=goal.forces)])
         a, b = 0, 1
-        for iteration in range(1, self.config.max_iterations + 1):
+        while search.iterations < self.config.max_iterations:
+            search.iterations += 1
             search.tick()
             pose, alpha = self._sample_config(root, goal, rng)
             index, _ = self._extend(trees[a], pose, alpha, depth, extra_wrench, search)
@@ -590,11 +611,11 @@ class ManipulationPlanner:
                         path = path_a + path_b[::-1][1:]
                         if a == 1:
                             path = path[::-1]
-                        return path, iteration
+                        return path
             a, b = b, a
-        raise _Exhausted(f'no feasible path found in {self.config.max_iterations} RRT '
-                         f'iterations; last infeasible configuration: {search.last_failure}',
-                         self.config.max_iterations)
+        raise _ExhaustedError(f'no feasible path found in {self.config.max_iterations} RRT '
+                              f'iterations; last infeasible configuration: '
+                              f'{search.last_failure}', search.iterations)
 
     def _shortcut(self, path: list[_Node], depth, extra_wrench, search: _Search,
                   rng: np.random.Generator) -> list[_Node]:
@@ -605,7 +626,7 @@ class ManipulationPlanner:
                 break
             try:
                 search.tick()
-            except _BudgetExceeded:
+            except _BudgetExceededError:
                 break  # a path is known: the budget only shortens the shortcutting
             i, j = sorted(rng.choice(len(path), size=2, replace=False))
             if j - i < 2:
@@ -613,7 +634,7 @@ class ManipulationPlanner:
             try:
                 nodes = self._check_motion(path[i], path[j].pose, path[j].alpha, depth,
                                            extra_wrench, search)
-            except _BudgetExceeded:
+            except _BudgetExceededError:
                 break
             if nodes:
                 path = path[:i + 1] + path[j:]
@@ -634,7 +655,7 @@ class ManipulationPlanner:
                              contacts / self.config.max_contact_speed, joints, 1e-9))
         return np.array(times)
 
-    def _sample(self, start: GraspState, waypoints: list[_Node], depth: np.ndarray,
+    def _sample(self, start: GraspState, depth: np.ndarray, waypoints: list[_Node],
                 sample_period: float, duration: float, max_linear_speed: float,
                 max_angular_speed: float, extra_wrench) -> PlannedPath:
         """Time-parametrise the waypoints and sample them at T0 (eq. (11))."""
@@ -673,23 +694,19 @@ class ManipulationPlanner:
                       extra_wrench) -> list[GraspState]:
         """c(t_k) for every sample; the first is the start itself.
 
-        At the knots (every ik_stride-th sample, the samples nearest the waypoints and the
-        last) θ comes from IK warm-started from the previous knot, with (ψ, α_f) rolled along
-        with the contacts (rolling_contact_rates, no spin about the normal) and η then read
-        off the fingertip poses; between knots θ and η are interpolated (joint space, angles
-        unwrapped), which meets the closure (8) to second order in the knot spacing; g_po is
+        At the knots (at most ik_stride samples and half a resolution step apart, on both sides
+        of every waypoint, and the last sample) θ comes from IK warm-started from the previous
+        knot, with (ψ, α_f) rolled along with the contacts (no slip, no spin about the normal)
+        and η then read off the fingertip poses; between knots θ and η are interpolated (joint
+        space, angles unwrapped), which meets the closure (8) to second order in the knot
+        spacing (refined where it does not: _fill); g_po is
         always on the screw and F the gravity compensation of its pose.
         """
         boundaries = np.concatenate([[0.0], np.cumsum(segment)])
         total = boundaries[-1]
         tau = np.array([total * profile.fraction(t * profile.duration / T) for t in times])
         K = len(times)
-        knots = set(range(0, K, self.config.ik_stride)) | {K - 1}
-        for boundary in boundaries[1:-1]:
-            knots.add(int(np.argmin(np.abs(tau - boundary))))
-        knots = sorted(knots)
-        poses = []
-        alphas = []
+        poses, alphas, segments = [], [], []
         for value in tau:
             i = int(np.clip(np.searchsorted(boundaries, value, side='right') - 1, 0,
                             len(segment) - 1))
@@ -698,33 +715,68 @@ class ManipulationPlanner:
             pose, alpha = self._interpolate(a.pose, a.alpha, b.pose, b.alpha, s)
             poses.append(pose)
             alphas.append(alpha)
+            segments.append(i)
+        # Knots: at most ik_stride samples and half a resolution step apart, and on both
+        # sides of every waypoint (no interpolation across a corner of the path).
+        knots, last = [0], 0
+        for k in range(1, K):
+            corner = segments[k] != segments[k - 1]
+            if corner and knots[-1] != k - 1:
+                knots.append(k - 1)
+                last = k - 1
+            if (corner or k == K - 1 or k - last >= self.config.ik_stride
+                    or self._steps(poses[last], alphas[last], poses[k], alphas[k]) >= 0.5):
+                knots.append(k)
+                last = k
         states: list[Optional[GraspState]] = [None] * K
         states[0] = start
-        previous = start
-        q = np.asarray(start.joint_positions, dtype=float)
-        for k in knots[1:]:
-            reference = self._rolled(previous, alphas[k])
-            eta = self._eta_target(alphas[k], reference)
-            for iterations in (3, self.config.ik_iterations, 200):
-                try:
-                    q = self._solve_ik(poses[k], eta, q, depth, iterations=iterations)
-                    break
-                except KinematicsError:
-                    if iterations == 200:
-                        raise
-            previous = self._state(poses[k], q, depth, extra_wrench)
-            states[k] = previous
         for a, b in zip(knots[:-1], knots[1:], strict=True):
-            qa, qb = states[a].joint_positions, states[b].joint_positions
-            ea = states[a].contact_coordinates
-            de = wrap_angle(states[b].contact_coordinates - ea)
-            span = tau[b] - tau[a]
-            for k in range(a + 1, b):
-                w = (tau[k] - tau[a]) / span if span > 0.0 else (k - a) / (b - a)
-                states[k] = GraspState(
-                    poses[k], wrap_angle(ea + w * de), qa + w * (qb - qa),
-                    self.checker.object_wrench(poses[k], extra_wrench), depth.copy())
+            states[b] = self._knot(states[a], poses[b], alphas[b], depth, extra_wrench)
+            self._fill(states, a, b, tau, poses, alphas, depth, extra_wrench)
         return states
+
+    def _knot(self, previous: GraspState, pose: pin.SE3, alpha: np.ndarray, depth: np.ndarray,
+              extra_wrench) -> GraspState:
+        """The configuration at (pose, alpha) by IK from previous, the tips rolled along."""
+        eta = self._eta_target(alpha, self._rolled(previous, alpha))
+        q = np.asarray(previous.joint_positions, dtype=float)
+        for iterations in (3, self.config.ik_iterations, 200):
+            try:
+                q = self._solve_ik(pose, eta, q, depth, iterations=iterations)
+                break
+            except KinematicsError:
+                if iterations == 200:
+                    raise
+        return self._state(pose, q, depth, extra_wrench)
+
+    def _fill(self, states: list, a: int, b: int, tau: np.ndarray, poses: list, alphas: list,
+              depth: np.ndarray, extra_wrench) -> None:
+        """Interpolate θ and η between the knots a and b; where the middle sample misses the
+        closure (8) by more than a quarter of its tolerance, make it a knot and recurse."""
+        if b - a <= 1:
+            return
+        qa, qb = states[a].joint_positions, states[b].joint_positions
+        ea = states[a].contact_coordinates
+        de = wrap_angle(states[b].contact_coordinates - ea)
+        span = tau[b] - tau[a]
+
+        def interpolated(k: int) -> GraspState:
+            w = (tau[k] - tau[a]) / span if span > 0.0 else (k - a) / (b - a)
+            return GraspState(poses[k], wrap_angle(ea + w * de), qa + w * (qb - qa),
+                              self.checker.object_wrench(poses[k], extra_wrench), depth.copy())
+
+        m = (a + b) // 2
+        middle = interpolated(m)
+        residual = self.checker.closure_residuals(middle).max(axis=0)
+        cfg = self.checker.config
+        if (residual[0] <= 0.25 * cfg.closure_tolerance
+                and residual[1] <= 0.25 * cfg.closure_rotation_tolerance):
+            for k in range(a + 1, b):
+                states[k] = middle if k == m else interpolated(k)
+            return
+        states[m] = self._knot(states[a], poses[m], alphas[m], depth, extra_wrench)
+        self._fill(states, a, m, tau, poses, alphas, depth, extra_wrench)
+        self._fill(states, m, b, tau, poses, alphas, depth, extra_wrench)
 
     def _rolled(self, state: GraspState, alpha: np.ndarray) -> np.ndarray:
         """η of the tips rolled (no slip, no spin about the normal) from state's contacts to
@@ -779,7 +831,7 @@ class ManipulationPlanner:
         return None
 
 
-class _Exhausted(Exception):
+class _ExhaustedError(Exception):
     def __init__(self, message: str, iterations: int):
         super().__init__(message)
         self.iterations = iterations

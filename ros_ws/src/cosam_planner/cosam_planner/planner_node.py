@@ -1,0 +1,541 @@
+"""The planner node: the Manipulate action and goal poses to feasible GraspPaths (paper §3).
+
+* Goals: the action `Manipulate` on topics.MANIPULATE_ACTION, or a bare PoseStamped on
+  topics.GOAL_POSE (a GUI click; sent to this node's own action server with the default
+  speeds, so both run the same way). A new goal preempts the running one.
+* Bad goals (NaN or infinite values, a zero or clearly non-unit quaternion, a frame other than
+  'world', a duration < 0 or > 1 h) end at once with INVALID_GOAL; a goal outside the
+  workspace, in collision, out of the fingers' reach or with no path within the planning
+  budget with UNREACHABLE; both with a reason, and no path is published, so the controller
+  keeps holding.
+* Current state: /object/pose (vision), /hand/joint_states, /hand/contacts (all fingers
+  must touch); η is read off the fingertip poses so that closure (8) holds exactly.
+* Paths: a GraspPath, latched on topics.PATH, path_id increasing; start_time = now (sim time)
+  + start_lead rounded up to a sample; its first configuration is the measured one.
+* Execution: /cosam/status (ManipulationStatus from the controller) of the path is relayed as
+  action feedback; SUCCEEDED ends the goal with success, ABORTED or SAFE_HOLD with ABORTED;
+  no final status status_timeout after the path's end (sim time) also aborts.
+* Cancel (and preemption): a hold path (the current measured configuration) is published.
+* Obstacles: visualization_msgs/MarkerArray on topics.OBSTACLES (frame 'world'; CUBE, SPHERE,
+  CYLINDER; ADD/MODIFY by (ns, id), DELETE, DELETEALL; lifetime ignored: an obstacle stays
+  until deleted). When they change while a path runs, the samples ahead are re-checked; if
+  one collides, a hold path is published and a new path planned from the measured state.
+"""
+
+from dataclasses import dataclass, field
+import threading
+from typing import Optional
+
+from geometry_msgs.msg import PoseStamped, Wrench
+import numpy as np
+import rclpy
+from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.time import Time
+from sensor_msgs.msg import JointState
+from visualization_msgs.msg import Marker, MarkerArray
+
+from cosam_core.exceptions import CosamError, InvalidInputError
+from cosam_core.hand_model import load_hand_model
+from cosam_msgs.action import Manipulate
+from cosam_msgs.msg import ContactArray, GraspConfiguration, GraspPath, ManipulationStatus
+from cosam_planner.feasibility import (
+    CollisionScene,
+    FeasibilityChecker,
+    FeasibilityConfig,
+    GraspState,
+    Obstacle,
+)
+from cosam_planner.planning import (
+    INVALID_GOAL,
+    ManipulationPlanner,
+    PlannedPath,
+    PlannerConfig,
+    check_goal,
+    measured_state,
+)
+from cosam_ros import topics
+from cosam_ros.conversions import NANOSECONDS, pose_from_se3, se3_from_pose
+from cosam_ros.parameters import ParameterError, ParameterSpec, declare_parameters
+
+PARAMETERS = [
+    ParameterSpec('scene', 'scene', 'scene MJCF of cosam_description whose static obstacles '
+                  'the plans avoid (without .xml)', choices=('scene', 'scene_obstacle')),
+    ParameterSpec('control_period', 0.002, 'T0, the sampling period of the paths [s]', 1e-4,
+                  0.1),
+    ParameterSpec('ball_radius', 0.035, 'ball radius [m]', 0.005, 0.1),
+    ParameterSpec('ball_mass', 0.08, 'ball mass [kg] (F: gravity compensation)', 0.001, 2.0),
+    ParameterSpec('friction', 0.9, 'friction coefficient μ of the contacts for Problem 1 [-]',
+                  0.05, 3.0),
+    ParameterSpec('min_normal_force', 0.1, 'least normal force per contact of a feasible '
+                  'grasp force [N]', 0.0, 10.0),
+    ParameterSpec('effort_fraction', 0.9, 'share of the joint effort limits (2) a grasp force '
+                  'may use [-]', 0.05, 1.0),
+    ParameterSpec('collision_clearance', 0.002, 'least distance between hand, ball and '
+                  'obstacles [m]', 0.0, 0.05),
+    ParameterSpec('closure_tolerance', 1e-5, 'accepted position residual of closure (8) [m]',
+                  1e-9, 0.01),
+    ParameterSpec('max_contact_latitude', 1.0, 'largest |latitude| of a contact on the ball '
+                  '[rad]', 0.05, 1.5),
+    ParameterSpec('max_tip_contact_angle', 2.4, 'largest angle of a contact on the tip from '
+                  'the distal link axis [rad]', 0.1, 3.1),
+    ParameterSpec('max_linear_speed', 0.01, 'object speed limit [m/s]', 1e-4, 1.0),
+    ParameterSpec('max_angular_speed', 0.1, 'object angular speed limit [rad/s]', 1e-3, 10.0),
+    ParameterSpec('max_contact_speed', 0.06, 'speed limit of each contact coordinate on the '
+                  'ball [rad/s]', 1e-3, 10.0),
+    ParameterSpec('joint_speed_fraction', 0.5, 'share of the joint speed limits a path may '
+                  'use [-]', 0.01, 1.0),
+    ParameterSpec('acceleration_time', 1.0, 'time from rest to full speed [s]', 0.0, 60.0),
+    ParameterSpec('position_resolution', 0.002, 'largest object step between checked '
+                  'configurations [m]', 1e-4, 0.05),
+    ParameterSpec('rotation_resolution', 0.02, 'largest rotation step between checked '
+                  'configurations [rad]', 1e-3, 0.5),
+    ParameterSpec('contact_resolution', 0.02, 'largest contact step between checked '
+                  'configurations [rad]', 1e-3, 0.5),
+    ParameterSpec('planning_time_budget', 10.0, 'wall time a plan may take before the goal is '
+                  'unreachable [s]', 0.1, 600.0),
+    ParameterSpec('max_iterations', 5000, 'RRT iterations', 1, 1000000),
+    ParameterSpec('shortcut_iterations', 40, 'random shortcut attempts', 0, 10000),
+    ParameterSpec('workspace_min', [-0.06, -0.06, 0.07], 'lower corner of the ball-centre box '
+                  '[m], world', -1.0, 1.0, length=3),
+    ParameterSpec('workspace_max', [0.06, 0.06, 0.23], 'upper corner of the ball-centre box '
+                  '[m], world', -1.0, 1.0, length=3),
+    ParameterSpec('sampling_margin', 0.03, 'RRT samples within this distance of the straight '
+                  'path [m]', 0.0, 0.5),
+    ParameterSpec('ik_stride', 10, 'IK at every n-th sample of a path (interpolated between)',
+                  1, 1000),
+    ParameterSpec('verify_stride', 4, 'closure (8) checked on every n-th sample of a path', 1,
+                  1000),
+    ParameterSpec('seed', 0, 'seed of the RRT', 0, 2**31 - 1),
+    ParameterSpec('start_lead', 0.1, 'from publishing a path to its first sample [s, sim '
+                  'time]', 0.0, 10.0),
+    ParameterSpec('status_timeout', 5.0, 'after the end of a path, wait this long for the '
+                  "controller's final status [s, sim time]", 0.1, 3600.0),
+    ParameterSpec('replan_check_stride', 10, 'when obstacles change, check every n-th sample '
+                  'ahead', 1, 1000),
+    ParameterSpec('contacts_free', False, 'paths let the contact motion generator move the '
+                  'contacts (else it follows the planned η)'),
+]
+
+FINAL_STATES = (ManipulationStatus.SUCCEEDED, ManipulationStatus.ABORTED,
+                ManipulationStatus.SAFE_HOLD)
+# How often an executing goal looks at its events [s, wall].
+_POLL = 0.02
+
+
+@dataclass
+class _Execution:
+    """One goal being planned or executed."""
+
+    goal_handle: object
+    event: threading.Event = field(default_factory=threading.Event)
+    preempted: bool = False
+    path_id: int = 0            # the path whose status ends the goal (0: none)
+    path: Optional[PlannedPath] = None
+    start_ns: int = 0           # sim time of the path's first sample [ns]
+    scene_version: int = 0
+    status: Optional[ManipulationStatus] = None
+
+
+class PlannerNode(Node):
+    """Manipulate action server and path publisher (see the module docstring)."""
+
+    def __init__(self):
+        super().__init__('planner')
+        p = declare_parameters(self, PARAMETERS)
+        self.params = p
+        self.period_ns = int(round(p['control_period'] * NANOSECONDS))
+        self.hand = load_hand_model()
+        self.feasibility = FeasibilityConfig(
+            ball_radius=p['ball_radius'], ball_mass=p['ball_mass'], friction=p['friction'],
+            min_normal_force=p['min_normal_force'], effort_fraction=p['effort_fraction'],
+            closure_tolerance=p['closure_tolerance'],
+            max_contact_latitude=p['max_contact_latitude'],
+            max_tip_contact_angle=p['max_tip_contact_angle'])
+        if np.any(np.array(p['workspace_min']) >= np.array(p['workspace_max'])):
+            raise ParameterError('workspace_min must be below workspace_max')
+        self.planner_config = PlannerConfig(
+            max_linear_speed=p['max_linear_speed'], max_angular_speed=p['max_angular_speed'],
+            max_contact_speed=p['max_contact_speed'],
+            joint_speed_fraction=p['joint_speed_fraction'],
+            acceleration_time=p['acceleration_time'],
+            position_resolution=p['position_resolution'],
+            rotation_resolution=p['rotation_resolution'],
+            contact_resolution=p['contact_resolution'], time_budget=p['planning_time_budget'],
+            max_iterations=p['max_iterations'], shortcut_iterations=p['shortcut_iterations'],
+            workspace_min=tuple(p['workspace_min']), workspace_max=tuple(p['workspace_max']),
+            sampling_margin=p['sampling_margin'], ik_stride=p['ik_stride'],
+            verify_stride=p['verify_stride'], seed=p['seed'])
+        self.scene = CollisionScene(p['scene'], p['ball_radius'],
+                                    clearance=p['collision_clearance'])
+        self.scene_version = 0
+        self.obstacles: dict = {}
+        self.planner = ManipulationPlanner(
+            FeasibilityChecker(self.hand, self.scene, self.feasibility), self.planner_config)
+        self.next_path_id = 1
+        self._lock = threading.Lock()           # node state below
+        self._planning_lock = threading.Lock()  # the planner (one plan or check at a time)
+        self._active: Optional[_Execution] = None
+        self._pose: Optional[PoseStamped] = None
+        self._joints: Optional[JointState] = None
+        self._contacts: Optional[ContactArray] = None
+
+        sensors = MutuallyExclusiveCallbackGroup()
+        goals = ReentrantCallbackGroup()
+        self.path_pub = self.create_publisher(GraspPath, topics.PATH, topics.LATCHED_QOS)
+        self.create_subscription(PoseStamped, topics.OBJECT_POSE, self._on_pose,
+                                 topics.SENSOR_DATA_QOS, callback_group=sensors)
+        self.create_subscription(JointState, topics.JOINT_STATES, self._on_joints,
+                                 topics.SENSOR_DATA_QOS, callback_group=sensors)
+        self.create_subscription(ContactArray, topics.CONTACTS, self._on_contacts,
+                                 topics.SENSOR_DATA_QOS, callback_group=sensors)
+        self.create_subscription(ManipulationStatus, topics.STATUS, self._on_status,
+                                 topics.SENSOR_QOS, callback_group=sensors)
+        self.create_subscription(MarkerArray, topics.OBSTACLES, self._on_obstacles,
+                                 topics.LATCHED_QOS, callback_group=goals)
+        self.create_subscription(PoseStamped, topics.GOAL_POSE, self._on_goal_pose,
+                                 topics.COMMAND_QOS, callback_group=goals)
+        self.action_server = ActionServer(
+            self, Manipulate, topics.MANIPULATE_ACTION, self._execute,
+            callback_group=goals, goal_callback=lambda _: GoalResponse.ACCEPT,
+            cancel_callback=lambda _: CancelResponse.ACCEPT)
+        self._self_client = ActionClient(self, Manipulate, topics.MANIPULATE_ACTION,
+                                         callback_group=goals)
+        self.get_logger().info(
+            f'planning on {p["scene"]}, T0 = {p["control_period"]} s, budget '
+            f'{p["planning_time_budget"]} s; goals on {topics.MANIPULATE_ACTION} and '
+            f'{topics.GOAL_POSE}')
+
+    # -- inputs ------------------------------------------------------------------------------
+
+    def _on_pose(self, msg: PoseStamped) -> None:
+        self._pose = msg
+
+    def _on_joints(self, msg: JointState) -> None:
+        self._joints = msg
+
+    def _on_contacts(self, msg: ContactArray) -> None:
+        self._contacts = msg
+
+    def _on_status(self, msg: ManipulationStatus) -> None:
+        with self._lock:
+            execution = self._active
+            if execution is None or execution.path_id == 0 or msg.path_id != execution.path_id:
+                return
+            execution.status = msg
+            if msg.state in FINAL_STATES:
+                execution.event.set()
+
+    def _on_goal_pose(self, msg: PoseStamped) -> None:
+        goal = Manipulate.Goal(target_pose=msg)
+        if not self._self_client.server_is_ready():
+            self.get_logger().warn('goal pose dropped: the action server is not ready yet')
+            return
+        future = self._self_client.send_goal_async(goal)
+        future.add_done_callback(self._on_self_goal_sent)
+
+    def _on_self_goal_sent(self, future) -> None:
+        handle = future.result()
+        if handle is not None and handle.accepted:
+            handle.get_result_async().add_done_callback(
+                lambda f: self.get_logger().info(
+                    f'goal pose done: code {f.result().result.code}, '
+                    f'{f.result().result.reason}'))
+
+    def _on_obstacles(self, msg: MarkerArray) -> None:
+        obstacles = dict(self.obstacles)
+        for marker in msg.markers:
+            key = (marker.ns, marker.id)
+            if marker.action == Marker.DELETEALL:
+                obstacles.clear()
+            elif marker.action == Marker.DELETE:
+                obstacles.pop(key, None)
+            elif marker.action == Marker.ADD:
+                try:
+                    obstacles[key] = obstacle_from_marker(marker)
+                except (InvalidInputError, ValueError) as error:
+                    self.get_logger().warn(f'obstacle {marker.ns}/{marker.id} ignored: {error}')
+            else:
+                self.get_logger().warn(f'obstacle {marker.ns}/{marker.id}: unknown action '
+                                       f'{marker.action}')
+        try:
+            scene = self.scene.with_obstacles(list(obstacles.values()))
+        except (CosamError, ValueError) as error:
+            self.get_logger().error(f'obstacles rejected: {error}')
+            return
+        with self._lock:
+            self.obstacles = obstacles
+            self.scene = scene
+            self.scene_version += 1
+            if self._active is not None:
+                self._active.event.set()
+        self.get_logger().info(f'{len(obstacles)} run-time obstacles')
+
+    # -- state -------------------------------------------------------------------------------
+
+    def _measured(self) -> tuple[Optional[GraspState], str]:
+        """The measured configuration c⁰, or (None, why not)."""
+        pose, joints, contacts = self._pose, self._joints, self._contacts
+        missing = [name for name, msg in ((topics.OBJECT_POSE, pose),
+                                          (topics.JOINT_STATES, joints),
+                                          (topics.CONTACTS, contacts)) if msg is None]
+        if missing:
+            return None, f'no measured configuration yet (waiting for {", ".join(missing)})'
+        index = {name: i for i, name in enumerate(joints.name)}
+        try:
+            q = np.array([joints.position[index[n]] for n in self.hand.joint_names])
+        except (KeyError, IndexError):
+            return None, 'joint states do not name every joint of the hand'
+        lost = [c.finger for c in contacts.contacts if not c.in_contact]
+        if lost or len(contacts.contacts) != self.hand.num_fingers:
+            return None, f'not grasping the ball: fingers {lost} out of contact'
+        try:
+            T_world_object = se3_from_pose(pose.pose)
+            return measured_state(self.planner.checker, T_world_object, q), ''
+        except CosamError as error:
+            return None, f'bad measurement: {error}'
+
+    def _now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
+
+    # -- paths -------------------------------------------------------------------------------
+
+    def _publish(self, path: PlannedPath) -> tuple[int, int]:
+        """Publish path as a GraspPath; returns (path_id, start time [ns, sim])."""
+        with self._lock:
+            path_id = self.next_path_id
+            self.next_path_id += 1
+        lead = self._now_ns() + int(self.params['start_lead'] * NANOSECONDS)
+        start_ns = -(-lead // self.period_ns) * self.period_ns
+        msg = GraspPath(path_id=path_id, sample_period=path.sample_period,
+                        contacts_free=self.params['contacts_free'],
+                        joint_names=list(self.hand.joint_names))
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.frame_id = topics.WORLD_FRAME
+        msg.start_time = Time(nanoseconds=start_ns).to_msg()
+        msg.configurations = [configuration_message(s) for s in path.states]
+        self.path_pub.publish(msg)
+        self.get_logger().info(f'path {path_id}: {path.method}, {len(path.states)} samples, '
+                               f'{path.duration:.2f} s from t = {start_ns / NANOSECONDS:.3f} s')
+        return path_id, start_ns
+
+    def _hold(self) -> None:
+        """Publish a hold path at the measured configuration (the hand keeps its grasp)."""
+        state, _ = self._measured()
+        if state is None:
+            return
+        self._publish(self.planner.hold_path(state, self.params['control_period']))
+
+    def _use_current_scene(self, execution: _Execution) -> None:
+        with self._lock:
+            scene, version = self.scene, self.scene_version
+        self.planner.checker.set_scene(scene)
+        execution.scene_version = version
+
+    # -- goals -------------------------------------------------------------------------------
+
+    def _execute(self, goal_handle) -> Manipulate.Result:
+        execution = _Execution(goal_handle)
+        with self._lock:
+            previous = self._active
+            if previous is not None:
+                previous.preempted = True
+                previous.event.set()
+            self._active = execution
+        with self._planning_lock:
+            try:
+                return self._run(execution)
+            finally:
+                with self._lock:
+                    if self._active is execution:
+                        self._active = None
+
+    def _end(self, execution: _Execution, code: int, reason: str,
+             status: Optional[ManipulationStatus] = None) -> Manipulate.Result:
+        result = Manipulate.Result(code=code, success=code == Manipulate.Result.SUCCEEDED,
+                                   reason=reason)
+        if status is not None:
+            result.position_error = status.position_error
+            result.orientation_error = status.orientation_error
+            result.grasp_quality = status.grasp_quality
+        handle = execution.goal_handle
+        if code == Manipulate.Result.SUCCEEDED:
+            handle.succeed()
+        elif code == Manipulate.Result.CANCELED:
+            handle.canceled()
+        else:
+            handle.abort()
+        log = self.get_logger().info if result.success else self.get_logger().warn
+        log(f'goal ended: code {code}, {reason}')
+        return result
+
+    def _plan(self, execution: _Execution, goal_pose, request: Manipulate.Goal):
+        """Plan from the measured configuration; returns (PlanResult or None, reason)."""
+        self._use_current_scene(execution)
+        start, why = self._measured()
+        if start is None:
+            return None, why
+        return self.planner.plan(start, goal_pose, self.params['control_period'],
+                                 request.duration, request.max_linear_speed,
+                                 request.max_angular_speed), ''
+
+    def _run(self, execution: _Execution) -> Manipulate.Result:
+        request = execution.goal_handle.request
+        Result = Manipulate.Result
+        if execution.preempted:
+            return self._end(execution, Result.ABORTED, 'preempted by a newer goal')
+        target = request.target_pose
+        o, p = target.pose.orientation, target.pose.position
+        goal_pose, reason = check_goal(np.array([p.x, p.y, p.z]),
+                                       np.array([o.x, o.y, o.z, o.w]),
+                                       target.header.frame_id, request.duration,
+                                       request.max_linear_speed, request.max_angular_speed)
+        if goal_pose is None:
+            return self._end(execution, Result.INVALID_GOAL, reason)
+        plan, why = self._plan(execution, goal_pose, request)
+        if plan is None:
+            return self._end(execution, Result.ABORTED, why)
+        if not plan.success:
+            code = Result.INVALID_GOAL if plan.status == INVALID_GOAL else Result.UNREACHABLE
+            return self._end(execution, code, plan.reason)
+        self._start(execution, plan.path)
+        return self._monitor(execution, goal_pose, request)
+
+    def _start(self, execution: _Execution, path: PlannedPath) -> None:
+        path_id, start_ns = self._publish(path)
+        with self._lock:
+            execution.path, execution.start_ns = path, start_ns
+            execution.path_id, execution.status = path_id, None
+
+    def _monitor(self, execution: _Execution, goal_pose, request) -> Manipulate.Result:
+        """Relay the controller's status of the path until it ends (see the module doc)."""
+        Result = Manipulate.Result
+        handle = execution.goal_handle
+        last_feedback = None
+        while rclpy.ok(context=self.context):
+            execution.event.wait(_POLL)
+            execution.event.clear()
+            if handle.is_cancel_requested:
+                self._hold()
+                return self._end(execution, Result.CANCELED, 'canceled: holding the object')
+            if execution.preempted:
+                self._hold()
+                return self._end(execution, Result.ABORTED, 'preempted by a newer goal')
+            with self._lock:
+                status = execution.status
+                changed = self.scene_version != execution.scene_version
+            if status is not None and status is not last_feedback:
+                last_feedback = status
+                handle.publish_feedback(Manipulate.Feedback(
+                    progress=status.progress, position_error=status.position_error,
+                    orientation_error=status.orientation_error,
+                    grasp_quality=status.grasp_quality,
+                    friction_margin=status.friction_margin))
+                if status.state == ManipulationStatus.SUCCEEDED:
+                    return self._end(execution, Result.SUCCEEDED, status.reason, status)
+                if status.state in FINAL_STATES:
+                    return self._end(execution, Result.ABORTED,
+                                     f'controller stopped path {status.path_id}: '
+                                     f'{status.reason}', status)
+            if changed:
+                ended = self._replan_if_blocked(execution, goal_pose, request)
+                if ended is not None:
+                    return ended
+            end_ns = execution.start_ns + int(round(execution.path.duration * NANOSECONDS))
+            if self._now_ns() > end_ns + int(self.params['status_timeout'] * NANOSECONDS):
+                self._hold()
+                return self._end(execution, Result.ABORTED,
+                                 f'no final status of path {execution.path_id} from the '
+                                 f'controller {self.params["status_timeout"]} s after its end',
+                                 status)
+        return self._end(execution, Result.ABORTED, 'planner shutting down')
+
+    def _replan_if_blocked(self, execution: _Execution, goal_pose,
+                           request) -> Optional[Manipulate.Result]:
+        """After an obstacle change: check the path ahead; if blocked, hold and replan."""
+        self._use_current_scene(execution)
+        k_now = max(0, (self._now_ns() - execution.start_ns) // self.period_ns)
+        blocked = self.planner.first_infeasible(execution.path.states, int(k_now),
+                                                self.params['replan_check_stride'])
+        if blocked is None:
+            return None
+        k, why = blocked
+        self.get_logger().warn(f'path {execution.path_id} blocked at sample {k}: {why}; '
+                               'holding and replanning')
+        with self._lock:
+            execution.path_id = 0  # statuses of the old path and the hold path do not count
+        self._hold()
+        plan, reason = self._plan(execution, goal_pose, request)
+        if plan is None or not plan.success:
+            reason = reason or plan.reason
+            return self._end(execution, Manipulate.Result.UNREACHABLE,
+                             f'obstacles block the path ({why}) and replanning failed: '
+                             f'{reason}')
+        self._start(execution, plan.path)
+        return None
+
+
+def configuration_message(state: GraspState) -> GraspConfiguration:
+    """c = (g_po, η, θ, F) as a GraspConfiguration (η 5 per finger, F in the object frame)."""
+    F = np.asarray(state.object_wrench, dtype=float)
+    wrench = Wrench()
+    wrench.force.x, wrench.force.y, wrench.force.z = (float(v) for v in F[:3])
+    wrench.torque.x, wrench.torque.y, wrench.torque.z = (float(v) for v in F[3:])
+    return GraspConfiguration(
+        object_pose=pose_from_se3(state.object_pose),
+        contact_coordinates=np.asarray(state.contact_coordinates, dtype=float).ravel().tolist(),
+        joint_positions=np.asarray(state.joint_positions, dtype=float).tolist(),
+        object_wrench=wrench)
+
+
+def obstacle_from_marker(marker: Marker) -> Obstacle:
+    """A CUBE, SPHERE or CYLINDER marker (frame 'world') as an Obstacle; ValueError otherwise.
+
+    scale is the marker's full extent [m]: a box of half extents scale / 2; a sphere of radius
+    scale.x / 2 (an ellipsoid if the scales differ); a cylinder of radius max(scale.x,
+    scale.y) / 2 (an elliptic one is enclosed) and half height scale.z / 2, axis along z.
+    """
+    if marker.header.frame_id != topics.WORLD_FRAME:
+        raise ValueError(f'frame {marker.header.frame_id!r} is not {topics.WORLD_FRAME!r}')
+    scale = np.array([marker.scale.x, marker.scale.y, marker.scale.z], dtype=float)
+    if not np.all(np.isfinite(scale)) or np.any(scale <= 0.0):
+        raise ValueError(f'scale {scale.tolist()} must be positive [m]')
+    pose = se3_from_pose(marker.pose)
+    name = f'marker:{marker.ns}/{marker.id}'
+    if marker.type == Marker.CUBE:
+        return Obstacle(name, 'box', tuple(scale / 2.0), pose)
+    if marker.type == Marker.SPHERE:
+        if np.allclose(scale, scale[0]):
+            return Obstacle(name, 'sphere', (scale[0] / 2.0,), pose)
+        return Obstacle(name, 'ellipsoid', tuple(scale / 2.0), pose)
+    if marker.type == Marker.CYLINDER:
+        return Obstacle(name, 'cylinder', (max(scale[0], scale[1]) / 2.0, scale[2] / 2.0), pose)
+    raise ValueError(f'marker type {marker.type} is not an obstacle shape (CUBE {Marker.CUBE}, '
+                     f'SPHERE {Marker.SPHERE}, CYLINDER {Marker.CYLINDER})')
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    executor = MultiThreadedExecutor(num_threads=4)
+    try:
+        node = PlannerNode()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ParameterError, CosamError) as error:
+        # A bad parameter: say which, and refuse to start.
+        print(f'[planner] cannot start: {error}', flush=True)
+        raise SystemExit(2) from error
+    finally:
+        executor.shutdown()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

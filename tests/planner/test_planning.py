@@ -1,0 +1,316 @@
+"""Problem 3: the direct screw path, the path around the obstacle, unreachable and bad goals."""
+
+import dataclasses
+import math
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from cosam_core.inverse_kinematics import grasp_configuration
+from cosam_core.screws import sample_times
+from cosam_planner.feasibility import CollisionScene, FeasibilityChecker, Obstacle
+from cosam_planner.planning import (
+    PLANNED,
+    UNREACHABLE,
+    ManipulationPlanner,
+    PlannerConfig,
+    SpeedProfile,
+    check_goal,
+    contact_triangle_quality,
+    measured_state,
+)
+import models
+
+RADIUS = 0.035
+# Coarser samples than the graph's 2 ms keep the every-sample checks short.
+T0 = 0.02
+LIFT_GOAL = models.ball_pose(models.SECTION5_BALL_START + [0.0, 0.0, models.SECTION5_LIFT])
+
+
+def make_planner(scene: str = 'scene', obstacles=(), **config) -> ManipulationPlanner:
+    checker = FeasibilityChecker(models.hand(), CollisionScene(scene, RADIUS, obstacles))
+    config.setdefault('verify_stride', 1)
+    return ManipulationPlanner(checker, PlannerConfig(**config))
+
+
+def home_state(planner: ManipulationPlanner, eta=models.SECTION5_INITIAL_ETA):
+    pose = models.ball_pose(models.SECTION5_BALL_START)
+    q = grasp_configuration(planner.hand, pose, RADIUS, eta)
+    return measured_state(planner.checker, pose, q)
+
+
+def assert_every_sample_feasible(planner: ManipulationPlanner, path, force_stride: int = 1):
+    """Definition 1 on every sample (the grasp forces on every force_stride-th one)."""
+    for k, state in enumerate(path.states):
+        result = planner.checker.check(state, check_forces=k % force_stride == 0)
+        assert result.feasible, f'sample {k}: {result}'
+
+
+def assert_within_limits(planner: ManipulationPlanner, path):
+    """Velocity limits (7): object speed, contact speed and joint speeds between samples."""
+    cfg = planner.config
+    dt = np.diff(path.times)
+    p = np.array([s.object_pose.translation for s in path.states])
+    speed = np.linalg.norm(np.diff(p, axis=0), axis=1) / dt
+    assert speed.max() <= cfg.max_linear_speed * 1.001
+    alpha = np.array([s.contact_coordinates[:, 0:2] for s in path.states])
+    contact_rate = np.abs(np.diff(alpha, axis=0)).max(axis=(1, 2)) / dt
+    assert contact_rate.max() <= cfg.max_contact_speed * 1.001
+    q = np.array([s.joint_positions for s in path.states])
+    joint_rate = np.abs(np.diff(q, axis=0)) / dt[:, None]
+    assert np.all(joint_rate <= planner.joint_speed_limit * 1.001)
+
+
+def test_section5_lift_is_the_direct_screw_with_contacts_to_the_optimum():
+    planner = make_planner()
+    start = home_state(planner)
+    result = planner.plan(start, LIFT_GOAL, T0)
+    assert result.status == PLANNED, result.reason
+    path = result.path
+    assert path.method == 'direct'
+    # Eq. (11): samples at k T0 up to T; the first is the start itself, the last the goal.
+    np.testing.assert_allclose(path.times, sample_times(path.duration, T0))
+    assert path.states[0] is start
+    assert np.allclose(path.states[-1].object_pose.homogeneous, LIFT_GOAL.homogeneous,
+                       atol=1e-12)
+    # Straight up along the screw (no lateral motion).
+    p = np.array([s.object_pose.translation for s in path.states])
+    assert np.abs(p[:, 0:2]).max() < 1e-12
+    assert np.all(np.diff(p[:, 2]) >= -1e-12)
+    # Grasp quality rises from the §5 start to the equilateral optimum (footnote 1).
+    assert path.quality[0] == pytest.approx(0.8015, abs=1e-3)
+    assert path.quality[-1] == pytest.approx(1.0, abs=1e-6)
+    assert np.all(np.diff(path.quality) >= -1e-9)
+    final = path.states[-1].contact_coordinates
+    np.testing.assert_allclose(np.rad2deg(final[:, 1]), [170.0, -70.0, 50.0], atol=1e-4)
+    np.testing.assert_allclose(final[:, 0], 0.0, atol=1e-9)
+    # F is the gravity compensation all along.
+    for state in path.states:
+        np.testing.assert_allclose(state.object_wrench, [0, 0, 0.08 * 9.81, 0, 0, 0],
+                                   atol=1e-12)
+    assert_every_sample_feasible(planner, path, force_stride=4)
+    assert_within_limits(planner, path)
+    # The spin joints roll the tips: finger Three's contact moved 30° along the equator.
+    spin = planner.hand.spin_indices[2]
+    assert abs(path.states[-1].joint_positions[spin] - start.joint_positions[spin]) > 1.0
+
+
+def test_duration_and_speed_requests():
+    planner = make_planner()
+    # From the equilateral contacts: only the object moves, so its speed limit decides.
+    start = home_state(planner, models.SECTION5_FINAL_ETA)
+    goal = models.ball_pose(models.SECTION5_BALL_START + [0.0, 0.0, 0.01])
+    fast = planner.plan(start, goal, T0).path
+    assert fast.duration == pytest.approx(0.01 / 0.01 + planner.config.acceleration_time)
+    slow = planner.plan(start, goal, T0, duration=3.0 * fast.duration).path
+    assert slow.duration == pytest.approx(3.0 * fast.duration)
+    # A duration below the limits' minimum is stretched to it.
+    short = planner.plan(start, goal, T0, duration=0.1).path
+    assert short.duration == pytest.approx(fast.duration)
+    # A lower speed limit in the goal applies.
+    limited = planner.plan(start, goal, T0, max_linear_speed=0.002).path
+    p = np.array([s.object_pose.translation for s in limited.states])
+    speed = np.linalg.norm(np.diff(p, axis=0), axis=1) / np.diff(limited.times)
+    assert speed.max() <= 0.002 * 1.001
+    assert limited.duration > fast.duration
+
+
+def test_rotation_goal():
+    planner = make_planner()
+    start = home_state(planner)
+    goal = pin.SE3(pin.exp3(np.array([0.0, 0.0, 0.2])), models.SECTION5_BALL_START
+                   + [0.0, 0.0, 0.02])
+    result = planner.plan(start, goal, T0)
+    assert result.status == PLANNED, result.reason
+    path = result.path
+    assert np.allclose(path.states[-1].object_pose.homogeneous, goal.homogeneous, atol=1e-12)
+    # The goal contacts are the equilateral triangle in the world, so 0.2 rad less in the
+    # rotated object frame.
+    final = np.rad2deg(path.states[-1].contact_coordinates[:, 1])
+    np.testing.assert_allclose(final, np.array([170.0, -70.0, 50.0]) - np.rad2deg(0.2),
+                               atol=1e-4)
+    assert_every_sample_feasible(planner, path, force_stride=3)
+    assert_within_limits(planner, path)
+
+
+def test_obstacle_blocks_the_screw_and_the_planner_goes_around():
+    planner = make_planner('scene_obstacle')
+    start = home_state(planner)
+    # The straight screw is blocked: some configuration along it collides with the obstacle.
+    blocked = [planner.evaluate(models.ball_pose(models.SECTION5_BALL_START + [0, 0, dz]),
+                                models.SECTION5_INITIAL_ETA[:, 0:2], None, np.zeros(3))[1]
+               for dz in np.linspace(0.0, models.SECTION5_LIFT, 11)]
+    assert any(r.violated == 'collision: ball_geom-obstacle' for r in blocked)
+    result = planner.plan(start, LIFT_GOAL, T0)
+    assert result.status == PLANNED, result.reason
+    path = result.path
+    assert path.method == 'rrt'
+    assert len(path.waypoints) >= 3
+    assert np.allclose(path.states[-1].object_pose.homogeneous, LIFT_GOAL.homogeneous,
+                       atol=1e-12)
+    assert_every_sample_feasible(planner, path)
+    assert_within_limits(planner, path)
+    # Independently of the checker: MuJoCo's distance from the obstacle to the ball and to
+    # every hand collision geom stays positive at every sample.
+    model = models.scene_model('scene_obstacle')
+    data = mujoco.MjData(model)
+    obstacle = model.geom('obstacle').id
+    others = [g for g in range(model.ngeom) if model.geom(g).name.endswith('_collision')
+              and model.geom_bodyid[g] != 0 and model.geom(g).name != 'palm_collision']
+    others.append(model.geom('ball_geom').id)
+    fromto = np.zeros(6)
+    closest = math.inf
+    for state in path.states:
+        data.qpos[:12] = state.joint_positions
+        data.qpos[12:15] = state.object_pose.translation
+        data.qpos[15:19] = pin.Quaternion(state.object_pose.rotation).coeffs()[[3, 0, 1, 2]]
+        mujoco.mj_kinematics(model, data)
+        for g in others:
+            closest = min(closest, mujoco.mj_geomDistance(model, data, obstacle, g, 0.05,
+                                                          fromto))
+    assert closest > 0.0
+    assert path.quality[-1] == pytest.approx(1.0, abs=1e-6)
+
+
+def test_the_same_seed_gives_the_same_path():
+    first = make_planner('scene_obstacle', seed=3).plan(home_state(make_planner()), LIFT_GOAL,
+                                                         0.1)
+    second = make_planner('scene_obstacle', seed=3).plan(home_state(make_planner()), LIFT_GOAL,
+                                                          0.1)
+    assert first.success and second.success
+    assert len(first.path.states) == len(second.path.states)
+    for a, b in zip(first.path.states, second.path.states, strict=True):
+        np.testing.assert_array_equal(a.joint_positions, b.joint_positions)
+
+
+def lid() -> Obstacle:
+    """A disc over the ball, wider than the ball can get round in a ±30 mm workspace, low
+    enough that the fingers reach round it to a ball above."""
+    return Obstacle('lid', 'cylinder', (0.07, 0.003), pin.SE3(np.eye(3), np.array(
+        [0.0, 0.0, 0.132])))
+
+
+def test_a_goal_no_path_reaches_is_unreachable_after_the_iteration_budget():
+    planner = make_planner(obstacles=[lid()], workspace_min=(-0.03, -0.03, 0.07),
+                           workspace_max=(0.03, 0.03, 0.23), max_iterations=20,
+                           time_budget=120.0)
+    start = home_state(planner)
+    # The goal itself is feasible: there are contacts and joint angles above the lid.
+    goal_node, reason = planner.goal_contacts(LIFT_GOAL, start.contact_coordinates[:, 0:2],
+                                              np.zeros(3))
+    assert goal_node is not None, reason
+    result = planner.plan(start, LIFT_GOAL, T0)
+    assert result.status == UNREACHABLE
+    assert result.path is None
+    assert 'no feasible path found in 20 RRT iterations' in result.reason
+    assert 'lid' in result.reason or 'reach' in result.reason
+
+
+def test_a_goal_no_path_reaches_is_unreachable_after_the_time_budget():
+    planner = make_planner(obstacles=[lid()], workspace_min=(-0.03, -0.03, 0.07),
+                           workspace_max=(0.03, 0.03, 0.23), max_iterations=10**9,
+                           time_budget=1.5)
+    result = planner.plan(home_state(planner), LIFT_GOAL, T0)
+    assert result.status == UNREACHABLE
+    assert 'within the planning budget of 1.5 s' in result.reason
+    assert 'configurations checked' in result.reason
+
+
+@pytest.mark.parametrize('position, quaternion, frame, duration, expected', [
+    ([np.nan, 0.0, 0.1], [0, 0, 0, 1], 'world', 0.0, 'not 3 finite'),
+    ([0.0, np.inf, 0.1], [0, 0, 0, 1], 'world', 0.0, 'not 3 finite'),
+    ([0.0, 0.0, 0.1], [0, 0, 0, 0], 'world', 0.0, 'norm 0'),
+    ([0.0, 0.0, 0.1], [0, 0, 0, 1.5], 'world', 0.0, 'norm 1.5'),
+    ([0.0, 0.0, 0.1], [np.nan, 0, 0, 1], 'world', 0.0, 'not a finite quaternion'),
+    ([0.0, 0.0, 0.1], [0, 0, 0, 1], 'map', 0.0, "unknown goal frame 'map'"),
+    ([0.0, 0.0, 0.1], [0, 0, 0, 1], '', 0.0, "unknown goal frame ''"),
+    ([0.0, 0.0, 0.1], [0, 0, 0, 1], 'world', -1.0, 'duration -1.0'),
+    ([0.0, 0.0, 0.1], [0, 0, 0, 1], 'world', 7200.0, 'duration 7200.0'),
+    ([0.0, 0.0, 0.1], [0, 0, 0, 1], 'world', np.nan, 'duration nan'),
+])
+def test_malformed_goals_are_invalid(position, quaternion, frame, duration, expected):
+    pose, reason = check_goal(np.array(position), np.array(quaternion, dtype=float), frame,
+                              duration)
+    assert pose is None
+    assert expected in reason
+
+
+def test_goal_checks_accept_and_normalise():
+    pose, reason = check_goal(np.array([0.0, 0.0, 0.1]), np.array([0.0, 0.0, 0.0, 1.0005]),
+                              'world', 0.0)
+    assert reason == ''
+    np.testing.assert_allclose(pose.rotation, np.eye(3), atol=1e-12)
+    pose, reason = check_goal(np.zeros(3), np.array([0, 0, 0, 1.0]), 'world', 1.0, -0.1)
+    assert pose is None and 'max_linear_speed' in reason
+
+
+@pytest.mark.parametrize('center, expected', [
+    ([0.0, 0.0, 0.5], 'outside the workspace box'),
+    ([0.0, 0.0, 0.14], 'the goal pose is in collision: collision: ball_geom-obstacle'),
+    ([0.0, 0.0, 0.072], 'no feasible grasp at the goal pose: reach: finger'),
+])
+def test_goals_out_of_reach_or_in_collision_are_unreachable_at_once(center, expected):
+    planner = make_planner('scene_obstacle')
+    result = planner.plan(home_state(planner), models.ball_pose(center), T0)
+    assert result.status == UNREACHABLE
+    assert expected in result.reason
+    assert result.iterations == 0
+
+
+def test_an_infeasible_start_is_reported():
+    planner = make_planner()
+    start = home_state(planner)
+    q = start.joint_positions.copy()
+    q[0] += 0.05
+    result = planner.plan(dataclasses.replace(start, joint_positions=q), LIFT_GOAL, T0)
+    assert result.status == UNREACHABLE
+    assert 'the start configuration is not feasible: closure: finger1' in result.reason
+
+
+def test_first_infeasible_finds_a_new_obstacle_on_the_path():
+    planner = make_planner()
+    start = home_state(planner)
+    path = planner.plan(start, LIFT_GOAL, 0.1).path
+    assert planner.first_infeasible(path.states) is None
+    # A box beside the ball's way up, 130-150 mm high.
+    box = Obstacle('marker:test/0', 'box', (0.01, 0.01, 0.01),
+                   pin.SE3(np.eye(3), np.array([0.03, 0.0, 0.14])))
+    planner.checker.set_scene(planner.checker.scene.with_obstacles([box]))
+    k, result = planner.first_infeasible(path.states, stride=1)
+    assert result.kind == 'collision' and 'marker:test/0' in result.violated
+    assert 0 < k < len(path.states) - 1
+    z = path.states[k].object_pose.translation[2]
+    assert 0.09 < z < 0.15
+    # Samples behind the current one are not re-checked.
+    assert planner.first_infeasible(path.states, start_index=len(path.states) - 1) is None
+
+
+def test_hold_path_is_the_state_itself():
+    planner = make_planner()
+    start = home_state(planner)
+    hold = planner.hold_path(start, T0)
+    assert hold.method == 'hold' and hold.states == [start] and hold.duration == 0.0
+
+
+def test_speed_profile_starts_and_ends_at_rest_within_full_speed():
+    for length in (10.0, 0.3):
+        profile = SpeedProfile(length, 1.0)
+        t = np.linspace(0.0, profile.duration, 20001)
+        s = np.array([profile.fraction(v) for v in t]) * length
+        speed = np.diff(s) / np.diff(t)
+        assert s[0] == 0.0 and s[-1] == pytest.approx(length)
+        assert np.all(speed >= -1e-9) and speed.max() <= 1.0 + 1e-6
+        assert speed[0] < 1e-3 and speed[-1] < 1e-3
+    assert SpeedProfile(10.0, 1.0).duration == pytest.approx(11.0)
+    assert SpeedProfile(0.25, 1.0).duration == pytest.approx(1.0)
+
+
+def test_contact_triangle_quality():
+    equilateral = np.deg2rad([[0.0, 170.0], [0.0, -70.0], [0.0, 50.0]])
+    assert contact_triangle_quality(equilateral, RADIUS) == pytest.approx(1.0)
+    start = models.SECTION5_INITIAL_ETA[:, 0:2]
+    both = contact_triangle_quality(np.array([equilateral, start]), RADIUS)
+    assert both[0] == pytest.approx(1.0) and both[1] == pytest.approx(0.8015, abs=1e-3)
+    assert contact_triangle_quality(np.zeros((3, 2)), RADIUS) == 0.0
