@@ -134,10 +134,8 @@ def main() -> None:
         f'{"feasible":>9} {"max rel obj err":>16} {"x CVXPY":>8}'
     )
     for solver in args.solvers or SOLVERS:
-        if solver in ('osqp', 'clarabel', 'highs', 'quadprog') and args.count > 200:
-            count = 200
-        else:
-            count = args.count
+        # The slow (iterative) solvers get fewer wrenches to keep the run short.
+        count = min(args.count, 100 if solver in ('osqp', 'highs', 'clarabel') else args.count)
         for warm, data in ((False, wrenches[:count]), (True, trajectory[:count])):
             times, feasible, qps, instances = time_ours(problem, data, solver, warm)
             median, p99 = summary(times)

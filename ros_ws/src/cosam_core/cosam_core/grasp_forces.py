@@ -25,22 +25,32 @@ Every friction cone {||x_t|| <= mu x_n} is replaced by the polyhedral cone spann
 its surface, ``(mu cos theta_j, mu sin theta_j, 1)``, written as facet inequalities
 ``cos(theta_mid) x_1 + sin(theta_mid) x_2 <= mu cos(gap / 2) x_3`` between neighbouring rays.
 Such an inscribed polyhedron lies inside the exact cone, so every QP solution is exactly
-feasible for eq. (3) (up to rounding, guarded by a 1e-10 relative shrink of mu): there is no
-repair step that could break F = G x or the effort limits. The approximation is refined where
-it matters: after each QP, each contact whose force sits on its polyhedron boundary gets new
-rays at its current tangential direction phi and at phi ± delta_k, with delta_k shrinking
-geometrically per iteration. The polyhedron then has a vertex on the exact cone right where
-the optimum lies, so the QP optimum converges to the second-order-cone optimum in a few QPs
-(typically 3-6; the inscribed facet around the optimum is within cos(delta_k / 2) of the cone).
-Refinement stops when the relative objective change falls below ``objective_rtol`` or no
-contact touches its polyhedron (then the cones are inactive and the QP optimum is exact).
+feasible for eq. (3) (up to rounding, guarded by shrinking mu by 1e-10 relative, 1e-7 for
+iterative solvers, which meet constraints only to eps_abs): there is no
+repair step that could break F = G x or the effort limits.
+
+Refinement is driven and stopped by the duals (column generation with a certificate). After
+each QP the facet multipliers of contact i, s_i = Σ_j lam_ij a_ij, are projected onto the dual
+cone K*_i; with the QP's other multipliers they are multipliers of the EXACT second-order-cone
+problem, and the Lagrangian dual function there (closed form, P is positive definite) is a
+lower bound of the exact optimum (weak duality). The QP objective minus that bound is a
+certified duality gap; refinement stops when it is below ``gap_rtol`` × |objective|, so the
+returned objective is within gap_rtol (5e-5) of the exact optimum. When the force sits on a
+ray the QP's multipliers are not unique; a "dual polish" refits them along the exact cone
+normals by least squares, which certifies such vertex optima at once. Otherwise, each contact
+whose s_i is not in -K*_i gets the ray theta* = atan2(s_i2, s_i1) (the exact-cone ray that most
+improves the objective: the pricing step), its force's own direction phi, and the ray midway
+between them (phi and theta* bracket the optimum's direction). Typically 3-5 QPs cold, 1-2
+warm.
 
 This beats the alternatives for our sizes: an outer (tangent-plane) approximation converges as
 fast but returns forces slightly outside the cone, and repairing them moves G x; a conic solver
 (Clarabel) is exact but about 10× slower per solve than a dense active-set QP (DAQP) on 9-12
-variables. Warm start is structural and therefore always safe: the previous result's rays seed
-the polyhedra (any ray set is a valid inner approximation, so a stale warm start can cost
-iterations but never correctness), and DAQP also gets the previous forces as a primal start.
+variables. Warm start is structural and therefore always safe: rays around the previous
+result's force directions seed the polyhedra (any ray set is a valid inner approximation, so a
+stale warm start can cost iterations but never correctness), the previous problem structure
+(constant rows) is reused when the read-only problem arrays are the same objects, and DAQP
+also gets the previous forces as a primal start.
 ProxQP's WARM_START_WITH_PREVIOUS_RESULT (unsafe in proxsuite 0.8.0) is never used.
 
 Infeasibility: if the polyhedral problem is infeasible, an always-feasible elastic problem
@@ -82,7 +92,7 @@ SOLVERS = QPSOLVERS_SOLVERS + ('proxsuite', 'daqp-direct')
 # Fastest solver that was always right in benchmarks/bench_grasp_forces.py.
 DEFAULT_SOLVER = 'daqp'
 # Solvers with exact (active-set) constraint satisfaction; the others get eps_abs.
-ACTIVE_SET_SOLVERS = ('daqp', 'quadprog')
+ACTIVE_SET_SOLVERS = ('daqp', 'daqp-direct', 'quadprog')
 
 
 @dataclass(frozen=True)
@@ -310,10 +320,12 @@ class GraspForceResult:
         return float(np.min(self.margins))
 
 
-# Rays of the first polyhedral cone: a square pyramid, rotated by 45° so its facets face ±x, ±y.
-_BASE_ANGLES = np.array([0.25, 0.75, 1.25, 1.75]) * math.pi
+# Rays of the first polyhedral cone: an octagonal pyramid with facets facing ±x, ±y (8 rays
+# save about half a QP per cold solve over 4 in the benchmark).
+_BASE_ANGLES = (np.arange(8) + 0.5) * (math.pi / 4.0)
 # mu is shrunk by this relative amount in the polyhedra so rounding stays inside the cone.
-_MU_SHRINK = 1e-10
+# Iterative solvers meet constraints only to eps_abs, so their polyhedra keep a wider berth.
+_MU_SHRINK = {'active_set': 1e-10, 'iterative': 1e-7}
 # Tikhonov weight on x in the elastic problem (keeps its QP strictly convex).
 _ELASTIC_REGULARISATION = 1e-8
 # Rays closer than this [rad] to an existing one are not added.
@@ -324,7 +336,7 @@ _TWO_PI = 2.0 * math.pi
 class _Workspace:
     """Per-solve constants: scaling, the friction contacts and their cone parameters."""
 
-    def __init__(self, problem: GraspForceProblem, scale: float):
+    def __init__(self, problem: GraspForceProblem, scale: float, mu_shrink: float):
         self.problem = problem
         self.scale = scale
         self.m = problem.force_dimension
@@ -335,7 +347,7 @@ class _Workspace:
         self.friction_contacts = friction
         self.cone_start = [self.slices[i].start for i in friction]
         self.cone_mu = [float(problem.mu[i]) for i in friction]
-        self.cone_mu_inner = [mu * (1.0 - _MU_SHRINK) for mu in self.cone_mu]
+        self.cone_mu_inner = [mu * (1.0 - mu_shrink) for mu in self.cone_mu]
         # Margin shift of the normal force: x - s t e_3 in the cone <=> d_i(x) >= t.
         self.cone_shift = [math.sqrt(1.0 + mu * mu) / mu for mu in self.cone_mu]
         self.has_limits = problem.J is not None and bool(
@@ -867,6 +879,26 @@ def _stage(work, cones, family, solver, tolerances, initvals, warm=False):
     )
 
 
+def _seed_cold_rays(work: _Workspace, cones: _Cones) -> None:
+    """Add, per contact, the direction of the least-norm force x_ls = W^-1 G' (G W^-1 G')^-1 F.
+
+    Without cones the forces would go there; when x_ls leaves a cone the optimum is usually on
+    that cone near the same tangential direction (saves about half a QP per cold solve).
+    """
+    problem = work.problem
+    inverse_weights = 1.0 / problem.force_weights
+    try:
+        x_ls = inverse_weights * (
+            problem.G.T @ np.linalg.solve((problem.G * inverse_weights) @ problem.G.T, problem.F)
+        )
+    except np.linalg.LinAlgError:
+        return
+    values = x_ls.tolist()
+    for slot, start in enumerate(work.cone_start):
+        if values[start] != 0.0 or values[start + 1] != 0.0:
+            cones.add(slot, [math.atan2(values[start + 1], values[start])])
+
+
 class _Structure:
     """What a solve derives from a problem's fixed data (all but F): workspace, constant rows.
 
@@ -875,21 +907,21 @@ class _Structure:
     the read-only arrays, which then cannot have changed.
     """
 
-    def __init__(self, problem: GraspForceProblem, objective: str):
+    def __init__(self, problem: GraspForceProblem, objective: str, mu_shrink: float):
         self.arrays = _structure_arrays(problem)
-        self.settings = (problem.models, problem.max_normal_force, objective)
-        self.work = _Workspace(problem, 1.0)
+        self.settings = (problem.models, problem.max_normal_force, objective, mu_shrink)
+        self.work = _Workspace(problem, 1.0, mu_shrink)
         m = self.work.m
         self.margin_column = None if objective == 'min_force' else m
         n_var = m + (0 if self.margin_column is None else 1)
         self.C0, self.d0 = _constant_rows(self.work, n_var, self.margin_column, None)
 
-    def matches(self, problem: GraspForceProblem, objective: str) -> bool:
+    def matches(self, problem: GraspForceProblem, objective: str, mu_shrink: float) -> bool:
         arrays = _structure_arrays(problem)
         return (
             all(a is b for a, b in zip(arrays, self.arrays, strict=True))
             and all(a is None or not a.flags.writeable for a in arrays)
-            and self.settings == (problem.models, problem.max_normal_force, objective)
+            and self.settings == (problem.models, problem.max_normal_force, objective, mu_shrink)
         )
 
 
@@ -962,8 +994,9 @@ def solve_grasp_forces(
 
     scale = _force_scale(problem)
     structure = warm_start._structure if warm_start is not None else None
-    if structure is None or not structure.matches(problem, objective):
-        structure = _Structure(problem, objective)
+    mu_shrink = _MU_SHRINK['active_set' if solver in ACTIVE_SET_SOLVERS else 'iterative']
+    if structure is None or not structure.matches(problem, objective, mu_shrink):
+        structure = _Structure(problem, objective, mu_shrink)
     work = structure.work
     # Only F differs between problems sharing a structure.
     work.problem = problem
@@ -974,6 +1007,8 @@ def solve_grasp_forces(
     if len(rays) != len(work.friction_contacts):
         rays = None
     cones = _Cones(work, rays, tolerances.max_rays)
+    if rays is None:
+        _seed_cold_rays(work, cones)
     initvals = None
     if (
         warm_start is not None
