@@ -57,10 +57,13 @@ class NodeKind:
 
     @property
     def config(self) -> Path:
-        """The node's parameter file: ros_ws/src/<package>/config/<node>.yaml."""
-        name = 'planner' if self.module == 'planner_node' else (
-            'simulator' if self.module == 'simulator_node' else self.module)
-        return SOURCE_DIR / self.package / 'config' / f'{name}.yaml'
+        """The node's parameter file: ros_ws/src/<package>/config/<node>.yaml, else the
+        package's shared one (cosam_controller/config/controller.yaml)."""
+        name = self.module.removesuffix('_node')
+        directory = SOURCE_DIR / self.package / 'config'
+        shared = directory / f'{self.package.removeprefix("cosam_")}.yaml'
+        own = directory / f'{name}.yaml'
+        return own if own.exists() or not shared.exists() else shared
 
 
 _SENSORS = ('/hand/contacts', '/hand/joint_states')

@@ -3,10 +3,12 @@ nodes:
   simulator:
     lock_spin_joints: true
   planner:
-  object_motion_generator:
-  contact_motion_generator:
-  grasp_force_optimizer:
-  compliant_motion_control:
+  # The controller's model must know the spin joints are held (the planner has no such
+  # parameter yet: it plans as if they turned, so the controller has to abort safely).
+  object_motion_generator: {lock_spin_joints: true}
+  contact_motion_generator: {lock_spin_joints: true}
+  grasp_force_optimizer: {lock_spin_joints: true}
+  compliant_motion_control: {lock_spin_joints: true}
 goal:
   position: [0.0, 0.0, 0.1]
   relative: true
