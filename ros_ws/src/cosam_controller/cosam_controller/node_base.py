@@ -11,8 +11,6 @@ from typing import Optional
 
 from geometry_msgs.msg import PoseStamped
 import numpy as np
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
@@ -23,6 +21,7 @@ from cosam_core.hand_model import load_hand_model
 from cosam_msgs.msg import ContactArray, GraspPath
 from cosam_ros import topics
 from cosam_ros.conversions import sample_from_time, se3_from_pose, time_from_sample
+from cosam_ros.main import run
 from cosam_ros.parameters import ParameterError, ParameterSpec, declare_parameters
 from cosam_ros.sync import SampleSynchronizer, vision_sample
 
@@ -144,18 +143,5 @@ class ControllerNode(Node):
 
 
 def run_node(node_class) -> None:
-    """main() of a controller node: the Jazzy spin pattern; bad parameters exit 2."""
-    rclpy.init()
-    node = None
-    try:
-        node = node_class()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ParameterError, CosamError) as error:
-        print(f'[{node_class.__name__}] cannot start: {error}', flush=True)
-        raise SystemExit(2) from error
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    """main() of a controller node (cosam_ros.main.run)."""
+    run(node_class, node_class.__name__)

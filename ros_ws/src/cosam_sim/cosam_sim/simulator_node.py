@@ -20,8 +20,6 @@ import time
 from geometry_msgs.msg import PoseStamped
 import numpy as np
 import pinocchio as pin
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -31,6 +29,7 @@ from cosam_msgs.msg import ContactArray
 from cosam_msgs.srv import ResetGrasp
 from cosam_ros import topics
 from cosam_ros.conversions import contact_message, nanoseconds, pose_stamped, time_from_sample
+from cosam_ros.main import run
 from cosam_ros.parameters import ParameterError, ParameterSpec, declare_parameters
 from cosam_sim.simulation import HandSimulation, SimulationConfig
 
@@ -269,21 +268,7 @@ def _se3(position: np.ndarray, quat_xyzw: np.ndarray) -> pin.SE3:
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SimulatorNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ParameterError, CosamError) as error:
-        # A bad parameter or scene: say which, and refuse to start.
-        print(f'[simulator] cannot start: {error}', flush=True)
-        raise SystemExit(2) from error
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run(SimulatorNode, 'simulator', args)
 
 
 if __name__ == '__main__':
