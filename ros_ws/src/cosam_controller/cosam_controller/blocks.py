@@ -287,6 +287,7 @@ class MeasuredGrasp:
     in_contact: np.ndarray
     eta: np.ndarray
     gaps: np.ndarray
+    _rotations: Optional[np.ndarray] = field(default=None, repr=False)
 
     @classmethod
     def from_measurements(cls, hand: HandModel, q: np.ndarray, T_world_object: pin.SE3,
@@ -311,9 +312,11 @@ class MeasuredGrasp:
                    np.asarray(in_contact, dtype=bool), np.array(etas), np.array(gaps))
 
     def contact_rotations_world(self) -> np.ndarray:
-        """(3, 3, 3) contact frames R_world_contact (z = inward normal)."""
-        return np.array([contact_frame(p, n)[1] for p, n in zip(self.contact_points,
-                                                                 self.normals, strict=True)])
+        """(3, 3, 3) contact frames R_world_contact (z = inward normal), computed once."""
+        if self._rotations is None:
+            self._rotations = np.array([contact_frame(p, n)[1] for p, n in zip(
+                self.contact_points, self.normals, strict=True)])
+        return self._rotations
 
 
 @dataclass

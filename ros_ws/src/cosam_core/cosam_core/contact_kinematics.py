@@ -25,10 +25,13 @@ tip and object-in-tip velocities expressed in their own moving frame), as in Mur
 The gap is the distance between the two surfaces [m] (negative: penetration).
 """
 
+import math
+
 import numpy as np
 import pinocchio as pin
 
 from cosam_core.exceptions import InvalidInputError
+from cosam_core.linalg import cross
 
 # Latitudes this close to ±90° are chart singularities (the longitude is undefined there).
 POLE_MARGIN = 1e-6
@@ -48,10 +51,11 @@ def sphere_direction(alpha: np.ndarray) -> np.ndarray:
 
 def sphere_gauss_frame(alpha: np.ndarray) -> np.ndarray:
     """Gauss frame at α = (u, v) [rad]: columns east, north, outward normal (3×3 rotation)."""
-    u, v = alpha
-    east = np.array([-np.sin(v), np.cos(v), 0.0])
-    north = np.array([-np.sin(u) * np.cos(v), -np.sin(u) * np.sin(v), np.cos(u)])
-    return np.column_stack([east, north, sphere_direction(alpha)])
+    su, cu = math.sin(alpha[0]), math.cos(alpha[0])
+    sv, cv = math.sin(alpha[1]), math.cos(alpha[1])
+    return np.array([[-sv, -su * cv, cu * cv],
+                     [cv, -su * sv, cu * sv],
+                     [0.0, cu, su]])
 
 
 def sphere_coordinates(direction: np.ndarray) -> np.ndarray:
@@ -131,7 +135,7 @@ def contact_coordinates(
     alpha_f = sphere_coordinates(-R_o_f.T @ n_o)
     x_o = sphere_gauss_frame(alpha_o)[:, 0]
     x_f = R_o_f @ sphere_gauss_frame(alpha_f)[:, 0]
-    psi = np.arctan2(n_o @ np.cross(x_f, x_o), x_f @ x_o)
+    psi = np.arctan2(n_o @ cross(x_f, x_o), x_f @ x_o)
     return wrap_angle(np.array([alpha_o[0], alpha_o[1], psi, alpha_f[0], alpha_f[1]]))
 
 
@@ -260,7 +264,7 @@ def montana_contact_rates(
     omega_tip = R_f_Lf @ omega
     # Tip-centre velocity = contact-point velocity + ω × (−r z_f).
     v_contact = R_f_Lf @ np.array([v_slide[0], v_slide[1], 0.0])
-    v_centre = v_contact + np.cross(omega_tip, -tip_radius * R_f_Lf[:, 2])
+    v_centre = v_contact + cross(omega_tip, -tip_radius * R_f_Lf[:, 2])
     return contact_rates(eta, np.concatenate([v_centre, omega_tip]), object_radius, tip_radius)
 
 
@@ -286,7 +290,7 @@ def rolling_contact_rates(
     distance = object_radius + tip_radius
     p_dot = distance * (rate[0] * north_o + rate[1] * np.cos(eta[0]) * east_o)
     # Rolling (no slip at the contact): ṗ = r ω × n_o  ⇔  ω_tangent = n_o × ṗ / r.
-    omega_o = np.cross(n_o, p_dot) / tip_radius - normal_spin_rate * n_o
+    omega_o = cross(n_o, p_dot) / tip_radius - normal_spin_rate * n_o
     R_o_f = relative_pose(eta, object_radius, tip_radius).rotation
     V = np.concatenate([R_o_f.T @ p_dot, R_o_f.T @ omega_o])
     return contact_rates(eta, V, object_radius, tip_radius)

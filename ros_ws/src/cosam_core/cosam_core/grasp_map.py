@@ -12,6 +12,7 @@ import numpy as np
 
 from cosam_core.contact_models import ContactModel
 from cosam_core.exceptions import InvalidInputError
+from cosam_core.linalg import cross
 
 
 def _as_finite_array(value: object, name: str, shape: tuple[int, ...]) -> np.ndarray:
@@ -90,9 +91,9 @@ def contact_frame(point: np.ndarray, inward_normal: np.ndarray) -> tuple[np.ndar
         raise InvalidInputError('inward_normal must be non-zero', inward_normal)
     z_axis = normal / length
     helper = np.array([1.0, 0.0, 0.0]) if abs(z_axis[2]) > 0.9 else np.array([0.0, 0.0, 1.0])
-    x_axis = np.cross(helper, z_axis)
+    x_axis = cross(helper, z_axis)
     x_axis /= np.linalg.norm(x_axis)
-    y_axis = np.cross(z_axis, x_axis)
+    y_axis = cross(z_axis, x_axis)
     return point.copy(), np.column_stack([x_axis, y_axis, z_axis])
 
 

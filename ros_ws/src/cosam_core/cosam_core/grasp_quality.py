@@ -18,6 +18,7 @@ import numpy as np
 from cosam_core.contact_models import ContactModel
 from cosam_core.exceptions import InvalidInputError
 from cosam_core.grasp_forces import GraspForceProblem, solve_grasp_forces
+from cosam_core.linalg import cross
 
 
 def _points(points: np.ndarray) -> np.ndarray:
@@ -30,7 +31,7 @@ def _points(points: np.ndarray) -> np.ndarray:
 def triangle_area(points: np.ndarray) -> float:
     """Area [m²] of the triangle of three contact points (3, 3) [m] (paper, footnote 1)."""
     p = _points(points)
-    return float(0.5 * np.linalg.norm(np.cross(p[1] - p[0], p[2] - p[0])))
+    return float(0.5 * np.linalg.norm(cross(p[1] - p[0], p[2] - p[0])))
 
 
 def triangle_area_gradient(points: np.ndarray, degenerate_tolerance: float = 1e-12) -> np.ndarray:
@@ -42,12 +43,12 @@ def triangle_area_gradient(points: np.ndarray, degenerate_tolerance: float = 1e-
     normal: InvalidInputError.
     """
     p = _points(points)
-    normal = np.cross(p[1] - p[0], p[2] - p[0])
+    normal = cross(p[1] - p[0], p[2] - p[0])
     twice_area = np.linalg.norm(normal)
     if 0.5 * twice_area < degenerate_tolerance:
         raise InvalidInputError('the contact triangle is degenerate (collinear points)', p)
     u = normal / twice_area
-    return np.array([0.5 * np.cross(u, p[(i + 2) % 3] - p[(i + 1) % 3]) for i in range(3)])
+    return np.array([0.5 * cross(u, p[(i + 2) % 3] - p[(i + 1) % 3]) for i in range(3)])
 
 
 def triangle_area_gradient_in_coordinates(
