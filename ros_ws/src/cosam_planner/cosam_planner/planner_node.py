@@ -183,6 +183,7 @@ class PlannerNode(Node):
         self._contacts: Optional[ContactArray] = None
 
         sensors = MutuallyExclusiveCallbackGroup()
+        obstacles = MutuallyExclusiveCallbackGroup()
         goals = ReentrantCallbackGroup()
         self.path_pub = self.create_publisher(GraspPath, topics.PATH, topics.LATCHED_QOS)
         self.create_subscription(PoseStamped, topics.OBJECT_POSE, self._on_pose,
@@ -194,7 +195,7 @@ class PlannerNode(Node):
         self.create_subscription(ManipulationStatus, topics.STATUS, self._on_status,
                                  topics.SENSOR_QOS, callback_group=sensors)
         self.create_subscription(MarkerArray, topics.OBSTACLES, self._on_obstacles,
-                                 topics.LATCHED_QOS, callback_group=goals)
+                                 topics.LATCHED_QOS, callback_group=obstacles)
         self.create_subscription(PoseStamped, topics.GOAL_POSE, self._on_goal_pose,
                                  topics.COMMAND_QOS, callback_group=goals)
         self.action_server = ActionServer(
@@ -367,8 +368,10 @@ class PlannerNode(Node):
             handle.canceled()
         else:
             handle.abort()
-        log = self.get_logger().info if result.success else self.get_logger().warn
-        log(f'goal ended: code {code}, {reason}')
+        if result.success:
+            self.get_logger().info(f'goal succeeded: {reason}')
+        else:
+            self.get_logger().warn(f'goal ended with code {code}: {reason}')
         return result
 
     def _plan(self, execution: _Execution, goal_pose, request: Manipulate.Goal):
