@@ -66,7 +66,7 @@ class GraphObserver:
 
 def screw_path(observer, k_start, displacement, duration, hold) -> GraspPath:
     """A path moving the object by `displacement` [m] along a screw, contacts as measured."""
-    k_now = observer.latest_sample()
+    k_now = max(k for k in observer.truth if k in observer.contacts)
     start = se3_from_pose(observer.truth[k_now].pose)
     eta = [v for c in observer.contacts[k_now].contacts for v in c.contact_coordinates]
     distance = float(np.linalg.norm(displacement))

@@ -1,0 +1,230 @@
+"""Each CoSAM² block's computation against known answers, without ROS."""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from cosam_controller.blocks import (
+    CompliantMotionControl,
+    ContactMotionGenerator,
+    DesiredPath,
+    GraspForceOptimizer,
+    MeasuredGrasp,
+    ObjectMotionGenerator,
+    area_gradient_in_coordinates,
+    contact_points_on_object,
+    gravity_compensation_wrench,
+    triangle_quality,
+)
+from cosam_controller.safety import GraspMonitor
+from cosam_controller.servo import servo_gains
+from cosam_core.contact_models import cone_margin
+from cosam_core.grasp_quality import optimal_triangle_area, triangle_area
+from cosam_core.hand_model import fingertip_jacobians
+from cosam_core.screws import screw_trajectory
+from cosam_sim.simulation import HandSimulation, SimulationConfig
+from models import SECTION5_FINAL_ETA, SECTION5_INITIAL_ETA, hand
+
+T0 = 0.002
+R = 0.035
+
+
+@pytest.fixture(scope='module')
+def measured():
+    """The §5 initial grasp as measured on the simulated hand (forces from its tactile sensors)."""
+    sim = HandSimulation(SimulationConfig())
+    sim.reset_grasp()
+    q, _, _ = sim.joint_state()
+    p, quat = sim.object_pose(noisy=False)
+    T = pin.SE3(pin.Quaternion(quat[3], quat[0], quat[1], quat[2]).toRotationMatrix(), p)
+    contacts = sim.contacts(noisy=False)
+    forces = np.array([c.force_contact for c in contacts])
+    return MeasuredGrasp.from_measurements(hand(), q, T, R, forces,
+                                           np.array([c.in_contact for c in contacts]))
+
+
+def lift_path(start: pin.SE3, height: float = 0.01, duration: float = 1.0,
+              free: bool = False, eta=SECTION5_INITIAL_ETA) -> DesiredPath:
+    _, poses = screw_trajectory(start, np.array([0, 0, 1.0, 0, 0, 0]), height, duration, T0)
+    n = len(poses)
+    wrench = gravity_compensation_wrench(start, 0.08)
+    return DesiredPath(1, 0, list(poses), np.tile(eta, (n, 1, 1)), np.zeros((n, 12)),
+                       np.tile(wrench, (n, 1)), contacts_free=free)
+
+
+# -- object motion generator -----------------------------------------------------------------
+
+
+def test_object_twist_on_the_path_is_the_screw_feed_forward():
+    start = pin.SE3(np.eye(3), np.array([0, 0, 0.09]))
+    path = lift_path(start, 0.01, 1.0)
+    omg = ObjectMotionGenerator(T0, time_constant=0.1)
+    twist = omg.step(10, path.poses[10], path)
+    expected = pin.log6(path.poses[10].actInv(path.poses[11])).vector / T0
+    np.testing.assert_allclose(twist, expected, atol=1e-12)
+    assert twist[2] > 0 and np.allclose(twist[[0, 1, 3, 4, 5]], 0)
+
+
+def test_object_twist_with_T0_time_constant_is_eq_12():
+    start = pin.SE3(np.eye(3), np.array([0, 0, 0.09]))
+    path = lift_path(start, 0.01, 1.0)
+    omg = ObjectMotionGenerator(T0, time_constant=T0, max_linear_speed=10.0,
+                                max_angular_speed=100.0)
+    measured = pin.SE3(pin.rpy.rpyToMatrix(0.001, -0.002, 0.0005),
+                       path.poses[10].translation + [2e-5, -1e-5, 3e-5])
+    eq12 = pin.log6(measured.actInv(path.poses[11])).vector / T0
+    np.testing.assert_allclose(omg.step(10, measured, path), eq12, rtol=1e-2, atol=1e-4)
+
+
+def test_object_twist_is_clamped_to_the_speed_limits():
+    start = pin.SE3(np.eye(3), np.array([0, 0, 0.09]))
+    path = lift_path(start)
+    far = pin.SE3(np.eye(3), np.array([0.05, 0, 0.09]))
+    twist = ObjectMotionGenerator(T0, max_linear_speed=0.02).step(0, far, path)
+    assert np.linalg.norm(twist[:3]) == pytest.approx(0.02)
+    assert twist[0] < 0   # towards the path
+
+
+# -- contact motion generator ----------------------------------------------------------------
+
+
+def test_area_gradient_in_coordinates_matches_finite_differences():
+    alpha = np.deg2rad([[5.0, 170.0], [-3.0, -50.0], [2.0, 20.0]])
+    g = area_gradient_in_coordinates(alpha, R)
+
+    def area(a):
+        return triangle_area(contact_points_on_object(a, R))
+    h = 1e-7
+    for i in range(3):
+        for j in range(2):
+            d = np.zeros((3, 2))
+            d[i, j] = h
+            assert g[i, j] == pytest.approx((area(alpha + d) - area(alpha - d)) / (2 * h),
+                                            rel=1e-5, abs=1e-12)
+
+
+def test_quality_ascent_moves_the_paper_contacts_towards_the_equilateral(measured):
+    cmg = ContactMotionGenerator(T0, R, hand().tip_radius[0])
+    start = measured.T_world_object
+    rates = cmg.step(0, measured.eta, lift_path(start, free=True), measured.q, hand())
+    # Finger Two (at -50°) moves to smaller longitudes, Finger Three (20°) to larger ones.
+    assert rates[1, 1] < 0 < rates[2, 1]
+    assert np.max(np.abs(rates[:, 1])) <= cmg.max_contact_rate + 1e-12
+    np.testing.assert_allclose(rates[:, 0], 0.0, atol=1e-15)   # latitudes: kinematics
+    # Rolling: ψ and α_f rates follow, and the spin rolls the tip ((R + r)/r gear).
+    assert np.all(np.abs(rates[:, 4]) > np.abs(rates[:, 1]))
+
+
+def test_equilateral_contacts_stay_put():
+    eta = SECTION5_FINAL_ETA.copy()
+    cmg = ContactMotionGenerator(T0, R, 0.01)
+    path = lift_path(pin.SE3(np.eye(3), np.zeros(3)), free=True, eta=eta)
+    np.testing.assert_allclose(cmg.step(0, eta, path), 0.0, atol=1e-12)
+    assert triangle_quality(eta, R) == pytest.approx(1.0)
+
+
+def test_fixed_contacts_are_driven_back_to_the_path_eq_13():
+    eta_path = SECTION5_INITIAL_ETA.copy()
+    eta_measured = eta_path.copy()
+    eta_measured[1, 1] += np.deg2rad(2.0)
+    cmg = ContactMotionGenerator(T0, R, 0.01, time_constant=0.5)
+    path = lift_path(pin.SE3(np.eye(3), np.zeros(3)), eta=eta_path)
+    rates = cmg.step(0, eta_measured, path)
+    assert rates[1, 1] == pytest.approx(-np.deg2rad(2.0) / 0.5)
+    np.testing.assert_allclose(rates[[0, 2], 1], 0.0, atol=1e-12)
+    assert np.all(ContactMotionGenerator(T0, R, 0.01, baseline=True).step(
+        0, eta_measured, path) == 0.0)
+
+
+# -- grasp force optimiser -------------------------------------------------------------------
+
+
+def test_grasp_forces_balance_gravity_within_exact_cones(measured):
+    gfo = GraspForceOptimizer(hand(), friction=0.9, min_normal_force=1.0)
+    F = gravity_compensation_wrench(measured.T_world_object, 0.08)
+    result, held = gfo.step(measured, F)
+    assert result.feasible and not held
+    problem = gfo.problem(measured, F)
+    np.testing.assert_allclose(problem.G @ result.x, F, atol=1e-8)
+    np.testing.assert_allclose(result.tau, problem.J.T @ result.x + problem.g_ext, atol=1e-12)
+    x = result.x.reshape(3, 3)
+    assert all(cone_margin(xi, 0.9) >= -1e-12 for xi in x)
+    assert np.all(x[:, 2] >= 1.0 - 1e-9)
+    assert np.all(np.abs(result.tau) <= 0.8 * hand().effort_limit + 1e-9)
+
+
+def test_infeasible_forces_hold_the_last_feasible_ones(measured):
+    gfo = GraspForceOptimizer(hand(), friction=0.9)
+    F = gravity_compensation_wrench(measured.T_world_object, 0.08)
+    good, _ = gfo.step(measured, F)
+    impossible = F * 1e4   # far beyond the servos' efforts
+    result, held = gfo.step(measured, impossible)
+    assert held
+    np.testing.assert_array_equal(result.x, good.x)
+
+
+# -- compliant motion control and inverse kinematics -----------------------------------------
+
+
+def test_tips_follow_a_translating_object_when_contacts_hold(measured):
+    cmc = CompliantMotionControl(hand(), servo_gains(hand()), T0, R)
+    twist = np.array([0.0, 0.01, 0.0, 0.0, 0.0, 0.0])   # object frame ≈ world (upright ball)
+    world_velocity = measured.T_world_object.rotation @ twist[:3]
+    tips = cmc.kinematic_tip_velocities(measured, twist, np.zeros((3, 5)))
+    for v in tips:
+        np.testing.assert_allclose(v[:3], world_velocity, atol=1e-9)
+        np.testing.assert_allclose(v[3:], 0.0, atol=1e-9)
+
+
+def test_compliance_pushes_along_the_normal_on_a_force_deficit(measured):
+    cmc = CompliantMotionControl(hand(), servo_gains(hand()), T0, R, compliance_normal=0.02)
+    desired = measured.forces.copy()
+    desired[0, 2] += 0.5
+    v = cmc.compliance_velocities(measured, desired)
+    np.testing.assert_allclose(v[0, :3], 0.02 * 0.5 * measured.normals[0], atol=1e-12)
+    np.testing.assert_allclose(v[1:], 0.0)
+
+
+def test_inverse_kinematics_realises_the_tip_rows(measured):
+    cmc = CompliantMotionControl(hand(), servo_gains(hand()), T0, R, damping=0.0)
+    rng = np.random.default_rng(0)
+    tips = rng.normal(scale=0.01, size=(3, 6))
+    qdot = cmc.joint_velocities(measured.q, tips)
+    jacobians = fingertip_jacobians(hand(), measured.q, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+    for i, J in enumerate(jacobians):
+        np.testing.assert_allclose((J @ qdot)[:3], tips[i, :3], atol=1e-9)
+        assert (J @ qdot)[5] == pytest.approx(tips[i, 5], abs=1e-9)
+
+
+def test_baseline_is_eq_10(measured):
+    cmc = CompliantMotionControl(hand(), servo_gains(hand()), T0, R, baseline=True)
+    twist = np.array([0.0, 0.01, 0.0, 0.0, 0.0, 0.0])
+    qdot = cmc.baseline_joint_velocities(measured, twist)
+    gfo = GraspForceOptimizer(hand(), friction=0.9)
+    problem = gfo.problem(measured, np.zeros(6))
+    np.testing.assert_allclose(problem.J @ qdot, problem.G.T @ twist, atol=1e-9)
+
+
+def test_servo_targets_add_the_efforts_over_the_gains(measured):
+    gains = servo_gains(hand())
+    assert gains[0] == pytest.approx(10.0) and gains[3] == pytest.approx(2.0)
+    cmc = CompliantMotionControl(hand(), gains, T0, R)
+    efforts = np.linspace(-0.1, 0.1, 12)
+    target = cmc.step(measured, np.zeros(6), np.zeros((3, 5)), measured.forces, efforts)
+    np.testing.assert_allclose(target, measured.q + efforts / gains, atol=1e-12)
+
+
+def test_grasp_monitor_names_a_lasting_fault(measured):
+    monitor = GraspMonitor(friction=0.9, fault_samples=3)
+    lost = MeasuredGrasp(**{**measured.__dict__, 'in_contact': np.array([True, False, True])})
+    assert monitor.update(lost, True) is None
+    assert monitor.update(lost, True) is None
+    assert monitor.update(lost, True) == 'finger 2 lost contact'
+    assert monitor.update(measured, True) == 'finger 2 lost contact'   # latched
+    monitor.reset()
+    assert monitor.update(measured, True) is None
+
+
+def test_optimal_area_is_reached_only_by_equilateral_contacts():
+    assert triangle_quality(SECTION5_INITIAL_ETA, R) == pytest.approx(0.8, abs=0.01)
+    assert optimal_triangle_area(R) == pytest.approx(3 * np.sqrt(3) / 4 * R**2)
