@@ -65,7 +65,7 @@ def test_object_twist_on_the_path_is_the_screw_feed_forward():
     assert twist[2] > 0 and np.allclose(twist[[0, 1, 3, 4, 5]], 0)
 
 
-def test_object_twist_with_T0_time_constant_is_eq_12():
+def test_object_twist_with_one_period_time_constant_is_eq_12():
     start = pin.SE3(np.eye(3), np.array([0, 0, 0.09]))
     path = lift_path(start, 0.01, 1.0)
     omg = ObjectMotionGenerator(T0, time_constant=T0, max_linear_speed=10.0,
