@@ -144,7 +144,8 @@ class PlannedPath:
     times: t_k [s] from the path's start, (K,); states: c(t_k); sample_period: T0 [s];
     waypoints: the coarse path as (g_po, α_o (k, 2)) pairs; method: 'direct', 'rrt' or 'hold';
     quality: grasp quality per sample (contact triangle area / optimum) [-];
-    planning_time: wall time spent [s]; iterations: RRT iterations (0 for direct);
+    planning_time: wall time spent [s]; sampling_time: of which sampling at T0 [s];
+    iterations: RRT iterations (0 for direct);
     max_joint_speed_ratio: largest joint speed / allowed speed over the samples [-].
     """
 
@@ -157,6 +158,7 @@ class PlannedPath:
     planning_time: float = 0.0
     iterations: int = 0
     max_joint_speed_ratio: float = 0.0
+    sampling_time: float = 0.0
 
     @property
     def duration(self) -> float:
@@ -202,6 +204,7 @@ class _Search:
     last_failure: str = ''
     checks: int = 0
     iterations: int = 0
+    sampling_time: float = 0.0
     failures: dict = field(default_factory=dict)
 
     def tick(self) -> None:
@@ -516,7 +519,8 @@ class ManipulationPlanner:
             return PlanResult(UNREACHABLE, str(error), planning_time=time.perf_counter() - t0,
                               iterations=search.iterations)
         elapsed = time.perf_counter() - t0
-        path = dataclasses.replace(path, planning_time=elapsed, iterations=search.iterations)
+        path = dataclasses.replace(path, planning_time=elapsed, iterations=search.iterations,
+                                   sampling_time=search.sampling_time)
         return PlanResult(PLANNED, f'{path.method} path of {path.duration:.2f} s, '
                           f'{len(path.states)} samples, planned in {elapsed:.2f} s',
                           path, elapsed, search.iterations)
@@ -524,12 +528,15 @@ class ManipulationPlanner:
     def _try_sample(self, waypoints: list[_Node], method: str, search: _Search, *sampling,
                     ) -> Optional[PlannedPath]:
         """_sample, or None (the failure recorded in search) if a sample is infeasible."""
+        t0 = time.perf_counter()
         try:
             path = self._sample(*sampling[:2], waypoints, *sampling[2:])
         except (CosamError, ValueError) as error:
             search.last_failure = f'sampling the {method} path: {error}'
             search.failures['sampling'] = search.failures.get('sampling', 0) + 1
             return None
+        finally:
+            search.sampling_time += time.perf_counter() - t0
         return dataclasses.replace(path, method=method)
 
     def _direct(self, root: _Node, goal: _Node, start_alpha: np.ndarray, depth, extra_wrench,

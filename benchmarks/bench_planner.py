@@ -1,0 +1,89 @@
+"""Benchmark of the manipulation planner (paper §3, Problem 3); prints figures, asserts nothing.
+
+Task: the paper's §5 lift, 100 mm up from the §5 initial grasp (contacts 170°, −50°, 20°) with
+the contacts moved to the equilateral optimum, sampled at T0 = 2 ms (eq. (11)).
+
+- direct: scene.xml, nothing in the way: the screw motion of eq. (12) is feasible;
+- obstacle: scene_obstacle.xml, whose block stops the straight lift: RRT-Connect around it.
+
+For each case and seed (the RRT's seed; the direct case is deterministic anyway) the wall time
+of ManipulationPlanner.plan() is measured, split into the search (goal contacts, direct check,
+RRT, shortcuts) and the sampling at T0 (PlannedPath.sampling_time); the median, min and max
+over the seeds are printed, with the path's duration, samples, waypoints and RRT iterations.
+
+Run: source scripts/env.sh && PYTHONPATH=tests:$PYTHONPATH python benchmarks/bench_planner.py
+     [--seeds N] [--sample-period T0]
+(scripts/setup must have built the workspace: cosam_planner comes from ros_ws/install).
+"""
+
+import argparse
+import statistics
+import time
+
+from cosam_core.inverse_kinematics import grasp_configuration
+from cosam_planner.feasibility import CollisionScene, FeasibilityChecker
+from cosam_planner.planning import ManipulationPlanner, PlannerConfig, measured_state
+import models
+
+RADIUS = 0.035  # [m]
+
+
+def run_case(scene: str, seeds: int, sample_period: float) -> list[dict]:
+    hand = models.hand()
+    start_pose = models.ball_pose(models.SECTION5_BALL_START)
+    goal = models.ball_pose(models.SECTION5_BALL_START + [0.0, 0.0, models.SECTION5_LIFT])
+    rows = []
+    for seed in range(seeds):
+        checker = FeasibilityChecker(hand, CollisionScene(scene, RADIUS))
+        planner = ManipulationPlanner(checker, PlannerConfig(seed=seed))
+        q = grasp_configuration(hand, start_pose, RADIUS, models.SECTION5_INITIAL_ETA)
+        start = measured_state(checker, start_pose, q)
+        t0 = time.perf_counter()
+        result = planner.plan(start, goal, sample_period)
+        total = time.perf_counter() - t0
+        if not result.success:
+            rows.append({'seed': seed, 'ok': False, 'reason': result.reason, 'total': total})
+            continue
+        path = result.path
+        rows.append({'seed': seed, 'ok': True, 'total': total, 'sampling': path.sampling_time,
+                     'method': path.method, 'duration': path.duration,
+                     'samples': len(path.states), 'waypoints': len(path.waypoints),
+                     'iterations': result.iterations, 'quality': path.quality[-1]})
+    return rows
+
+
+def report(name: str, rows: list[dict]) -> None:
+    ok = [r for r in rows if r['ok']]
+    print(f'\n{name}: {len(ok)}/{len(rows)} planned')
+    for r in rows:
+        if not r['ok']:
+            print(f'  seed {r["seed"]}: FAILED in {r["total"]:.2f} s: {r["reason"]}')
+    if not ok:
+        return
+    for key, label in (('total', 'plan() [s]'), ('sampling', '  of which sampling at T0 [s]')):
+        values = [r[key] for r in ok]
+        print(f'  {label:32s} median {statistics.median(values):7.3f}   min '
+              f'{min(values):7.3f}   max {max(values):7.3f}')
+    search = [r['total'] - r['sampling'] for r in ok]
+    print(f'  {"  search (total - sampling) [s]":32s} median {statistics.median(search):7.3f}')
+    print(f'  method {sorted({r["method"] for r in ok})}, path duration median '
+          f'{statistics.median(r["duration"] for r in ok):.2f} s, samples median '
+          f'{statistics.median(r["samples"] for r in ok):.0f}, waypoints median '
+          f'{statistics.median(r["waypoints"] for r in ok):.0f}, RRT iterations median '
+          f'{statistics.median(r["iterations"] for r in ok):.0f}, final quality min '
+          f'{min(r["quality"] for r in ok):.4f}')
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--seeds', type=int, default=10)
+    parser.add_argument('--sample-period', type=float, default=0.002)
+    args = parser.parse_args()
+    print(f'§5 lift, 100 mm, T0 = {args.sample_period} s, {args.seeds} seeds')
+    report('direct (scene)', run_case('scene', args.seeds, args.sample_period))
+    report('obstacle (scene_obstacle)', run_case('scene_obstacle', args.seeds,
+                                                 args.sample_period))
+
+
+if __name__ == '__main__':
+    main()
