@@ -135,7 +135,8 @@ def main() -> None:
     )
     for solver in args.solvers or SOLVERS:
         # The slow (iterative) solvers get fewer wrenches to keep the run short.
-        count = min(args.count, 100 if solver in ('osqp', 'highs', 'clarabel') else args.count)
+        slow = {'osqp': 100, 'highs': 100, 'clarabel': 100, 'proxqp': 200, 'proxsuite': 200}
+        count = min(args.count, slow.get(solver, args.count))
         for warm, data in ((False, wrenches[:count]), (True, trajectory[:count])):
             times, feasible, qps, instances = time_ours(problem, data, solver, warm)
             median, p99 = summary(times)

@@ -107,7 +107,8 @@ class SolverTolerances:
     below gap_rtol × |objective| (or gap_floor, in normalised units, for objectives near 0);
     feasibility_rtol: accepted ||G x - F|| and effort-limit violation, relative to the force
     scale; cone_rtol: accepted exact-cone violation (eq. (3)) relative to ||x_i||;
-    max_iterations: most QPs per refinement stage; max_rays: most rays per contact cone.
+    max_iterations: most QPs per refinement stage; max_rays: most rays per contact cone;
+    max_solver_iterations: iteration cap of the iterative solvers (proxsuite, proxqp, osqp).
     """
 
     eps_abs: float = 1e-10
@@ -120,6 +121,7 @@ class SolverTolerances:
     cone_rtol: float = 1e-9
     max_iterations: int = 40
     max_rays: int = 96
+    max_solver_iterations: int = 1000
 
 
 def _finite_array(value: object, name: str, shape: tuple[int, ...]) -> np.ndarray:
@@ -590,9 +592,13 @@ def _solve_qp(
         if solver == 'daqp':
             options = {'primal_tol': tolerances.daqp_tol, 'dual_tol': tolerances.daqp_tol}
         elif solver in ('proxqp', 'osqp'):
-            options = {'eps_abs': tolerances.eps_abs, 'eps_rel': tolerances.eps_rel}
+            options = {
+                'eps_abs': tolerances.eps_abs,
+                'eps_rel': tolerances.eps_rel,
+                'max_iter': tolerances.max_solver_iterations,
+            }
             if solver == 'osqp':
-                options.update(polish=True, max_iter=100000)
+                options.update(polish=True, max_iter=100 * tolerances.max_solver_iterations)
         elif solver == 'clarabel':
             options = {
                 'tol_feas': tolerances.eps_abs,
@@ -664,6 +670,8 @@ def _solve_proxsuite(P, q, C, d, A, b, tolerances, initvals):
     qp.settings.eps_abs = tolerances.eps_abs
     qp.settings.eps_rel = tolerances.eps_rel
     qp.settings.eps_primal_inf = tolerances.eps_primal_inf
+    # Its default 10000 iterations can take ~1 s on a stalled QP; fail fast instead.
+    qp.settings.max_iter = tolerances.max_solver_iterations
     qp.settings.verbose = False
     # Cold starts only: WARM_START_WITH_PREVIOUS_RESULT is unsafe in 0.8.0, and a primal-only
     # WARM_START guess made it report false infeasibility on refined QPs in our tests.
