@@ -31,7 +31,6 @@ import pinocchio as pin
 from cosam_core.contact_kinematics import (
     closure_residual,
     contact_frame,
-    sphere_direction,
 )
 from cosam_core.contact_models import ContactModel
 from cosam_core.exceptions import InvalidInputError
@@ -349,7 +348,7 @@ class FeasibilityChecker:
         self.gravity = np.array(scene.model.opt.gravity, dtype=float)
         self.tau_limit = config.effort_fraction * hand.effort_limit
         self.models = [ContactModel.PCWF] * hand.num_fingers
-        self._cap_axes = [self._cap_axis(i) for i in range(hand.num_fingers)]
+        self._cap_axes = np.array([self._cap_axis(i) for i in range(hand.num_fingers)])
 
     def set_scene(self, scene: CollisionScene) -> None:
         """Use another collision scene (e.g. with new run-time obstacles)."""
@@ -434,28 +433,34 @@ class FeasibilityChecker:
             return FeasibilityResult(False, 'input: shapes',
                                      f'θ {q.shape}, η {eta.shape}, F {F.shape}, '
                                      f'penetration {depth.shape}')
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(eta)) and np.all(np.isfinite(F))
-                and np.all(np.isfinite(depth)) and np.all(np.isfinite(
-                    state.object_pose.homogeneous))):
+        if not (np.isfinite(q).all() and np.isfinite(eta).all() and np.isfinite(F).all()
+                and np.isfinite(depth).all()
+                and np.isfinite(state.object_pose.homogeneous).all()):
             return FeasibilityResult(False, 'input: not finite', 'NaN or infinite values')
         # Limits (7): joint positions, then the contacts on the object and on the tip cap.
         tol = cfg.joint_limit_tolerance
-        for j in range(hand.nq):
-            if q[j] < hand.q_lower[j] - tol or q[j] > hand.q_upper[j] + tol:
-                return FeasibilityResult(
-                    False, f'joint_limit: {hand.joint_names[j]}',
-                    f'{q[j]:.4f} rad outside [{hand.q_lower[j]:.4f}, {hand.q_upper[j]:.4f}]')
-        for i in range(k):
-            if abs(eta[i, 0]) > cfg.max_contact_latitude:
-                return FeasibilityResult(
-                    False, f'contact_limit: {hand.finger_names[i]} latitude',
-                    f'|{eta[i, 0]:.4f}| rad > {cfg.max_contact_latitude:.4f} rad')
-            angle = float(np.arccos(np.clip(
-                sphere_direction(eta[i, 3:5]) @ self._cap_axes[i], -1.0, 1.0)))
-            if angle > cfg.max_tip_contact_angle:
-                return FeasibilityResult(
-                    False, f'contact_limit: {hand.finger_names[i]} tip',
-                    f'contact {angle:.3f} rad off the cap axis > {cfg.max_tip_contact_angle:.3f}')
+        outside = np.flatnonzero((q < hand.q_lower - tol) | (q > hand.q_upper + tol))
+        if outside.size:
+            j = int(outside[0])
+            return FeasibilityResult(
+                False, f'joint_limit: {hand.joint_names[j]}',
+                f'{q[j]:.4f} rad outside [{hand.q_lower[j]:.4f}, {hand.q_upper[j]:.4f}]')
+        high = np.flatnonzero(np.abs(eta[:, 0]) > cfg.max_contact_latitude)
+        if high.size:
+            i = int(high[0])
+            return FeasibilityResult(
+                False, f'contact_limit: {hand.finger_names[i]} latitude',
+                f'|{eta[i, 0]:.4f}| rad > {cfg.max_contact_latitude:.4f} rad')
+        u, v = eta[:, 3], eta[:, 4]
+        tip_normals = np.column_stack([np.cos(u) * np.cos(v), np.cos(u) * np.sin(v), np.sin(u)])
+        angles = np.arccos(np.clip(np.sum(tip_normals * self._cap_axes, axis=1), -1.0, 1.0))
+        off = np.flatnonzero(angles > cfg.max_tip_contact_angle)
+        if off.size:
+            i = int(off[0])
+            return FeasibilityResult(
+                False, f'contact_limit: {hand.finger_names[i]} tip',
+                f'contact {angles[i]:.3f} rad off the cap axis > '
+                f'{cfg.max_tip_contact_angle:.3f}')
         # Closure (8): every finger's tip frame times g_fo(η) must give g_po.
         if check_closure:
             try:
