@@ -6,12 +6,35 @@ from pathlib import Path
 import sys
 import time
 
+from geometry_msgs.msg import PoseStamped
+import numpy as np
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
+from cosam_core.contact_models import cone_margin
+from cosam_core.screws import screw_trajectory
+from cosam_msgs.msg import (
+    ContactArray,
+    GraspConfiguration,
+    GraspForces,
+    GraspPath,
+    ManipulationStatus,
+)
+from cosam_ros import topics
+from cosam_ros.conversions import (
+    array3,
+    nanoseconds,
+    pose_from_se3,
+    se3_from_pose,
+    time_from_sample,
+)
 from rosutil import REPO, isolated_env, managed_process, next_domain_id
+
+T0_NS = 2_000_000
+JOINTS = [f'finger{i}_{j}' for i in (1, 2, 3) for j in ('abduction', 'proximal', 'distal',
+                                                          'spin')]
 
 CONFIG_DIRS = {
     'cosam_sim': REPO / 'ros_ws' / 'src' / 'cosam_sim' / 'config',
@@ -85,6 +108,91 @@ def running_nodes(tmp_path: Path, nodes: list, domain_id: int = None) -> Iterato
         ctx = TestContext(domain_id)
         stack.callback(ctx.close)
         yield ctx, procs
+
+
+class GraphObserver:
+    """Records what the graph publishes, keyed by sample k."""
+
+    def __init__(self, ctx):
+        self.ctx = ctx
+        self.truth = {}
+        self.contacts = {}
+        self.forces = {}
+        self.status = {}
+        node = ctx.node
+        node.create_subscription(PoseStamped, topics.GROUND_TRUTH_OBJECT_POSE,
+                                 lambda m: self._store(self.truth, m), topics.SENSOR_QOS)
+        node.create_subscription(ContactArray, topics.GROUND_TRUTH_CONTACTS,
+                                 lambda m: self._store(self.contacts, m), topics.SENSOR_QOS)
+        node.create_subscription(GraspForces, topics.GRASP_FORCES,
+                                 lambda m: self._store(self.forces, m), topics.COMMAND_QOS)
+        node.create_subscription(ManipulationStatus, topics.STATUS,
+                                 lambda m: self._store(self.status, m), topics.SENSOR_QOS)
+        self.path_pub = node.create_publisher(GraspPath, topics.PATH, topics.LATCHED_QOS)
+
+    @staticmethod
+    def _store(table, msg):
+        table.setdefault(nanoseconds(msg.header.stamp) // T0_NS, msg)
+
+    def latest_sample(self) -> int:
+        """Newest sample of which status, ground-truth pose and contacts all arrived."""
+        common = set(self.status) & set(self.truth) & set(self.contacts)
+        return max(common) if common else -1
+
+    def wait_for_sample(self, k: int, timeout: float = 600.0) -> bool:
+        return self.ctx.spin_until(lambda: self.latest_sample() >= k, timeout)
+
+    def position(self, k: int) -> np.ndarray:
+        return array3(self.truth[k].pose.position)
+
+
+def screw_path(observer, k_start: int, displacement, duration: float, hold: float,
+               contacts_free: bool = False, path_id: int = 1, mass: float = 0.08) -> GraspPath:
+    """A path moving the object by `displacement` [m] along a screw in `duration` [s], then
+    holding `hold` [s]; contacts as measured now (free: the contact motion generator moves
+    them); F^d = gravity compensation of `mass` [kg]. Starts at sample `k_start`."""
+    k_now = max(k for k in observer.truth if k in observer.contacts)
+    start = se3_from_pose(observer.truth[k_now].pose)
+    eta = [v for c in observer.contacts[k_now].contacts for v in c.contact_coordinates]
+    distance = float(np.linalg.norm(displacement))
+    twist = np.concatenate([np.asarray(displacement) / distance, np.zeros(3)])
+    _, poses = screw_trajectory(start, twist, distance, duration, T0_NS * 1e-9)
+    poses = list(poses) + [poses[-1]] * int(round(hold / (T0_NS * 1e-9)))
+    msg = GraspPath(path_id=path_id, sample_period=T0_NS * 1e-9, contacts_free=contacts_free,
+                    joint_names=JOINTS)
+    msg.header.frame_id = topics.WORLD_FRAME
+    msg.start_time = time_from_sample(k_start, T0_NS)
+    weight = mass * 9.81
+    for pose in poses:
+        c = GraspConfiguration(object_pose=pose_from_se3(pose), contact_coordinates=eta,
+                               joint_positions=[0.0] * 12)
+        c.object_wrench.force.z = weight   # upright ball: object frame = world orientation
+        msg.configurations.append(c)
+    return msg
+
+
+def check_forces_in_cones(observer, mu=0.9):
+    """Every desired contact force of the run is inside the exact friction cone (3)."""
+    worst = min(cone_margin(np.asarray(m.contact_forces[3 * i:3 * i + 3]), mu)
+                for m in observer.forces.values() for i in range(3))
+    assert worst >= -1e-9, f'a desired force left its cone by {-worst} N'
+    assert all(m.feasible for m in observer.forces.values())
+
+
+@contextlib.contextmanager
+def running_graph(tmp_path: Path, sim: dict = None, controller: dict = None,
+                  ready_timeout: float = 120.0) -> Iterator[tuple]:
+    """The simulator and the four controller nodes in lockstep on an isolated domain; yields
+    (GraphObserver, procs) once the graph closes the loop, and checks no node died."""
+    sim = {'lockstep_timeout': 2.0, **(sim or {})}
+    nodes = [simulator_node(**sim)] + controller_nodes(**(controller or {}))
+    with running_nodes(tmp_path, nodes) as (ctx, procs):
+        observer = GraphObserver(ctx)
+        logs = lambda: {n: log_text(tmp_path, n)[-2000:] for n in procs}  # noqa: E731
+        assert observer.wait_for_sample(10, timeout=ready_timeout), logs()
+        yield observer, procs
+        for name, proc in procs.items():
+            assert proc.poll() is None, f'{name} died:\n{log_text(tmp_path, name)[-3000:]}'
 
 
 def log_text(tmp_path: Path, name: str) -> str:

@@ -10,6 +10,7 @@ simulator:
     lockstep_republish_period: 0.5  # [s, wall]
     vision_rate: 500.0             # [Hz]
     vision_latency: 0.0            # [s]
+    vision_blackout: [0.0, 0.0]    # [start s, duration s] without camera frames
     vision_position_noise: 0.0     # σ [m]
     vision_orientation_noise: 0.0  # σ [rad]
     tactile_force_noise: 0.0       # σ, relative [-]

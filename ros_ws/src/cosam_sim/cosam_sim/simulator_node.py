@@ -49,6 +49,9 @@ PARAMETERS = [
     ParameterSpec('vision_rate', 500.0, 'object pose rate [Hz]; capped at 1/T0', 1.0, 10000.0),
     ParameterSpec('vision_latency', 0.0, 'object pose latency [s] (a multiple of T0)', 0.0,
                   1.0),
+    ParameterSpec('vision_blackout', [0.0, 0.0], 'no camera frames from this time for this '
+                  'long [s, s] (sim time since sample 0; a fault to test with)', 0.0, 1e6,
+                  length=2),
     ParameterSpec('vision_position_noise', 0.0, 'σ of the seen object position [m]', 0.0, 0.1),
     ParameterSpec('vision_orientation_noise', 0.0, 'σ of the seen object rotation [rad]', 0.0,
                   1.0),
@@ -91,6 +94,9 @@ class SimulatorNode(Node):
         self.physics_steps = int(round(steps))
         self.vision_every = max(1, int(round(1.0 / (p['vision_rate'] * p['control_period']))))
         self.vision_delay = int(round(p['vision_latency'] / p['control_period']))
+        blackout_start, blackout_length = p['vision_blackout']
+        self.blackout = (int(round(blackout_start / p['control_period'])),
+                         int(round((blackout_start + blackout_length) / p['control_period'])))
         self.lockstep = p['clock_mode'] == 'lockstep'
         self.lockstep_timeout = p['lockstep_timeout']
         self.publish_ground_truth = p['publish_ground_truth']
@@ -207,7 +213,8 @@ class SimulatorNode(Node):
                 self._contact_array(self.sim.contacts(noisy=False), stamp))
 
     def _publish_vision(self, stamp) -> None:
-        if self.sample % self.vision_every == 0 and (
+        blacked_out = self.blackout[0] <= self.sample < self.blackout[1]
+        if not blacked_out and self.sample % self.vision_every == 0 and (
                 not self._vision_queue or self._vision_queue[-1][0] != self.sample):
             position, quat = self.sim.object_pose(noisy=True)
             self._vision_queue.append(
