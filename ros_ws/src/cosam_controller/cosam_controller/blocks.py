@@ -41,7 +41,11 @@ from cosam_core.grasp_forces import (
     solve_grasp_forces,
 )
 from cosam_core.grasp_map import contact_frame, grasp_map
-from cosam_core.grasp_quality import optimal_triangle_area, triangle_area, triangle_area_gradient
+from cosam_core.grasp_quality import (
+    optimal_triangle_area,
+    triangle_area,
+    triangle_area_gradient_in_coordinates,
+)
 from cosam_core.hand_jacobian import hand_jacobian
 from cosam_core.hand_model import (
     HandModel,
@@ -171,16 +175,14 @@ def contact_points_on_object(alpha_o: np.ndarray, object_radius: float) -> np.nd
 def area_gradient_in_coordinates(alpha_o: np.ndarray, object_radius: float) -> np.ndarray:
     """∂A/∂α_o (3, 2) [m²/rad] of the contact triangle area (footnote 1) on a ball of radius R.
 
-    Chain rule: ∂A/∂p_i (cosam_core.grasp_quality) times ∂p_i/∂α_o = R [north, cos(u) east].
+    Chain rule through ∂p_i/∂α_o = R [north, cos(u) east] (cosam_core.grasp_quality).
     """
     points = contact_points_on_object(alpha_o, object_radius)
-    dA_dp = triangle_area_gradient(points)
-    gradient = np.zeros((3, 2))
-    for i, alpha in enumerate(alpha_o):
+    jacobians = []
+    for alpha in alpha_o:
         east, north, _ = sphere_gauss_frame(alpha).T
-        gradient[i, 0] = dA_dp[i] @ (object_radius * north)
-        gradient[i, 1] = dA_dp[i] @ (object_radius * np.cos(alpha[0]) * east)
-    return gradient
+        jacobians.append(object_radius * np.column_stack([north, np.cos(alpha[0]) * east]))
+    return triangle_area_gradient_in_coordinates(points, jacobians).reshape(3, 2)
 
 
 @dataclass

@@ -120,11 +120,16 @@ class CompliantMotionControlNode(ControllerNode):
         elif not path.finished(k):
             status.state = ManipulationStatus.EXECUTING
             status.reason = 'following the path'
+            if path.contacts_free and p['lock_spin_joints']:
+                status.reason += ('; contact motion refused: spin joints locked, the '
+                                  'contacts cannot roll')
         elif (goal_position_error <= p['success_position_tolerance']
               and goal_orientation_error <= p['success_orientation_tolerance']):
             status.state = ManipulationStatus.SUCCEEDED
             status.reason = (f'goal reached: {1000 * goal_position_error:.2f} mm, '
                              f'{np.rad2deg(goal_orientation_error):.2f} deg')
+            if path.contacts_free and p['lock_spin_joints']:
+                status.reason += '; contacts not moved: spin joints locked'
         else:
             status.state = ManipulationStatus.EXECUTING
             status.reason = (f'path done, settling: {1000 * goal_position_error:.2f} mm from '
