@@ -1,22 +1,15 @@
-"""Small numeric helpers of the tools: grasp quality from contact points, rotations."""
+"""Small numeric helpers of the tools: grasp quality from contact points, rotations.
+
+The grasp quality itself is cosam_core.grasp_quality's (footnote 1 of the paper).
+"""
 
 import math
 
 import numpy as np
 
+from cosam_core.grasp_quality import optimal_triangle_area, triangle_area
+
 DEFAULT_BALL_RADIUS = 0.035  # [m] the scene's ball (simulator.yaml ball_radius)
-
-
-def triangle_area(points: np.ndarray) -> float:
-    """Area of the triangle of three points [m²]; `points`: (3, 3) [m]."""
-    p = np.asarray(points, dtype=float)
-    return 0.5 * float(np.linalg.norm(np.cross(p[1] - p[0], p[2] - p[0])))
-
-
-def optimal_triangle_area(radius: float) -> float:
-    """Largest triangle with corners on a sphere of `radius` [m]: equilateral on a great
-    circle, 3√3/4 R² [m²] (the optimum of the paper's grasp quality, footnote 1)."""
-    return 3.0 * math.sqrt(3.0) / 4.0 * radius * radius
 
 
 def grasp_quality(points: np.ndarray, radius: float) -> float:

@@ -46,6 +46,7 @@ from cosam_core.contact_kinematics import (
     wrap_angle,
 )
 from cosam_core.exceptions import CosamError, InvalidInputError, KinematicsError
+from cosam_core.grasp_quality import optimal_triangle_area
 from cosam_core.hand_model import fingertip_poses
 from cosam_core.inverse_kinematics import grasp_configuration
 from cosam_core.screws import QUATERNION_TOLERANCE, sample_times, screw_motion
@@ -217,7 +218,8 @@ class _Search:
 
 
 def contact_triangle_quality(alpha: np.ndarray, object_radius: float) -> np.ndarray | float:
-    """Footnote 1's grasp quality: area of the contact triangle over its optimum [-].
+    """Footnote 1's grasp quality, vectorised over configurations (the planner scores many at
+    once; cosam_core.grasp_quality is the per-grasp reference): triangle area / optimum [-].
 
     alpha: (3, 2) contact (latitude, longitude) on the object [rad], or (N, 3, 2) for N
     configurations; the optimum is the equilateral triangle on a great circle, (3√3/4) R².
@@ -227,7 +229,7 @@ def contact_triangle_quality(alpha: np.ndarray, object_radius: float) -> np.ndar
     points = object_radius * np.stack(
         [np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)], axis=-1)
     cross = np.cross(points[..., 1, :] - points[..., 0, :], points[..., 2, :] - points[..., 0, :])
-    quality = 0.5 * np.linalg.norm(cross, axis=-1) / (0.75 * math.sqrt(3.0) * object_radius**2)
+    quality = 0.5 * np.linalg.norm(cross, axis=-1) / optimal_triangle_area(object_radius)
     return float(quality) if quality.ndim == 0 else quality
 
 
