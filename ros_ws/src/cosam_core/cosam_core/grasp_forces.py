@@ -89,8 +89,9 @@ OBJECTIVES = ('min_force', 'max_margin')
 # Solvers reached through qpsolvers, plus 'proxsuite' (proxsuite.proxqp.dense used directly).
 QPSOLVERS_SOLVERS = ('daqp', 'quadprog', 'proxqp', 'osqp', 'clarabel', 'highs')
 SOLVERS = QPSOLVERS_SOLVERS + ('proxsuite', 'daqp-direct')
-# Fastest solver that was always right in benchmarks/bench_grasp_forces.py.
-DEFAULT_SOLVER = 'daqp'
+# Fastest solver that was always right in benchmarks/bench_grasp_forces.py (docs/benchmarks.md):
+# DAQP through its own API; 'daqp' (through qpsolvers) gives the same answers ~20 µs slower.
+DEFAULT_SOLVER = 'daqp-direct'
 # Solvers with exact (active-set) constraint satisfaction; the others get eps_abs.
 ACTIVE_SET_SOLVERS = ('daqp', 'daqp-direct', 'quadprog')
 
@@ -815,14 +816,11 @@ def _certify(work, family, facets, z, y, lam, objective, target, polish):
             if abs(work.cone_mu[slot] * u[2] - math.hypot(u[0], u[1]))
             <= 1e-9 * (abs(u[2]) + 1e-12)
         ]
-        # Exact normals at contacts on a ray (vertex), then, near the optimum, at every
-        # active contact.
-        if on_ray:
-            gap = min(gap, _polished_gap(work, family, z, gradient, points, on_ray))
-        if gap > target and polish:
-            active = sorted(set(on_ray) | {slot for slot, flag in enumerate(touching) if flag})
-            if active != on_ray:
-                gap = min(gap, _polished_gap(work, family, z, gradient, points, active))
+        # Exact normals at every contact on a ray (vertex) or on its polyhedron, tried when a
+        # contact sits on a ray or the last refinement changed little (near the optimum).
+        if on_ray or polish:
+            selection = sorted(set(on_ray) | {slot for slot, flag in enumerate(touching) if flag})
+            gap = min(gap, _polished_gap(work, family, z, gradient, points, selection))
     return gap, points, pricing
 
 

@@ -20,7 +20,7 @@ File format (one YAML mapping; units SI; every vector in the object frame O)::
     max_normal_force: 20.0          # optional, [N], needed by objective max_margin
     force_weights: [...]            # optional, m positive weights of min_force [1/N²]
     objective: min_force            # optional: min_force (default) | max_margin
-    solver: daqp                    # optional: see cosam_core.grasp_forces.SOLVERS
+    solver: daqp-direct             # optional (default daqp-direct), see grasp_forces.SOLVERS
 
 Each contact frame is built with `cosam_core.grasp_map.contact_frame` (z = inward normal,
 deterministic tangents), so contact-frame forces in the output follow that convention.
@@ -37,7 +37,7 @@ import yaml
 
 from cosam_core.contact_models import ContactModel
 from cosam_core.exceptions import InvalidInputError
-from cosam_core.grasp_forces import OBJECTIVES, SOLVERS, GraspForceProblem
+from cosam_core.grasp_forces import DEFAULT_SOLVER, OBJECTIVES, SOLVERS, GraspForceProblem
 from cosam_core.grasp_map import contact_frame, grasp_map
 
 TOP_LEVEL_KEYS = {
@@ -213,7 +213,7 @@ def parse_problem(document: Any) -> ProblemFile:
             raise InvalidInputError('force_weights: must all be > 0', weights)
         options['force_weights'] = weights
     objective = _choice(root.get('objective', 'min_force'), 'objective', OBJECTIVES)
-    solver = _choice(root.get('solver', 'daqp'), 'solver', SOLVERS)
+    solver = _choice(root.get('solver', DEFAULT_SOLVER), 'solver', SOLVERS)
     if objective == 'max_margin' and 'max_normal_force' not in options:
         raise InvalidInputError('max_normal_force: required by objective max_margin', root)
     try:
