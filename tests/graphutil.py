@@ -57,8 +57,15 @@ def controller_nodes(**overrides) -> list:
             for name in CONTROLLER_NODES]
 
 
-def node_command(package: str, module: str, params_file: Path, overrides: dict) -> list:
-    """Command line of a node: `python -m package.module --ros-args --params-file ... -p ...`."""
+def node_command(package: str, module: str, params_file: Path, overrides: dict,
+                 node_name: str = None) -> list:
+    """Command line of a node: `python -m package.module --ros-args --params-file ... -p ...`.
+
+    Overrides name the node (`-p node:name:=value`): rcl ranks a node's own section of the
+    parameter file above a plain `-p name:=value`.
+    """
+    # The nodes are named after their modules, less a '_node' suffix (simulator_node: simulator).
+    node_name = node_name or module.removesuffix('_node')
     args = [sys.executable, '-m', f'{package}.{module}', '--ros-args',
             '--params-file', str(params_file)]
     for name, value in overrides.items():
@@ -66,7 +73,7 @@ def node_command(package: str, module: str, params_file: Path, overrides: dict) 
             value = 'true' if value else 'false'
         elif isinstance(value, (list, tuple)):
             value = '[' + ','.join(repr(float(v)) for v in value) + ']'
-        args += ['-p', f'{name}:={value}']
+        args += ['-p', f'{node_name}:{name}:={value}']
     return args
 
 
@@ -113,7 +120,7 @@ def running_nodes(tmp_path: Path, nodes: list, domain_id: int = None) -> Iterato
 class GraphObserver:
     """Records what the graph publishes, keyed by sample k."""
 
-    def __init__(self, ctx):
+    def __init__(self, ctx, depth: int = 1000):
         self.ctx = ctx
         self.truth = {}
         self.contacts = {}
@@ -121,13 +128,13 @@ class GraphObserver:
         self.status = {}
         node = ctx.node
         node.create_subscription(PoseStamped, topics.GROUND_TRUTH_OBJECT_POSE,
-                                 lambda m: self._store(self.truth, m), topics.SENSOR_QOS)
+                                 lambda m: self._store(self.truth, m), depth)
         node.create_subscription(ContactArray, topics.GROUND_TRUTH_CONTACTS,
-                                 lambda m: self._store(self.contacts, m), topics.SENSOR_QOS)
+                                 lambda m: self._store(self.contacts, m), depth)
         node.create_subscription(GraspForces, topics.GRASP_FORCES,
-                                 lambda m: self._store(self.forces, m), topics.COMMAND_QOS)
+                                 lambda m: self._store(self.forces, m), depth)
         node.create_subscription(ManipulationStatus, topics.STATUS,
-                                 lambda m: self._store(self.status, m), topics.SENSOR_QOS)
+                                 lambda m: self._store(self.status, m), depth)
         self.path_pub = node.create_publisher(GraspPath, topics.PATH, topics.LATCHED_QOS)
 
     @staticmethod
@@ -143,7 +150,15 @@ class GraphObserver:
         return self.ctx.spin_until(lambda: self.latest_sample() >= k, timeout)
 
     def position(self, k: int) -> np.ndarray:
-        return array3(self.truth[k].pose.position)
+        """Ground-truth object position [m] at sample k (or the nearest one received)."""
+        return array3(nearest(self.truth, k).pose.position)
+
+
+def nearest(table: dict, k: int):
+    """The message of sample k in `table`, or of the nearest sample received."""
+    if k in table:
+        return table[k]
+    return table[min(table, key=lambda j: abs(j - k))]
 
 
 def screw_path(observer, k_start: int, displacement, duration: float, hold: float,

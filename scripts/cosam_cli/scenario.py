@@ -105,11 +105,15 @@ class NodeSpec:
     parameters: dict = field(default_factory=dict)
 
     def command(self, python: str) -> list:
-        """`python -m pkg.module --ros-args --params-file CONFIG -p name:=value ...`."""
+        """`python -m pkg.module --ros-args --params-file CONFIG -p node:name:=value ...`.
+
+        Overrides name the node: rcl ranks a node's own section of a parameter file above a
+        plain `-p name:=value`, so only `-p node:name:=value` overrides what the file sets.
+        """
         args = [python, '-m', f'{self.kind.package}.{self.kind.module}', '--ros-args',
                 '-r', f'__node:={self.name}', '--params-file', str(self.config)]
         for name, value in self.parameters.items():
-            args += ['-p', f'{name}:={parameter_text(value)}']
+            args += ['-p', f'{self.name}:{name}:={parameter_text(value)}']
         return args
 
 
