@@ -24,6 +24,7 @@
 
 from dataclasses import dataclass, field
 import threading
+import time
 from typing import Optional
 
 from geometry_msgs.msg import PoseStamped, Wrench
@@ -123,6 +124,8 @@ FINAL_STATES = (ManipulationStatus.SUCCEEDED, ManipulationStatus.ABORTED,
                 ManipulationStatus.SAFE_HOLD)
 # How often an executing goal looks at its events [s, wall].
 _POLL = 0.02
+# How long shutdown waits for callbacks already running [s, wall].
+_SHUTDOWN_DRAIN = 1.0
 
 
 @dataclass
@@ -519,10 +522,28 @@ def obstacle_from_marker(marker: Marker) -> Obstacle:
                      f'SPHERE {Marker.SPHERE}, CYLINDER {Marker.CYLINDER})')
 
 
+class _DrainingExecutor(MultiThreadedExecutor):
+    """A MultiThreadedExecutor that can wait for the callbacks it already handed to its
+    threads. rclpy 7.1's Executor.shutdown() returns without waiting for them (it sets
+    _is_shutdown, then waits only `if not self._is_shutdown`), so on Ctrl-C the node was
+    destroyed under callbacks still queued, each printing 'The following exception was never
+    retrieved: cannot use Destroyable because destruction was requested'."""
+
+    def drain(self, timeout: float) -> None:
+        """Wait up to `timeout` [s, wall] for the submitted callbacks (a goal being executed
+        may outlast it: it ends with the context); their outcome is dropped."""
+        deadline = time.monotonic() + timeout
+        while any(not f.done() for f in self._futures) and time.monotonic() < deadline:
+            time.sleep(_POLL)
+        for future in self._futures:
+            if future.done():
+                future.exception()  # fetched: nobody is left to report it to
+
+
 def main(args=None):
     rclpy.init(args=args)
     node = None
-    executor = MultiThreadedExecutor(num_threads=4)
+    executor = _DrainingExecutor(num_threads=4)
     try:
         node = PlannerNode()
         executor.add_node(node)
@@ -535,6 +556,7 @@ def main(args=None):
         raise SystemExit(2) from error
     finally:
         executor.shutdown()
+        executor.drain(_SHUTDOWN_DRAIN)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
