@@ -32,11 +32,10 @@ def test_package_xml_is_format_3_and_matches_setup_py(package):
         assert match and match.group(1) == version
 
 
-@pytest.mark.parametrize('package', [p for p in PACKAGES if (p / 'setup.py').exists()],
+@pytest.mark.parametrize('package', [p for p in PACKAGES
+                                     if p.name in ('cosam_core', 'cosam_description')],
                          ids=lambda p: p.name)
 def test_no_rclpy_in_core(package):
-    if package.name not in ('cosam_core', 'cosam_description'):
-        pytest.skip('only the ROS-free packages are checked')
     for path in package.rglob('*.py'):
         text = path.read_text()
         assert not re.search(r'^\s*(import|from)\s+(rclpy|cosam_msgs|\w+_msgs)\b', text,

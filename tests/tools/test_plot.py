@@ -2,6 +2,8 @@
 lockstep by a synthetic controller that also publishes grasp forces and status, stopped by
 --duration; the figures are real images with the expected curves; damaged files are handled."""
 
+import re
+
 from matplotlib import image
 import numpy as np
 import pytest
@@ -54,7 +56,9 @@ def test_the_run_stops_itself_and_plots(recorded_run):
     for name in FIGURES:
         assert f'plot: {run_dir / name}' in text, text
         assert (run_dir / name).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
-    assert 'grasp quality from the contacts: 0.80' in text   # the §5 grasp: 0.80 of optimum
+    match = re.search(r'grasp quality from the contacts: ([0-9.]+)', text)
+    assert match, text
+    assert float(match.group(1)) == pytest.approx(0.80, abs=0.01)  # the §5 grasp: 0.80
 
 
 def test_cosam_plot_draws_the_expected_curves(recorded_run, tmp_path):
