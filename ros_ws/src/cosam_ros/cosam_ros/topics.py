@@ -3,6 +3,8 @@
 One place, so publishers and subscribers cannot drift apart (remap at launch as usual).
 Sensor data and commands are published reliable (a consumer may subscribe best effort, which
 is compatible); the planned path is latched: transient local, depth 1 (REP 2003 style).
+Publishers keep the last 100 samples (0.2 s at T0 = 2 ms), so that a recorder or monitor that
+falls behind for a moment still gets every sample of a lockstep run.
 """
 
 from rclpy.qos import (
@@ -39,10 +41,10 @@ OBSTACLES = '/cosam/obstacles'
 MANIPULATE_ACTION = '/cosam/manipulate'
 
 SENSOR_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=10,
+    history=HistoryPolicy.KEEP_LAST, depth=100,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 COMMAND_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=10,
+    history=HistoryPolicy.KEEP_LAST, depth=100,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 CLOCK_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=10,
