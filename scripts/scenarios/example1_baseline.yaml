@@ -13,6 +13,7 @@ nodes:
     baseline: true             # contact motion off: eq. (10) generalised inverse alone
   grasp_force_optimizer:
   compliant_motion_control:
+    baseline: true             # finger motion by θ̇ = J⁺ Gᵀ V_po, eq. (10), as in Example 1
 goal:
   position: [0.0, 0.06, 0.0]
   relative: true
