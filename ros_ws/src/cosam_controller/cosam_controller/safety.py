@@ -10,7 +10,8 @@ from cosam_controller.blocks import MeasuredGrasp
 
 @dataclass
 class GraspMonitor:
-    """Names the first fault that lasted `fault_samples` samples, else None; then latches.
+    """Names the faults that first lasted `fault_samples` samples (joined by '; '), else
+    None; then latches.
 
     friction: μ of the model [-]; friction_use_limit: largest accepted ‖f_t‖ / (μ f_n) [-].
     """
@@ -42,7 +43,9 @@ class GraspMonitor:
                 del self.counts[fault]
         for fault in faults:
             self.counts[fault] = self.counts.get(fault, 0) + 1
-            if self.counts[fault] >= self.fault_samples:
-                self.latched = fault
-                return fault
-        return None
+        # Name every fault that lasted long enough, not just the first: an infeasible force
+        # problem behind a contact at its friction limit is the cause worth reporting.
+        lasting = [f for f in faults if self.counts[f] >= self.fault_samples]
+        if lasting:
+            self.latched = '; '.join(lasting)
+        return self.latched
