@@ -125,8 +125,13 @@ class SolverTolerances:
     max_solver_iterations: int = 1000
 
 
-def _finite_array(value: object, name: str, shape: tuple[int, ...]) -> np.ndarray:
-    """A read-only float copy of value (or value itself if it already is one), NaN-free."""
+def _finite_array(
+    value: object, name: str, shape: tuple[int, ...], allow_inf: bool = False
+) -> np.ndarray:
+    """A read-only float copy of value (or value itself if it already is one), NaN-free.
+
+    Unless allow_inf, also finite (an InvalidInputError names NaN or an infinite entry).
+    """
     if not (
         isinstance(value, np.ndarray) and value.dtype == np.float64 and not value.flags.writeable
     ):
@@ -137,8 +142,12 @@ def _finite_array(value: object, name: str, shape: tuple[int, ...]) -> np.ndarra
         value.setflags(write=False)
     if value.shape != shape:
         raise InvalidInputError(f'{name} must have shape {shape}, got {value.shape}', value)
-    if np.isnan(value).any():
-        raise InvalidInputError(f'{name} contains NaN', value)
+    # A finite sum means every entry is finite (one reduction); otherwise look closer.
+    if not math.isfinite(float(np.add.reduce(value, axis=None))):
+        if np.isnan(value).any():
+            raise InvalidInputError(f'{name} contains NaN', value)
+        if not allow_inf and not np.isfinite(value).all():
+            raise InvalidInputError(f'{name} must be finite', value)
     return value
 
 
@@ -172,24 +181,25 @@ class GraspForceProblem:
     force_weights: Optional[np.ndarray] = None
 
     def __post_init__(self) -> None:
-        self.models = tuple(ContactModel.from_name(model) for model in self.models)
-        k = len(self.models)
+        models = self.models
+        if not (
+            isinstance(models, tuple) and all(type(model) is ContactModel for model in models)
+        ):
+            models = tuple(ContactModel.from_name(model) for model in models)
+        self.models = models
+        k = len(models)
         if k == 0:
             raise InvalidInputError('a grasp needs at least one contact', self.models)
-        m = sum(model.force_dimension for model in self.models)
+        m = sum(model.force_dimension for model in models)
         self.F = _finite_array(self.F, 'F', (6,))
-        if not np.all(np.isfinite(self.F)):
-            raise InvalidInputError('F must be finite', self.F)
         self.G = _finite_array(self.G, 'G', (6, m))
-        if not np.all(np.isfinite(self.G)):
-            raise InvalidInputError('G must be finite', self.G)
-        self.mu = _finite_array(self.mu, 'mu', (k,))
+        self.mu = _finite_array(self.mu, 'mu', (k,), True)
         self.torsional_friction = (
             np.zeros(k)
             if self.torsional_friction is None
-            else _finite_array(self.torsional_friction, 'torsional_friction', (k,))
+            else _finite_array(self.torsional_friction, 'torsional_friction', (k,), True)
         )
-        check_friction_coefficients(list(self.models), self.mu, self.torsional_friction)
+        check_friction_coefficients(list(models), self.mu, self.torsional_friction)
         if self.J is None:
             for name in ('g_ext', 'tau_lower', 'tau_upper'):
                 if getattr(self, name) is not None:
@@ -199,51 +209,50 @@ class GraspForceProblem:
             if J.ndim != 2 or J.shape[0] != m:
                 raise InvalidInputError(f'J must have shape ({m}, n), got {J.shape}', self.J)
             self.J = _finite_array(J, 'J', J.shape)
-            if not np.all(np.isfinite(self.J)):
-                raise InvalidInputError('J must be finite', self.J)
             n = self.J.shape[1]
             self.g_ext = (
                 np.zeros(n) if self.g_ext is None else _finite_array(self.g_ext, 'g_ext', (n,))
             )
-            if not np.all(np.isfinite(self.g_ext)):
-                raise InvalidInputError('g_ext must be finite', self.g_ext)
             self.tau_lower = (
                 np.full(n, -np.inf)
                 if self.tau_lower is None
-                else _finite_array(self.tau_lower, 'tau_lower', (n,))
+                else _finite_array(self.tau_lower, 'tau_lower', (n,), True)
             )
             self.tau_upper = (
                 np.full(n, np.inf)
                 if self.tau_upper is None
-                else _finite_array(self.tau_upper, 'tau_upper', (n,))
+                else _finite_array(self.tau_upper, 'tau_upper', (n,), True)
             )
-            if np.any(self.tau_lower > self.tau_upper):
+            if (self.tau_lower > self.tau_upper).any():
                 raise InvalidInputError('tau_lower must be <= tau_upper', self.tau_lower)
         minimum = self.min_normal_force
-        if not (isinstance(minimum, np.ndarray) and minimum.shape == (k,)):
+        if isinstance(minimum, (float, int)) and not isinstance(minimum, bool):
+            minimum = np.full(k, float(minimum))
+        elif not (isinstance(minimum, np.ndarray) and minimum.shape == (k,)):
             try:
                 minimum = np.broadcast_to(np.asarray(minimum, dtype=float), (k,)).copy()
             except (TypeError, ValueError) as error:
                 raise InvalidInputError(
                     f'min_normal_force must be a scalar or ({k},) [N]: {error}', minimum
                 ) from None
-        minimum = _finite_array(minimum, 'min_normal_force', (k,))
-        if not np.all(np.isfinite(minimum)) or np.any(minimum < 0.0):
+        minimum = _finite_array(minimum, 'min_normal_force', (k,), True)
+        if not np.isfinite(minimum).all() or (minimum < 0.0).any():
             raise InvalidInputError('min_normal_force must be finite and >= 0 [N]', minimum)
         self.min_normal_force = minimum
         if self.max_normal_force is not None:
             maximum = float(self.max_normal_force)
             if not (math.isfinite(maximum) and maximum > 0.0):
                 raise InvalidInputError('max_normal_force must be finite and > 0 [N]', maximum)
-            if np.any(minimum > maximum):
+            if (minimum > maximum).any():
                 raise InvalidInputError('min_normal_force exceeds max_normal_force', minimum)
             self.max_normal_force = maximum
         if self.force_weights is None:
             self.force_weights = np.ones(m)
         else:
-            self.force_weights = _finite_array(self.force_weights, 'force_weights', (m,))
-            if not np.all(np.isfinite(self.force_weights)) or np.any(self.force_weights <= 0):
-                raise InvalidInputError('force_weights must be finite and > 0', self.force_weights)
+            self.force_weights = _finite_array(self.force_weights, 'force_weights', (m,), True)
+            weights = self.force_weights
+            if not np.isfinite(weights).all() or (weights <= 0).any():
+                raise InvalidInputError('force_weights must be finite and > 0', weights)
 
         for name in (
             'F',
@@ -353,9 +362,7 @@ class _Workspace:
         self.cone_mu_inner = [mu * (1.0 - mu_shrink) for mu in self.cone_mu]
         # Margin shift of the normal force: x - s t e_3 in the cone <=> d_i(x) >= t.
         self.cone_shift = [math.sqrt(1.0 + mu * mu) / mu for mu in self.cone_mu]
-        self.has_limits = problem.J is not None and bool(
-            np.isfinite(problem.tau_lower).any() or np.isfinite(problem.tau_upper).any()
-        )
+        self.has_limits = _has_limits(problem)
         self.n = problem.J.shape[1] if problem.J is not None else 0
 
 
@@ -380,6 +387,26 @@ class _Family:
     constant: float = 0.0
     # Absolute gap accepted near a zero objective; None: tolerances.gap_floor.
     gap_floor: Optional[float] = None
+    # DAQP constraint matrices [C0; facets; A] with zero facet rows, by facet count.
+    daqp_templates: dict = field(default_factory=dict)
+
+    def daqp_rows(self, n_facets: int) -> tuple:
+        """(rows, upper, lower, sense) of DAQP's l <= rows z <= u with zero facet rows."""
+        template = self.daqp_templates.get(n_facets)
+        if template is None:
+            n0, n_eq = self.d0.size, self.b.size
+            n_in = n0 + n_facets
+            rows = np.zeros((n_in + n_eq, self.q.size))
+            rows[:n0] = self.C0
+            rows[n_in:] = self.A
+            sense = np.zeros(n_in + n_eq, dtype=ctypes.c_int)
+            sense[n_in:] = 5  # equality rows
+            template = self.daqp_templates[n_facets] = (rows, sense, n_in)
+        rows, sense, n_in = template
+        upper = np.concatenate([self.d0, np.zeros(n_facets), self.b])
+        lower = upper.copy()
+        lower[:n_in] = -1e30
+        return rows.copy(), upper, lower, sense, n_in
 
     def inverse_quadratic(self, r: np.ndarray) -> float:
         """r' P^-1 r."""
@@ -406,21 +433,40 @@ def _constant_rows(
     Effort limits eq. (2) (minus slacks v in the elastic problem), normal force bounds,
     frictionless f_n >= 0 (>= t for 'max_margin') and the soft-finger torsion wedge.
     """
+    limits, limit_bounds = _limit_rows(work, n_var, slack_columns)
+    contacts, contact_bounds = _contact_rows(work, n_var, margin_column)
+    return np.concatenate([limits, contacts]), np.concatenate([limit_bounds, contact_bounds])
+
+
+def _limit_rows(
+    work: _Workspace, n_var: int, slack_columns: Optional[slice]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Effort-limit rows of eq. (2), J' x <= tau^U - g_ext and -J' x <= g_ext - tau^L [N·m]
+    (finite limits only; minus the slacks v in the elastic problem)."""
     problem, m = work.problem, work.m
-    limit_rows, limit_bounds = [], []
-    if work.has_limits:
-        JT = problem.J.T
-        upper = problem.tau_upper - problem.g_ext
-        lower = problem.tau_lower - problem.g_ext
-        for sign, bound in ((1.0, upper), (-1.0, -lower)):
-            finite = np.isfinite(bound)
-            every = bool(finite.all())
-            block = np.zeros((bound.size if every else int(finite.sum()), n_var))
-            block[:, :m] = sign * (JT if every else JT[finite])
-            if slack_columns is not None:
-                block[:, slack_columns] = -(np.eye(work.n) if every else np.eye(work.n)[finite])
-            limit_rows.append(block)
-            limit_bounds.append(bound if every else bound[finite])
+    if not work.has_limits:
+        return np.zeros((0, n_var)), np.zeros(0)
+    JT = problem.J.T
+    upper = problem.tau_upper - problem.g_ext
+    lower = problem.tau_lower - problem.g_ext
+    blocks, bounds = [], []
+    for sign, bound in ((1.0, upper), (-1.0, -lower)):
+        finite = np.isfinite(bound)
+        every = bool(finite.all())
+        block = np.zeros((bound.size if every else int(finite.sum()), n_var))
+        block[:, :m] = sign * (JT if every else JT[finite])
+        if slack_columns is not None:
+            block[:, slack_columns] = -(np.eye(work.n) if every else np.eye(work.n)[finite])
+        blocks.append(block)
+        bounds.append(bound if every else bound[finite])
+    return np.concatenate(blocks), np.concatenate(bounds)
+
+
+def _contact_rows(
+    work: _Workspace, n_var: int, margin_column: Optional[int]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-contact rows: normal force bounds, frictionless f_n >= 0 (>= t), torsion wedge."""
+    problem = work.problem
     entries, bounds = [], []  # (row, column, value) of the per-contact rows, and their bounds
     for index, model in enumerate(problem.models):
         normal = work.slices[index].start + model.normal_index
@@ -440,18 +486,10 @@ def _constant_rows(
                 if margin_column is not None:
                     entries.append((row, margin_column, math.sqrt(2.0) * gamma))
                 bounds.append(0.0)
-    n_limits = sum(block.shape[0] for block in limit_rows)
-    C0 = np.zeros((n_limits + len(bounds), n_var))
-    d0 = np.empty(n_limits + len(bounds))
-    row = 0
-    for block, bound in zip(limit_rows, limit_bounds, strict=True):
-        C0[row : row + block.shape[0]] = block
-        d0[row : row + block.shape[0]] = bound
-        row += block.shape[0]
+    C = np.zeros((len(bounds), n_var))
     for entry_row, column, value in entries:
-        C0[n_limits + entry_row, column] = value
-    d0[n_limits:] = bounds
-    return C0, d0
+        C[entry_row, column] = value
+    return C, np.array(bounds, dtype=float)
 
 
 def _facet_normal(theta_a: float, theta_b: float, mu_inner: float) -> list[float]:
@@ -502,24 +540,48 @@ class _Cones:
     rays j and j + 1 (cyclically). Plain lists: a few rays per contact, updated one at a time.
     """
 
-    def __init__(self, work: _Workspace, rays: Optional[tuple], max_rays: int):
-        """rays: per contact (angles, facet normals for mu = 1) of a previous solve, or None
-        for the base pyramid."""
+    def __init__(self, work: _Workspace, rays: object, max_rays: int):
+        """rays: a previous solve's _RaySeed, per contact (angles, facet normals for mu = 1),
+        or None for the base pyramid."""
         self.work = work
         self.max_rays = max_rays
-        if rays is None:
-            rays = [(_BASE_ANGLE_LIST, _BASE_UNIT_NORMALS)] * len(work.cone_start)
-        self.angles = [list(angles) for angles, _ in rays]
-        self.arrays = []
-        for (_, unit), mu in zip(rays, work.cone_mu_inner, strict=True):
-            normals = unit.copy()
-            normals[:, 2] *= mu
-            self.arrays.append(normals)
+        k = len(work.cone_start)
+        # Force directions [rad] of a warm seed whose sorted angles are not made yet.
+        self.phis = [None] * k
+        if isinstance(rays, _RaySeed) and None not in rays.phis:
+            # The warm template rotated to every contact's force direction at once (rows in
+            # template order, starting at phi; `add` sorts them when a contact is refined).
+            phis = np.array(rays.phis)
+            c, s = np.cos(phis)[:, None], np.sin(phis)[:, None]
+            unit = _WARM_UNIT_NORMALS
+            normals = np.empty((k, unit.shape[0], 3))
+            normals[:, :, 0] = c * unit[:, 0] - s * unit[:, 1]
+            normals[:, :, 1] = s * unit[:, 0] + c * unit[:, 1]
+            normals[:, :, 2] = np.multiply.outer(work.cone_mu_inner, unit[:, 2])
+            self.arrays = list(normals)
+            self.angles = [None] * k
+            self.phis = list(rays.phis)
+        else:
+            if rays is None:
+                rays = [(_BASE_ANGLE_LIST, _BASE_UNIT_NORMALS)] * k
+            self.angles = [list(angles) for angles, _ in rays]
+            self.arrays = []
+            for (_, unit), mu in zip(rays, work.cone_mu_inner, strict=True):
+                normals = unit.copy()
+                normals[:, 2] *= mu
+                self.arrays.append(normals)
         self.normals = [None] * len(self.arrays)  # list forms, made when a contact is refined
 
     def add(self, slot: int, new: list[float]) -> int:
         """Add rays [rad] to one contact's cone, skipping near-duplicates; returns the count."""
         if self.normals[slot] is None:
+            if self.angles[slot] is None:
+                # A warm seed: sort its rays (the template is cyclically sorted from phi).
+                phi = self.phis[slot]
+                angles = [(angle + phi) % _TWO_PI for angle in _WARM_RAYS]
+                first = angles.index(min(angles))
+                self.angles[slot] = angles[first:] + angles[:first]
+                self.arrays[slot] = self.arrays[slot][_WARM_ORDERS[first]]
             self.normals[slot] = self.arrays[slot].tolist()
         theta, normals = self.angles[slot], self.normals[slot]
         mu_inner = self.work.cone_mu_inner[slot]
@@ -646,17 +708,28 @@ def _solve_daqp(P, q, C, d, A, b, tolerances, initvals):
     lower = np.concatenate([np.full(n_in, -1e30), b])
     sense = np.zeros(n_in + n_eq, dtype=ctypes.c_int)
     sense[n_in:] = 5  # equality rows
-    x, _, exitflag, info = daqp.solve(
-        P,
-        q,
-        rows,
-        upper,
-        lower,
-        sense,
-        primal_start=initvals,
-        primal_tol=tolerances.daqp_tol,
-        dual_tol=tolerances.daqp_tol,
-    )
+    return _solve_daqp_rows(P, q, rows, upper, lower, sense, n_in, tolerances, initvals)
+
+
+def _solve_daqp_rows(P, q, rows, upper, lower, sense, n_in, tolerances, initvals):
+    """DAQP on lower <= rows z <= upper, rows n_in: equalities (sense 5); as _solve_qp.
+
+    Never raises.
+    """
+    try:
+        x, _, exitflag, info = daqp.solve(
+            P,
+            q,
+            rows,
+            upper,
+            lower,
+            sense,
+            primal_start=initvals,
+            primal_tol=tolerances.daqp_tol,
+            dual_tol=tolerances.daqp_tol,
+        )
+    except Exception as error:  # a solver must never take the caller down
+        return None, None, None, f'daqp raised {type(error).__name__}: {error}'
     if exitflag <= 0 or not np.all(np.isfinite(x)):
         return None, None, None, f'daqp exit flag {exitflag} (infeasible or failed)'
     lam = info['lam']
@@ -835,14 +908,22 @@ def _stage(work, cones, family, solver, tolerances, initvals, warm=False):
     n_var = family.q.size
     n0 = family.d0.size
     for _ in range(tolerances.max_iterations):
-        C = np.zeros((n0 + cones.count(), n_var))
-        C[:n0] = family.C0
-        cones.fill(C, n0, column)
-        d = np.zeros(C.shape[0])
-        d[:n0] = family.d0
-        z, y, lam, status = _solve_qp(
-            family.P, family.q, C, d, family.A, family.b, solver, tolerances, initvals
-        )
+        if solver == 'daqp-direct':
+            rows, upper, lower, sense, n_in = family.daqp_rows(cones.count())
+            cones.fill(rows, n0, column)
+            C = rows[:n_in]
+            z, y, lam, status = _solve_daqp_rows(
+                family.P, family.q, rows, upper, lower, sense, n_in, tolerances, initvals
+            )
+        else:
+            C = np.zeros((n0 + cones.count(), n_var))
+            C[:n0] = family.C0
+            cones.fill(C, n0, column)
+            d = np.zeros(C.shape[0])
+            d[:n0] = family.d0
+            z, y, lam, status = _solve_qp(
+                family.P, family.q, C, d, family.A, family.b, solver, tolerances, initvals
+            )
         qps += 1
         if z is not None and family.b.size:
             # Some solvers return a point for inconsistent (rank-deficient) equalities.
@@ -910,17 +991,71 @@ class _Structure:
 
     Carried by results so a warm-started solve of a problem built with dataclasses.replace
     (same read-only arrays, new F) skips rebuilding it; `matches` checks object identity of
-    the read-only arrays, which then cannot have changed.
+    the read-only arrays, which then cannot have changed. A problem with new G, J, g_ext or
+    limits but the same contacts (the controller's measured grasp, rebuilt every sample)
+    reuses the previous structure's contact part (`contact_key` compares values) and only
+    rebuilds the effort-limit rows.
     """
 
-    def __init__(self, problem: GraspForceProblem, objective: str, mu_shrink: float):
+    def __init__(
+        self,
+        problem: GraspForceProblem,
+        objective: str,
+        mu_shrink: float,
+        previous: Optional['_Structure'] = None,
+    ):
         self.arrays = _structure_arrays(problem)
         self.settings = (problem.models, problem.max_normal_force, objective, mu_shrink)
-        self.work = _Workspace(problem, 1.0, mu_shrink)
+        self.contact_key = (
+            problem.mu.tobytes(),
+            problem.torsional_friction.tobytes(),
+            problem.min_normal_force.tobytes(),
+            problem.force_weights.tobytes(),
+        )
+        reuse = (
+            previous is not None
+            and previous.settings == self.settings
+            and previous.contact_key == self.contact_key
+        )
+        if reuse:
+            # Same contacts, mu and bounds: only the J-dependent parts are new.
+            work = object.__new__(_Workspace)
+            work.__dict__.update(previous.work.__dict__)
+            work.problem = problem
+            work.has_limits = _has_limits(problem)
+            work.n = problem.J.shape[1] if problem.J is not None else 0
+            self.work = work
+        else:
+            self.work = _Workspace(problem, 1.0, mu_shrink)
         m = self.work.m
         self.margin_column = None if objective == 'min_force' else m
         n_var = m + (0 if self.margin_column is None else 1)
-        self.C0, self.d0 = _constant_rows(self.work, n_var, self.margin_column, None)
+        limits, limit_bounds = _limit_rows(self.work, n_var, None)
+        if reuse:
+            contacts, contact_bounds = previous.contact_rows
+        else:
+            contacts, contact_bounds = _contact_rows(self.work, n_var, self.margin_column)
+        self.contact_rows = (contacts, contact_bounds)
+        self.C0 = np.concatenate([limits, contacts])
+        self.d0 = np.concatenate([limit_bounds, contact_bounds])
+        # The largest finite |value| of the fixed data [N], [N·m] (see _force_scale).
+        fixed = [problem.min_normal_force]
+        if problem.max_normal_force is not None:
+            fixed.append(np.array([problem.max_normal_force]))
+        if problem.J is not None:
+            fixed += [problem.g_ext, problem.tau_lower, problem.tau_upper]
+        fixed = np.abs(np.concatenate(fixed))
+        fixed = fixed[np.isfinite(fixed)]
+        self.fixed_scale = float(fixed.max()) if fixed.size else 0.0
+        # The main QP family's fixed parts (objective 'min_force': all but b and d0).
+        if objective == 'min_force':
+            self.P_diagonal = 2.0 * problem.force_weights
+            self.P = np.diag(self.P_diagonal)
+            self.P_inverse_diagonal = 1.0 / self.P_diagonal
+        self.A_main = np.zeros((6, n_var))
+        self.A_main[:, :m] = problem.G
+        # DAQP constraint matrices [C0; facets; A] (facet rows zero) per facet count.
+        self.daqp_templates = {}
 
     def matches(self, problem: GraspForceProblem, objective: str, mu_shrink: float) -> bool:
         arrays = _structure_arrays(problem)
@@ -929,6 +1064,12 @@ class _Structure:
             and all(a is None or not a.flags.writeable for a in arrays)
             and self.settings == (problem.models, problem.max_normal_force, objective, mu_shrink)
         )
+
+
+def _has_limits(problem: GraspForceProblem) -> bool:
+    return problem.J is not None and bool(
+        np.isfinite(problem.tau_lower).any() or np.isfinite(problem.tau_upper).any()
+    )
 
 
 def _structure_arrays(problem: GraspForceProblem) -> tuple:
@@ -998,11 +1139,16 @@ def solve_grasp_forces(
     if warm_start is not None and not isinstance(warm_start, GraspForceResult):
         raise InvalidInputError('warm_start must be a GraspForceResult or None', warm_start)
 
-    scale = _force_scale(problem)
-    structure = warm_start._structure if warm_start is not None else None
+    previous = warm_start._structure if warm_start is not None else None
     mu_shrink = _MU_SHRINK['active_set' if solver in ACTIVE_SET_SOLVERS else 'iterative']
-    if structure is None or not structure.matches(problem, objective, mu_shrink):
-        structure = _Structure(problem, objective, mu_shrink)
+    if previous is not None and previous.matches(problem, objective, mu_shrink):
+        structure = previous
+    else:
+        structure = _Structure(problem, objective, mu_shrink, previous)
+    # A force scale [N] that normalises the QP to O(1) numbers (see _force_scale).
+    scale = max(structure.fixed_scale, float(np.abs(problem.F).max()))
+    if not scale > 1e-9:
+        scale = 1.0
     work = structure.work
     # Only F differs between problems sharing a structure.
     work.problem = problem
@@ -1028,21 +1174,27 @@ def solve_grasp_forces(
 
     # QP variables z = x / scale (and t / scale for 'max_margin'); objectives in those units.
     if objective == 'min_force':
-        P_diagonal = 2.0 * problem.force_weights
+        P_diagonal = structure.P_diagonal
+        P_inverse_diagonal = structure.P_inverse_diagonal
+        P = structure.P
         q = np.zeros(m)
     else:
         regulariser = margin_regularisation * scale / problem.max_normal_force
         P_diagonal = np.full(m + 1, regulariser)
+        P_inverse_diagonal = 1.0 / P_diagonal
+        P = np.diag(P_diagonal)
         q = np.zeros(m + 1)
         q[m] = -1.0
     n_var = q.size
-    P = np.diag(P_diagonal)
     C0 = structure.C0
     d0 = structure.d0 / scale
 
     def main_family(A_eq: np.ndarray, b_eq: np.ndarray) -> _Family:
-        A_main = np.zeros((A_eq.shape[0], n_var))
-        A_main[:, :m] = A_eq
+        if A_eq is problem.G:
+            A_main, templates = structure.A_main, structure.daqp_templates
+        else:
+            A_main, templates = np.zeros((A_eq.shape[0], n_var)), {}
+            A_main[:, :m] = A_eq
         return _Family(
             P,
             q,
@@ -1051,8 +1203,9 @@ def solve_grasp_forces(
             A_main,
             b_eq,
             margin_column,
-            P_inverse_diagonal=1.0 / P_diagonal,
+            P_inverse_diagonal=P_inverse_diagonal,
             P_diagonal=P_diagonal,
+            daqp_templates=templates,
         )
 
     qps = rays = 0
@@ -1175,30 +1328,46 @@ def _elastic_family(work: _Workspace, tolerances: SolverTolerances) -> _Family:
     )
 
 
-def _warm_start_rays(work: _Workspace, z: np.ndarray) -> tuple:
-    """Rays worth keeping for the next solve, with their facet normals for mu = 1.
+class _RaySeed:
+    """Rays worth keeping for the next solve: per friction contact, the force direction.
 
-    Per contact, the template _WARM_RAYS rotated to the final force direction phi: fine rays
-    at phi + (0, ±0.01, ±0.05) rad, where the next optimum usually is, and three coarse ones
-    closing the cone. Rotating a fixed template keeps this to a few operations per contact.
+    The next solve's cones are the template _WARM_RAYS rotated to each direction phi: fine
+    rays at phi + (0, ±0.01, ±0.05) rad, where the next optimum usually is, and three coarse
+    ones closing the cone (the base pyramid for a contact without tangential force, phi
+    None). Iterating gives (sorted ray angles [rad], facet normals for mu = 1) per contact.
     """
-    kept = []
+
+    __slots__ = ('phis',)
+
+    def __init__(self, phis: list):
+        self.phis = phis
+
+    def __len__(self) -> int:
+        return len(self.phis)
+
+    def __iter__(self):
+        for phi in self.phis:
+            if phi is None:
+                yield _BASE_ANGLE_LIST, _BASE_UNIT_NORMALS
+                continue
+            angles = [(angle + phi) % _TWO_PI for angle in _WARM_RAYS]
+            first = angles.index(min(angles))
+            c, s = math.cos(phi), math.sin(phi)
+            unit = _WARM_UNIT_NORMALS[_WARM_ORDERS[first]]
+            rotated = unit.copy()
+            rotated[:, 0] = c * unit[:, 0] - s * unit[:, 1]
+            rotated[:, 1] = s * unit[:, 0] + c * unit[:, 1]
+            yield tuple(angles[first:] + angles[:first]), rotated
+
+
+def _warm_start_rays(work: _Workspace, z: np.ndarray) -> _RaySeed:
+    """The force direction of every friction contact (None without tangential force)."""
     values = z.tolist()
+    phis = []
     for start in work.cone_start:
-        if values[start] == 0.0 and values[start + 1] == 0.0:
-            kept.append((_BASE_ANGLE_LIST, _BASE_UNIT_NORMALS))
-            continue
-        phi = math.atan2(values[start + 1], values[start])
-        angles = [(angle + phi) % _TWO_PI for angle in _WARM_RAYS]
-        first = angles.index(min(angles))
-        order = _WARM_ORDERS[first]
-        c, s = math.cos(phi), math.sin(phi)
-        unit = _WARM_UNIT_NORMALS[order]
-        rotated = unit.copy()
-        rotated[:, 0] = c * unit[:, 0] - s * unit[:, 1]
-        rotated[:, 1] = s * unit[:, 0] + c * unit[:, 1]
-        kept.append((tuple(angles[first:] + angles[:first]), rotated))
-    return tuple(kept)
+        x1, x2 = values[start], values[start + 1]
+        phis.append(None if x1 == 0.0 and x2 == 0.0 else math.atan2(x2, x1))
+    return _RaySeed(phis)
 
 
 def _result(
