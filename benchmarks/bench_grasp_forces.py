@@ -7,13 +7,17 @@ effort limits eq. (2). Wrenches: gravity plus a random disturbance (seeded).
 - cold: each wrench solved from scratch (random wrenches, no warm start);
 - warm: a smooth wrench trajectory (the object carried around), each solve warm-started from
   the previous result;
+- grasp: the controller's call pattern (cosam_controller.blocks.GraspForceOptimizer): every
+  sample a NEW GraspForceProblem from the measured grasp (contacts turning slowly about the
+  ball and wobbling, so G and J change a little each step, from fresh writable arrays), warm-
+  started from the previous result; timed with and without building the problem;
 - CVXPY + Clarabel with the exact second-order cones, the wrench as a cvxpy Parameter so the
   problem is compiled once; we time the full `problem.solve()` call (canonicalisation +
   Clarabel), which is what a caller pays;
 - the alternative QP solvers behind the same algorithm.
 
 Run: PYTHONPATH=ros_ws/src/cosam_core:tests .venv/bin/python benchmarks/bench_grasp_forces.py
-     [--count N]
+     [--count N] [--solvers S ...]
 """
 
 import argparse
@@ -23,7 +27,9 @@ import time
 
 import numpy as np
 
-from cosam_core.grasp_forces import SOLVERS, solve_grasp_forces
+from cosam_core.contact_models import ContactModel
+from cosam_core.grasp_forces import SOLVERS, GraspForceProblem, solve_grasp_forces
+from cosam_core.grasp_map import contact_frames, grasp_map
 from problems import GRAVITY, ball_three_contacts, well_conditioned_jacobian
 
 MASS = 0.2  # [kg]
@@ -70,6 +76,67 @@ def smooth_wrenches(count: int) -> np.ndarray:
     )
     torque = 0.003 * np.column_stack([np.sin(heading), np.cos(heading), np.zeros(count)])
     return np.hstack([force, torque])
+
+
+def moving_grasps(problem, count: int, seed: int = 3) -> list[dict]:
+    """Keyword arguments of GraspForceProblem for a grasp that moves a little every sample.
+
+    The three contacts turn about the ball (one turn in `count` steps) and wobble in
+    elevation (±0.05 rad); J is the benchmark Jacobian plus a slowly varying perturbation
+    (about 5 % of its size). Every sample gets new, writable arrays, as in the controller.
+    """
+    rng = np.random.default_rng(seed)
+    direction = rng.normal(0.0, 1.0, problem.J.shape)
+    direction *= 0.05 * np.linalg.norm(problem.J) / np.linalg.norm(direction)
+    models = [ContactModel.PCWF] * 3
+    wrenches = smooth_wrenches(count)
+    grasps = []
+    for step in range(count):
+        phase = 2 * math.pi * step / count
+        azimuth = np.radians([90.0, 210.0, 330.0]) + phase
+        elevation = 0.05 * np.sin(5 * phase + np.array([0.0, 2.0, 4.0]))
+        normals = -np.column_stack(
+            [
+                np.cos(elevation) * np.cos(azimuth),
+                np.cos(elevation) * np.sin(azimuth),
+                np.sin(elevation),
+            ]
+        )
+        p_oc, R_oc = contact_frames(-0.05 * normals, normals)
+        grasps.append(
+            dict(
+                F=wrenches[step].copy(),
+                G=grasp_map(p_oc, R_oc, models),
+                models=models,
+                mu=np.full(3, problem.mu[0]),
+                J=problem.J + math.sin(3 * phase) * direction,
+                g_ext=problem.g_ext.copy(),
+                tau_lower=np.full(problem.J.shape[1], -EFFORT_LIMIT),
+                tau_upper=np.full(problem.J.shape[1], EFFORT_LIMIT),
+                max_normal_force=problem.max_normal_force,
+            )
+        )
+    return grasps
+
+
+def time_moving_grasp(grasps, solver):
+    """Per sample: (build + solve times, solve times, feasible count, mean QPs)."""
+    total, solve, feasible, qps = [], [], 0, []
+    previous = None
+    for arguments in grasps:
+        start = time.perf_counter()
+        problem = GraspForceProblem(**arguments)
+        built = time.perf_counter()
+        result = solve_grasp_forces(problem, solver=solver, warm_start=previous)
+        end = time.perf_counter()
+        total.append(end - start)
+        solve.append(end - built)
+        # As the controller does: warm-start from the last feasible result.
+        if result.feasible:
+            previous = result
+        feasible += result.feasible
+        qps.append(result.iterations)
+    return total, solve, feasible, float(np.mean(qps))
 
 
 def summary(times: list[float]) -> tuple[float, float]:
@@ -119,6 +186,7 @@ def main() -> None:
     problem = benchmark_problem()
     wrenches = random_wrenches(args.count)
     trajectory = smooth_wrenches(args.count)
+    grasps = moving_grasps(problem, args.count)
     # Warm up imports and caches.
     time_ours(problem, wrenches[:20], 'daqp', False)
 
@@ -128,6 +196,11 @@ def main() -> None:
     print(
         f'CVXPY + Clarabel, exact cone, full problem.solve() call: median {cvx_median:.0f} us,'
         f' p99 {cvx_p99:.0f} us'
+    )
+    print(
+        'modes: cold (random wrenches), warm (wrench trajectory, same problem arrays), grasp'
+        ' (new problem with new G, J every sample, warm-started; solve only), +prob (the same'
+        ' including building the GraspForceProblem)'
     )
     print(
         f'{"solver":<12} {"mode":<5} {"median us":>10} {"p99 us":>9} {"QPs":>5} '
@@ -162,6 +235,13 @@ def main() -> None:
                 f'{solver:<12} {"warm" if warm else "cold":<5} {median:>10.0f} {p99:>9.0f} '
                 f'{qps:>5.2f} {feasible:>5}/{count:<4} {error_text:>16} '
                 f'{cvx_median / median:>7.1f}x'
+            )
+        total, solve, feasible, qps = time_moving_grasp(grasps[:count], solver)
+        for mode, times in (('grasp', solve), ('+prob', total)):
+            median, p99 = summary(times)
+            print(
+                f'{solver:<12} {mode:<5} {median:>10.0f} {p99:>9.0f} {qps:>5.2f} '
+                f'{feasible:>5}/{count:<4} {"-":>16} {cvx_median / median:>7.1f}x'
             )
 
 

@@ -258,3 +258,94 @@ def test_malformed_calls():
         solve_grasp_forces(problem, warm_start='yesterday')
     with pytest.raises(InvalidInputError):
         solve_grasp_forces({'F': problem.F})
+
+
+def _moved(problem, rng, size=0.01, **changes):
+    """problem with G, J and g_ext perturbed (new, writable arrays), as the controller builds
+    a new problem from every measured grasp; changes replace other fields."""
+    arguments = dict(
+        F=np.array(problem.F),
+        G=problem.G + size * rng.normal(0.0, 1.0, problem.G.shape) * np.abs(problem.G).max(),
+        models=list(problem.models),
+        mu=np.array(problem.mu),
+        torsional_friction=np.array(problem.torsional_friction),
+        J=problem.J + size * rng.normal(0.0, 1.0, problem.J.shape) * np.abs(problem.J).max(),
+        g_ext=problem.g_ext * (1.0 + size),
+        tau_lower=np.array(problem.tau_lower),
+        tau_upper=np.array(problem.tau_upper),
+        min_normal_force=np.array(problem.min_normal_force),
+        max_normal_force=problem.max_normal_force,
+    )
+    arguments.update(changes)
+    return GraspForceProblem(**arguments)
+
+
+@pytest.mark.parametrize('objective', ['min_force', 'max_margin'])
+@pytest.mark.parametrize('solver', ['daqp-direct', 'daqp'])
+def test_warm_start_across_new_grasps_matches_the_reference(objective, solver):
+    # The controller's pattern: a new problem (new G, J, g_ext) every sample, warm-started.
+    rng = np.random.default_rng(4)
+    base = random_problem(11, True)
+    if objective == 'max_margin':
+        base = dataclasses.replace(base, max_normal_force=4.0 * np.abs(base.F).max() + 1.0)
+    previous = None
+    verdicts = []
+    for _ in range(12):
+        problem = _moved(base, rng)
+        result = solve_grasp_forces(problem, objective, solver, warm_start=previous)
+        status, _, value = reference_solve(problem, objective)
+        verdicts.append(result.feasible)
+        assert result.feasible == (status == 'optimal'), (result.status, status)
+        if result.feasible:
+            assert_exactly_feasible(problem, result)
+            assert result.objective == pytest.approx(value, rel=1e-4, abs=1e-9)
+            previous = result
+    assert any(verdicts)
+
+
+def test_warm_start_across_grasps_with_other_contact_data():
+    # Changing mu, the normal force bound or the models between samples must not reuse the
+    # previous contact rows: each answer matches a cold solve.
+    rng = np.random.default_rng(5)
+    base = random_problem(11, True)
+    previous = solve_grasp_forces(base)
+    for changes in (
+        dict(mu=base.mu * 0.9),
+        dict(min_normal_force=0.5),
+        dict(tau_lower=np.full(base.J.shape[1], -np.inf)),
+        dict(models=['pcwf', 'soft_finger', 'pcwf']),
+        dict(),
+    ):
+        if 'models' in changes:
+            problem = ball_three_contacts(
+                models=[ContactModel.PCWF, ContactModel.SOFT_FINGER, ContactModel.PCWF]
+            )
+        else:
+            problem = _moved(base, rng, **changes)
+        warm = solve_grasp_forces(problem, warm_start=previous)
+        cold = solve_grasp_forces(problem)
+        assert warm.feasible == cold.feasible
+        if cold.feasible:
+            assert_exactly_feasible(problem, warm)
+            assert warm.objective == pytest.approx(cold.objective, rel=1e-4, abs=1e-9)
+            previous = warm
+
+
+def test_validation_messages_name_the_problem():
+    ball = ball_three_contacts()
+    arguments = dict(F=ball.F, G=ball.G, models=ball.models, mu=ball.mu)
+    with pytest.raises(InvalidInputError, match='F contains NaN'):
+        GraspForceProblem(**{**arguments, 'F': [0, 0, math.nan, 0, 0, 0]})
+    with pytest.raises(InvalidInputError, match='F must be finite'):
+        GraspForceProblem(**{**arguments, 'F': [0, 0, math.inf, 0, 0, 0]})
+    with pytest.raises(InvalidInputError, match='G must be finite'):
+        GraspForceProblem(**{**arguments, 'G': np.where(ball.G == 0.0, np.inf, ball.G)})
+    with pytest.raises(InvalidInputError, match='min_normal_force'):
+        GraspForceProblem(**{**arguments, 'min_normal_force': math.inf})
+    with pytest.raises(InvalidInputError, match='force_weights'):
+        GraspForceProblem(**{**arguments, 'force_weights': np.full(9, math.inf)})
+    # Infinite effort limits stay allowed.
+    problem = GraspForceProblem(
+        **arguments, J=np.eye(9), tau_lower=np.full(9, -np.inf), tau_upper=np.full(9, np.inf)
+    )
+    assert solve_grasp_forces(problem).feasible

@@ -449,6 +449,9 @@ def _limit_rows(
     JT = problem.J.T
     upper = problem.tau_upper - problem.g_ext
     lower = problem.tau_lower - problem.g_ext
+    if n_var == m and slack_columns is None and math.isfinite(float(np.add.reduce(upper - lower))):
+        # Every limit finite (the common case): the rows are J' and -J'.
+        return np.concatenate([JT, -JT]), np.concatenate([upper, -lower])
     blocks, bounds = [], []
     for sign, bound in ((1.0, upper), (-1.0, -lower)):
         finite = np.isfinite(bound)
@@ -527,6 +530,15 @@ _WARM_RAYS = (
 )
 _WARM_UNIT_NORMALS = np.array(_facet_normals(list(_WARM_RAYS), 1.0))
 _WARM_ORDERS = [np.roll(np.arange(len(_WARM_RAYS)), -first) for first in range(len(_WARM_RAYS))]
+# Facet normals of the template turned by phi for friction coefficient mu, flattened:
+# (cos phi, sin phi, mu) @ _WARM_BASIS.
+_WARM_BASIS = np.zeros((3, len(_WARM_RAYS), 3))
+_WARM_BASIS[0, :, 0] = _WARM_UNIT_NORMALS[:, 0]
+_WARM_BASIS[0, :, 1] = _WARM_UNIT_NORMALS[:, 1]
+_WARM_BASIS[1, :, 0] = -_WARM_UNIT_NORMALS[:, 1]
+_WARM_BASIS[1, :, 1] = _WARM_UNIT_NORMALS[:, 0]
+_WARM_BASIS[2, :, 2] = _WARM_UNIT_NORMALS[:, 2]
+_WARM_BASIS = _WARM_BASIS.reshape(3, -1)
 
 
 def _angle_distance(a: float, b: float) -> float:
@@ -551,13 +563,14 @@ class _Cones:
         if isinstance(rays, _RaySeed) and None not in rays.phis:
             # The warm template rotated to every contact's force direction at once (rows in
             # template order, starting at phi; `add` sorts them when a contact is refined).
-            phis = np.array(rays.phis)
-            c, s = np.cos(phis)[:, None], np.sin(phis)[:, None]
-            unit = _WARM_UNIT_NORMALS
-            normals = np.empty((k, unit.shape[0], 3))
-            normals[:, :, 0] = c * unit[:, 0] - s * unit[:, 1]
-            normals[:, :, 1] = s * unit[:, 0] + c * unit[:, 1]
-            normals[:, :, 2] = np.multiply.outer(work.cone_mu_inner, unit[:, 2])
+            # Facet normals are linear in (cos phi, sin phi, mu): one product for all.
+            factors = np.array(
+                [
+                    (math.cos(phi), math.sin(phi), mu)
+                    for phi, mu in zip(rays.phis, work.cone_mu_inner, strict=True)
+                ]
+            )
+            normals = (factors @ _WARM_BASIS).reshape(k, len(_WARM_RAYS), 3)
             self.arrays = list(normals)
             self.angles = [None] * k
             self.phis = list(rays.phis)
@@ -1048,7 +1061,10 @@ class _Structure:
         fixed = fixed[np.isfinite(fixed)]
         self.fixed_scale = float(fixed.max()) if fixed.size else 0.0
         # The main QP family's fixed parts (objective 'min_force': all but b and d0).
-        if objective == 'min_force':
+        if reuse and objective == 'min_force':
+            self.P_diagonal, self.P = previous.P_diagonal, previous.P
+            self.P_inverse_diagonal = previous.P_inverse_diagonal
+        elif objective == 'min_force':
             self.P_diagonal = 2.0 * problem.force_weights
             self.P = np.diag(self.P_diagonal)
             self.P_inverse_diagonal = 1.0 / self.P_diagonal
