@@ -25,8 +25,8 @@ planner:
     planning_time_budget: 10.0     # [s, wall]
     max_iterations: 5000
     shortcut_iterations: 40
-    workspace_min: [-0.06, -0.06, 0.07]   # [m]
-    workspace_max: [0.06, 0.06, 0.23]     # [m]
+    workspace_min: [-0.07, -0.07, 0.07]   # [m] (Example 1 moves the ball 60 mm along y)
+    workspace_max: [0.07, 0.07, 0.23]     # [m]
     sampling_margin: 0.03          # [m]
     ik_stride: 10
     verify_stride: 4

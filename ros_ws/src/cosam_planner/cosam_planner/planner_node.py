@@ -99,9 +99,9 @@ PARAMETERS = [
                   'unreachable [s]', 0.1, 600.0),
     ParameterSpec('max_iterations', 5000, 'RRT iterations', 1, 1000000),
     ParameterSpec('shortcut_iterations', 40, 'random shortcut attempts', 0, 10000),
-    ParameterSpec('workspace_min', [-0.06, -0.06, 0.07], 'lower corner of the ball-centre box '
+    ParameterSpec('workspace_min', [-0.07, -0.07, 0.07], 'lower corner of the ball-centre box '
                   '[m], world', -1.0, 1.0, length=3),
-    ParameterSpec('workspace_max', [0.06, 0.06, 0.23], 'upper corner of the ball-centre box '
+    ParameterSpec('workspace_max', [0.07, 0.07, 0.23], 'upper corner of the ball-centre box '
                   '[m], world', -1.0, 1.0, length=3),
     ParameterSpec('sampling_margin', 0.03, 'RRT samples within this distance of the straight '
                   'path [m]', 0.0, 0.5),
