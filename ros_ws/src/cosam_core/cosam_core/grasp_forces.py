@@ -870,31 +870,49 @@ def _cone_points(work: _Workspace, family: _Family, z: np.ndarray) -> list[tuple
     ]
 
 
-def _certify(work, family, facets, z, y, lam, objective, target, polish):
+def _certify(work, family, facets, z, y, lam, objective, target, polish, multiplied=None):
     """Certified duality gap of z for the exact-cone problem, and the rays the duals ask for.
 
     First the polyhedral multipliers s_i = Σ lam_ij a_ij projected onto the dual cones K*_i;
     if that bound misses `target` and `polish`, the dual polish. Returns (gap, points,
     pricing): u_i per contact and, for each contact whose s_i is not in -K*_i, (slot, theta*)
     with theta* the tangential direction of s_i: the exact-cone ray that most improves the
-    objective (column-generation pricing). facets: the facet rows of the QP (z-space).
+    objective (column-generation pricing). facets: the facet rows of the QP (z-space);
+    multiplied: C' lam + A' y over all rows if the caller has it (one product), else None.
     """
     n0 = family.d0.size
-    lam0 = lam[:n0]
     points = _cone_points(work, family, z)
-    nus, pricing, touching = [], [], []
     # Facet multipliers mapped to z: their x_i entries are s_i = Σ lam_ij a_ij.
-    facet_force = (lam[n0:] @ facets).tolist()
+    facet_part = lam[n0:] @ facets
+    facet_force = facet_part.tolist()
+    if multiplied is None:
+        multiplied = lam[:n0] @ family.C0 + facet_part + family.A.T @ y
+    P_z = family.P_diagonal * z if family.P_diagonal is not None else family.P @ z
+    # The Lagrangian gradient of the QP; the facet terms are swapped for the exact-cone
+    # multipliers nu_i below (see _lagrangian_gap).
+    residual = P_z + family.q + multiplied
+    column = family.margin_column
+    nus, pricing, touching = [], [], []
+    cone_term = 0.0
     for slot, start in enumerate(work.cone_start):
         s1, s2, s3 = facet_force[start : start + 3]
         mu = work.cone_mu[slot]
-        nus.append(_dual_cone_projection(-s1, -s2, -s3, mu))
+        nu = _dual_cone_projection(-s1, -s2, -s3, mu)
+        nus.append(nu)
         if mu * math.hypot(s1, s2) + s3 > 0.0:
             pricing.append((slot, math.atan2(s2, s1)))
         touching.append(s1 != 0.0 or s2 != 0.0 or s3 != 0.0)
-    gradient = family.P_diagonal * z if family.P_diagonal is not None else family.P @ z
-    gradient += family.q + lam0 @ family.C0
-    gap = _lagrangian_gap(work, family, gradient + family.A.T @ y, nus, points)
+        # Facet force s_i out, exact multiplier -nu_i in (the x_i entries and the margin
+        # column, whose facet coefficient is -s_i a_i3).
+        residual[start] -= s1 + nu[0]
+        residual[start + 1] -= s2 + nu[1]
+        residual[start + 2] -= s3 + nu[2]
+        if column is not None:
+            residual[column] += work.cone_shift[slot] * (s3 + nu[2])
+        u = points[slot]
+        cone_term += nu[0] * u[0] + nu[1] * u[1] + nu[2] * u[2]
+    # Weak duality, as in _lagrangian_gap: the gap is Σ nu_i' u_i + ½ r' P^-1 r.
+    gap = cone_term + 0.5 * family.inverse_quadratic(residual)
     if gap > target and pricing:
         on_ray = [
             slot
@@ -906,6 +924,7 @@ def _certify(work, family, facets, z, y, lam, objective, target, polish):
         # contact sits on a ray or the last refinement changed little (near the optimum).
         if on_ray or polish:
             selection = sorted(set(on_ray) | {slot for slot, flag in enumerate(touching) if flag})
+            gradient = P_z + family.q + lam[:n0] @ family.C0
             gap = min(gap, _polished_gap(work, family, z, gradient, points, selection))
     return gap, points, pricing
 
@@ -920,6 +939,9 @@ def _stage(work, cones, family, solver, tolerances, initvals, warm=False):
     column = family.margin_column
     n_var = family.q.size
     n0 = family.d0.size
+    if family.b.size:
+        # ||A z - b||_inf accepted as G x = F (normalised units).
+        equality_tolerance = 1e-9 * (1.0 + max(abs(v) for v in family.b.tolist()))
     for _ in range(tolerances.max_iterations):
         if solver == 'daqp-direct':
             rows, upper, lower, sense, n_in = family.daqp_rows(cones.count())
@@ -928,7 +950,10 @@ def _stage(work, cones, family, solver, tolerances, initvals, warm=False):
             z, y, lam, status = _solve_daqp_rows(
                 family.P, family.q, rows, upper, lower, sense, n_in, tolerances, initvals
             )
+            # C' lam + A' y in one product (DAQP's multipliers are in row order).
+            multiplied = None if z is None else np.concatenate([lam, y]) @ rows
         else:
+            multiplied = None
             C = np.zeros((n0 + cones.count(), n_var))
             C[:n0] = family.C0
             cones.fill(C, n0, column)
@@ -940,7 +965,7 @@ def _stage(work, cones, family, solver, tolerances, initvals, warm=False):
         qps += 1
         if z is not None and family.b.size:
             # Some solvers return a point for inconsistent (rank-deficient) equalities.
-            if np.max(np.abs(family.A @ z - family.b)) > 1e-9 * (1.0 + np.max(np.abs(family.b))):
+            if float(np.abs(family.A @ z - family.b).max()) > equality_tolerance:
                 z, status = None, f'{solver} returned a point violating G x = F'
         if z is None:
             if z_best is not None:
@@ -951,7 +976,9 @@ def _stage(work, cones, family, solver, tolerances, initvals, warm=False):
         target = tolerances.gap_rtol * max(abs(objective), floor)
         # The polish pays off near the optimum: when the last refinement changed little.
         polish = (warm and qps == 1) or objective_best - objective <= 1e3 * target
-        gap, points, pricing = _certify(work, family, C[n0:], z, y, lam, objective, target, polish)
+        gap, points, pricing = _certify(
+            work, family, C[n0:], z, y, lam, objective, target, polish, multiplied
+        )
         z_best, objective_best, gap_best, initvals = z, objective, gap, z
         if gap <= target:
             return z, objective, gap, 'optimal', qps, rays
