@@ -1,0 +1,246 @@
+"""Benchmark of the whole CoSAM² graph; prints a table (and writes it with --write).
+
+1. The closed loop in real time (simulator clock_mode realtime) at T0 = 5, 2 and 1 ms: the
+   achieved control rate (joint commands per wall second), the share of samples that got no
+   command (missed), the jitter of the commands' arrival, and the sensor-to-command latency
+   (from receiving the joint states of sample k to receiving the command stamped k, both in
+   this process, through all four controller nodes).
+2. The closed loop in lockstep: simulated seconds per wall second.
+3. Per-block compute time per sample, in-process (the blocks of cosam_controller.blocks on the
+   simulated hand, no ROS): what each node spends in its block.
+4. Grasp force optimisation per solve against CVXPY + Clarabel on the same problems.
+
+Run (it starts five nodes at a time; nothing else should be running):
+  source scripts/env.sh && python benchmarks/bench_graph.py [--seconds S] [--write]
+"""
+
+import argparse
+import contextlib
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pinocchio as pin
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from sensor_msgs.msg import JointState
+
+from cosam_controller.blocks import (
+    CompliantMotionControl,
+    ContactMotionGenerator,
+    DesiredPath,
+    GraspForceOptimizer,
+    MeasuredGrasp,
+    ObjectMotionGenerator,
+    gravity_compensation_wrench,
+)
+from cosam_controller.servo import servo_gains
+from cosam_ros import topics
+from cosam_ros.conversions import nanoseconds
+from cosam_sim.simulation import HandSimulation, SimulationConfig
+
+REPO = Path(__file__).resolve().parents[1]
+SIM_CONFIG = REPO / 'ros_ws' / 'src' / 'cosam_sim' / 'config' / 'simulator.yaml'
+CONTROLLER_CONFIG = REPO / 'ros_ws' / 'src' / 'cosam_controller' / 'config' / 'controller.yaml'
+CONTROLLERS = ('object_motion_generator', 'contact_motion_generator', 'grasp_force_optimizer',
+               'compliant_motion_control')
+
+
+def node_commands(mode: str, period: float) -> list:
+    common = [f'control_period:={period}']
+    sim = [sys.executable, '-m', 'cosam_sim.simulator_node', '--ros-args', '--params-file',
+           str(SIM_CONFIG), '-p', f'simulator:clock_mode:={mode}', '-p',
+           f'simulator:control_period:={period}', '-p', f'simulator:vision_rate:={1 / period}']
+    commands = [sim]
+    for name in CONTROLLERS:
+        args = [sys.executable, '-m', f'cosam_controller.{name}', '--ros-args',
+                '--params-file', str(CONTROLLER_CONFIG)]
+        for override in common + [f'vision_period:={period}']:
+            args += ['-p', f'{name}:{override}']
+        commands.append(args)
+    return commands
+
+
+@contextlib.contextmanager
+def graph(mode: str, period: float, domain: int):
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    procs = [subprocess.Popen(c, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              start_new_session=True) for c in node_commands(mode, period)]
+    try:
+        yield
+    finally:
+        for p in procs:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(p.pid, signal.SIGINT)
+        for p in procs:
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait()
+
+
+def observe(domain: int, period: float, seconds: float, warmup: float) -> dict:
+    """Joint-state and command arrivals of the running graph, for `seconds` after `warmup`."""
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    node = rclpy.create_node('bench_graph', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    states, commands = {}, {}
+    period_ns = int(round(period * 1e9))
+    node.create_subscription(
+        JointState, topics.JOINT_STATES,
+        lambda m: states.setdefault(nanoseconds(m.header.stamp) // period_ns,
+                                    time.perf_counter()), 1000)
+    node.create_subscription(
+        JointState, topics.JOINT_COMMANDS,
+        lambda m: commands.setdefault(nanoseconds(m.header.stamp) // period_ns,
+                                      time.perf_counter()), 1000)
+    try:
+        start = time.perf_counter()
+        while time.perf_counter() - start < warmup + seconds + 60.0:
+            executor.spin_once(timeout_sec=0.01)
+            if commands and time.perf_counter() - min(commands.values()) > warmup + seconds:
+                break
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+    if not commands:
+        return {}
+    first = min(commands.values()) + warmup
+    window = [k for k, t in states.items() if t >= first]
+    answered = sorted(t for k, t in commands.items() if t >= first)
+    span = (answered[-1] - answered[0]) if len(answered) > 1 else float('nan')
+    latencies = [commands[k] - states[k] for k in window if k in commands]
+    gaps = np.diff(answered) if len(answered) > 2 else np.array([np.nan])
+    return {
+        'states': len(window), 'commands': len(answered),
+        'rate': (len(answered) - 1) / span if span == span and span > 0 else 0.0,
+        'missed': 1.0 - len([k for k in window if k in commands]) / max(1, len(window)),
+        'jitter_ms': 1e3 * float(np.std(gaps)),
+        'latency_median_ms': 1e3 * float(np.median(latencies)) if latencies else float('nan'),
+        'latency_p99_ms': 1e3 * float(np.percentile(latencies, 99)) if latencies else float('nan'),
+        'sim_seconds': (max(states) - min(states)) * period if states else 0.0,
+        'wall_seconds': (max(states.values()) - min(states.values())) if states else 0.0,
+    }
+
+
+def block_times(samples: int = 300) -> dict:
+    """Median compute time per sample of each block [ms], on the §5 grasp."""
+    sim = HandSimulation(SimulationConfig())
+    hand = sim.hand
+    sim.reset_grasp()
+    T0 = 0.002
+    R = sim.config.ball_radius
+    p, quat = sim.object_pose(noisy=False)
+    T = pin.SE3(pin.Quaternion(quat[3], quat[0], quat[1], quat[2]).toRotationMatrix(), p)
+    eta = np.array([c.contact_coordinates for c in sim.contacts(noisy=False)])
+    wrench = gravity_compensation_wrench(T, sim.config.ball_mass)
+    path = DesiredPath(1, 0, [T], eta[None], sim.joint_positions()[None], wrench[None])
+    omg = ObjectMotionGenerator(T0)
+    cmg = ContactMotionGenerator(T0, R, hand.tip_radius[0])
+    gfo = GraspForceOptimizer(hand, friction=sim.config.friction)
+    cmc = CompliantMotionControl(hand, servo_gains(hand), T0, R)
+    times = {'measured grasp (each node)': [], 'object motion generator': [],
+             'contact motion generator': [], 'grasp force optimiser': [],
+             'compliant motion control + IK': []}
+    for k in range(samples):
+        q, _, _ = sim.joint_state()
+        contacts = sim.contacts(noisy=False)
+        forces = np.array([c.force_contact for c in contacts])
+        t0 = time.perf_counter()
+        grasp = MeasuredGrasp.from_measurements(hand, q, T, R, forces,
+                                                np.array([c.in_contact for c in contacts]))
+        grasp.contact_rotations_world()
+        t1 = time.perf_counter()
+        twist = omg.step(k, T, path)
+        t2 = time.perf_counter()
+        rates = cmg.step(k, grasp.eta, path, q, hand)
+        t3 = time.perf_counter()
+        result, _ = gfo.step(grasp, wrench)
+        t4 = time.perf_counter()
+        target = cmc.step(grasp, twist, rates, result.x.reshape(3, 3), result.tau)
+        t5 = time.perf_counter()
+        sim.set_joint_targets(target)
+        sim.step(2)
+        for name, dt in zip(times, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4), strict=True):
+            times[name].append(dt)
+    return {name: 1e3 * float(np.median(v)) for name, v in times.items()}
+
+
+def grasp_force_times(count: int = 300) -> tuple:
+    sys.path.insert(0, str(REPO / 'tests'))
+    sys.path.insert(0, str(REPO / 'benchmarks'))
+    import bench_grasp_forces as bench  # noqa: PLC0415 (a sibling script, optional here)
+    problem = bench.benchmark_problem()
+    wrenches = bench.smooth_wrenches(count)
+    ours, _, _, _ = bench.time_ours(problem, wrenches, 'daqp-direct', warm=True)
+    theirs = bench.time_cvxpy(problem, wrenches[:100])
+    ours_us = 1e6 * float(np.median(ours))
+    theirs_us = 1e6 * float(np.median(theirs[0] if isinstance(theirs, tuple) else theirs))
+    return ours_us, theirs_us
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('--seconds', type=float, default=10.0, help='wall seconds measured')
+    parser.add_argument('--warmup', type=float, default=5.0, help='wall seconds skipped')
+    parser.add_argument('--domain-id', type=int, default=78)
+    parser.add_argument('--write', action='store_true', help='write docs/benchmarks.md')
+    args = parser.parse_args()
+    rows = []
+    for period in (0.005, 0.002, 0.001):
+        with graph('realtime', period, args.domain_id):
+            r = observe(args.domain_id, period, args.seconds, args.warmup)
+        if not r:
+            rows.append(f'| real time, T0 = {period * 1e3:g} ms | no command arrived | | | |')
+            continue
+        rows.append(f'| real time, T0 = {period * 1e3:g} ms ({1 / period:.0f} Hz) | '
+                    f'{r["rate"]:.0f} Hz | {100 * r["missed"]:.1f} % | '
+                    f'{r["jitter_ms"]:.2f} ms | {r["latency_median_ms"]:.2f} / '
+                    f'{r["latency_p99_ms"]:.2f} ms |')
+    with graph('lockstep', 0.002, args.domain_id):
+        r = observe(args.domain_id, 0.002, args.seconds, args.warmup)
+    lockstep = r['sim_seconds'] / r['wall_seconds'] if r and r['wall_seconds'] else 0.0
+    lockstep_row = (f'| lockstep, T0 = 2 ms | {r.get("rate", 0):.0f} samples/s | — | '
+                    f'{r.get("jitter_ms", float("nan")):.2f} ms | '
+                    f'{r.get("latency_median_ms", float("nan")):.2f} / '
+                    f'{r.get("latency_p99_ms", float("nan")):.2f} ms |')
+    blocks = block_times()
+    ours_us, cvxpy_us = grasp_force_times()
+    load = os.getloadavg()[0]
+    lines = ['| closed loop | command rate | missed samples | jitter | latency median / p99 |',
+             '| --- | --- | --- | --- | --- |', *rows, lockstep_row, '',
+             f'Lockstep: {lockstep:.3f} simulated seconds per wall second.', '',
+             '| block (in-process, per sample) | median compute |', '| --- | --- |']
+    lines += [f'| {name} | {ms:.2f} ms |' for name, ms in blocks.items()]
+    lines += ['', f'Grasp force optimisation, warm, per solve: {ours_us:.0f} µs; CVXPY + '
+              f'Clarabel on the same problems: {cvxpy_us:.0f} µs ({cvxpy_us / ours_us:.1f}×).',
+              '', f'(load average at the end: {load:.2f}; {os.cpu_count()} cores)']
+    table = '\n'.join(lines)
+    print(table)
+    if args.write:
+        path = REPO / 'docs' / 'benchmarks.md'
+        text = path.read_text()
+        marker = '## The whole graph (benchmarks/bench_graph.py)'
+        section = (f'{marker}\n\nRun: `source scripts/env.sh && python benchmarks/bench_graph.py '
+                   f'--write` ({time.strftime("%Y-%m-%d")}).\n\n{table}\n')
+        if marker in text:
+            head, _, tail = text.partition(marker)
+            rest = tail.split('\n## ', 1)
+            text = head + section + ('\n## ' + rest[1] if len(rest) > 1 else '')
+        else:
+            text = text.rstrip('\n') + '\n\n' + section
+        path.write_text(text)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
