@@ -69,16 +69,16 @@ class ControllerNode(Node):
         others.update({n: None for n in self.UPSTREAM})
         self.sync = SampleSynchronizer('joint_states', others, self._on_sample)
         self.create_subscription(PoseStamped, topics.OBJECT_POSE,
-                                 lambda m: self._add('pose', m), topics.SENSOR_QOS)
+                                 lambda m: self._add('pose', m), topics.INPUT_QOS)
         self.create_subscription(ContactArray, topics.CONTACTS,
-                                 lambda m: self._add('contacts', m), topics.SENSOR_QOS)
+                                 lambda m: self._add('contacts', m), topics.INPUT_QOS)
         for input_name, (msg_type, topic) in self.UPSTREAM.items():
             self.create_subscription(msg_type, topic,
                                      lambda m, n=input_name: self._add(n, m),
-                                     topics.COMMAND_QOS)
+                                     topics.INPUT_QOS)
         self.create_subscription(GraspPath, topics.PATH, self._on_path, topics.LATCHED_QOS)
         self.create_subscription(JointState, topics.JOINT_STATES,
-                                 lambda m: self._add('joint_states', m), topics.SENSOR_QOS)
+                                 lambda m: self._add('joint_states', m), topics.INPUT_QOS)
 
     # -- inputs --------------------------------------------------------------------------
 

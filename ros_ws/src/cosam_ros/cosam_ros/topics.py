@@ -52,4 +52,10 @@ CLOCK_QOS = QoSProfile(
 LATCHED_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# What the nodes subscribe their per-sample inputs with: reliable, the last 5 samples. In
+# lockstep at most a sample or two is in flight; in real time a node that falls behind works
+# on the newest samples instead of a backlog.
+INPUT_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=5,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 SENSOR_DATA_QOS = qos_profile_sensor_data  # best effort, for consumers that prefer it

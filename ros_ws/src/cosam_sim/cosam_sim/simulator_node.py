@@ -130,7 +130,7 @@ class SimulatorNode(Node):
         self.truth_contacts_pub = self.create_publisher(
             ContactArray, topics.GROUND_TRUTH_CONTACTS, topics.SENSOR_QOS)
         self.create_subscription(JointState, topics.JOINT_COMMANDS, self._on_command,
-                                 topics.COMMAND_QOS)
+                                 topics.INPUT_QOS)
         self.create_service(ResetGrasp, topics.RESET_GRASP, self._on_reset)
         if self.lockstep:
             self.create_timer(p['lockstep_republish_period'], self._on_lockstep_wait)
