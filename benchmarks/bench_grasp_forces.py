@@ -30,7 +30,7 @@ import numpy as np
 from cosam_core.contact_models import ContactModel
 from cosam_core.grasp_forces import SOLVERS, GraspForceProblem, solve_grasp_forces
 from cosam_core.grasp_map import contact_frames, grasp_map
-from problems import GRAVITY, ball_three_contacts, well_conditioned_jacobian
+from problems import GRAVITY, ball_three_contacts, reference_solve, well_conditioned_jacobian
 
 MASS = 0.2  # [kg]
 EFFORT_LIMIT = 0.6  # [N·m]
@@ -119,9 +119,13 @@ def moving_grasps(problem, count: int, seed: int = 3) -> list[dict]:
     return grasps
 
 
-def time_moving_grasp(grasps, solver):
-    """Per sample: (build + solve times, solve times, feasible count, mean QPs)."""
+def time_moving_grasp(grasps, solver, checked: int = 50):
+    """Per sample: (build + solve times, solve times, feasible count, mean QPs, check text).
+
+    The first `checked` results are compared with CVXPY + Clarabel (tests/problems.py).
+    """
     total, solve, feasible, qps = [], [], 0, []
+    results = []
     previous = None
     for arguments in grasps:
         start = time.perf_counter()
@@ -136,7 +140,18 @@ def time_moving_grasp(grasps, solver):
             previous = result
         feasible += result.feasible
         qps.append(result.iterations)
-    return total, solve, feasible, float(np.mean(qps))
+        if len(results) < checked:
+            results.append((problem, result))
+    errors, verdicts = [], 0
+    for problem, result in results:
+        status, _, value = reference_solve(problem)
+        verdicts += result.feasible != (status == 'optimal')
+        if result.feasible and status == 'optimal':
+            errors.append(abs(result.objective - value) / abs(value))
+    text = (f'{max(errors):.1e}' if errors else 'nan') + (
+        f' ({verdicts} verdicts differ)' if verdicts else ''
+    )
+    return total, solve, feasible, float(np.mean(qps)), text
 
 
 def summary(times: list[float]) -> tuple[float, float]:
@@ -236,12 +251,12 @@ def main() -> None:
                 f'{qps:>5.2f} {feasible:>5}/{count:<4} {error_text:>16} '
                 f'{cvx_median / median:>7.1f}x'
             )
-        total, solve, feasible, qps = time_moving_grasp(grasps[:count], solver)
-        for mode, times in (('grasp', solve), ('+prob', total)):
+        total, solve, feasible, qps, check = time_moving_grasp(grasps[:count], solver)
+        for mode, times, text in (('grasp', solve, check), ('+prob', total, '-')):
             median, p99 = summary(times)
             print(
                 f'{solver:<12} {mode:<5} {median:>10.0f} {p99:>9.0f} {qps:>5.2f} '
-                f'{feasible:>5}/{count:<4} {"-":>16} {cvx_median / median:>7.1f}x'
+                f'{feasible:>5}/{count:<4} {text:>16} {cvx_median / median:>7.1f}x'
             )
 
 

@@ -1095,8 +1095,11 @@ class _Structure:
             self.P_diagonal = 2.0 * problem.force_weights
             self.P = np.diag(self.P_diagonal)
             self.P_inverse_diagonal = 1.0 / self.P_diagonal
-        self.A_main = np.zeros((6, n_var))
-        self.A_main[:, :m] = problem.G
+        if n_var == m:
+            self.A_main = problem.G  # read-only; DAQP gets it copied into its rows
+        else:
+            self.A_main = np.zeros((6, n_var))
+            self.A_main[:, :m] = problem.G
         # DAQP constraint matrices [C0; facets; A] (facet rows zero) per facet count.
         self.daqp_templates = {}
 
