@@ -49,8 +49,10 @@ fast but returns forces slightly outside the cone, and repairing them moves G x;
 variables. Warm start is structural and therefore always safe: rays around the previous
 result's force directions seed the polyhedra (any ray set is a valid inner approximation, so a
 stale warm start can cost iterations but never correctness), the previous problem structure
-(constant rows) is reused when the read-only problem arrays are the same objects, and DAQP
-also gets the previous forces as a primal start.
+(constant rows, QP matrices, DAQP's matrix templates) is reused when the read-only problem
+arrays are the same objects, its contact part (cone data, normal-force and torsion rows)
+when a new problem has new G, J, g_ext but equal contact data (the controller's case), and
+DAQP also gets the previous forces as a primal start.
 ProxQP's WARM_START_WITH_PREVIOUS_RESULT (unsafe in proxsuite 0.8.0) is never used.
 
 Infeasibility: if the polyhedral problem is infeasible, an always-feasible elastic problem
