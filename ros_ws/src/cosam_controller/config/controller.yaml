@@ -30,7 +30,7 @@ contact_motion_generator:
 grasp_force_optimizer:
   ros__parameters:
     objective: min_force         # min_force | max_margin
-    solver: daqp
+    solver: daqp-direct          # DAQP through its own API (fastest always-right; see docs/benchmarks.md)
     min_normal_force: 1.0        # [N]
     max_normal_force: 5.0        # [N]
     effort_margin: 0.8           # [-]

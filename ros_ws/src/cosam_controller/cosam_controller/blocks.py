@@ -35,6 +35,7 @@ from cosam_core.contact_kinematics import (
 from cosam_core.contact_models import ContactModel
 from cosam_core.exceptions import InvalidInputError
 from cosam_core.grasp_forces import (
+    DEFAULT_SOLVER,
     GraspForceProblem,
     GraspForceResult,
     SolverTolerances,
@@ -336,7 +337,7 @@ class GraspForceOptimizer:
     min_normal_force: float = 1.0         # [N]
     max_normal_force: float = 5.0         # [N] (objective 'max_margin')
     objective: str = 'min_force'
-    solver: str = 'daqp'
+    solver: str = DEFAULT_SOLVER
     effort_margin: float = 0.8            # fraction of the servo effort limits used [-]
     tolerances: SolverTolerances = field(default_factory=SolverTolerances)
     last_feasible: Optional[GraspForceResult] = field(default=None, repr=False)

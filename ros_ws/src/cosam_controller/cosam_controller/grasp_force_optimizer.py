@@ -4,7 +4,7 @@ import numpy as np
 
 from cosam_controller.blocks import GraspForceOptimizer
 from cosam_controller.node_base import ControllerNode, run_node
-from cosam_core.grasp_forces import SOLVERS
+from cosam_core.grasp_forces import DEFAULT_SOLVER, SOLVERS
 from cosam_msgs.msg import GraspForces
 from cosam_ros import topics
 from cosam_ros.conversions import vector3
@@ -13,7 +13,8 @@ from cosam_ros.parameters import ParameterSpec
 PARAMETERS = [
     ParameterSpec('objective', 'min_force', 'min_force: least squared force; max_margin: '
                   'largest friction margin', choices=('min_force', 'max_margin')),
-    ParameterSpec('solver', 'daqp', 'QP solver', choices=SOLVERS),
+    ParameterSpec('solver', DEFAULT_SOLVER, 'QP solver of Problem 2 (default: the fastest that '
+                  'was always right in benchmarks/bench_grasp_forces.py)', choices=SOLVERS),
     ParameterSpec('min_normal_force', 1.0, 'smallest normal force per contact [N]', 0.0,
                   20.0),
     ParameterSpec('max_normal_force', 5.0, 'largest normal force per contact [N] '
