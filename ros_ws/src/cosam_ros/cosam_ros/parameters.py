@@ -57,7 +57,11 @@ class ParameterSpec:
         return descriptor
 
     def check(self, value: Any) -> Any:
-        """Return `value` if it satisfies this spec, else raise ParameterError."""
+        """Return `value` if it satisfies this spec (type, length, range, choices), else raise
+        ParameterError."""
+        if not _same_kind(value, self.default):
+            raise ParameterError(f'parameter {self.name!r} = {value!r} is not of the type of '
+                                 f'its default {self.default!r}')
         values = value if isinstance(value, (list, tuple)) else [value]
         if self.length is not None and len(values) != self.length:
             raise ParameterError(
@@ -76,6 +80,21 @@ class ParameterSpec:
                     raise ParameterError(
                         f'parameter {self.name!r} = {v!r} is above its maximum {self.maximum}')
         return value
+
+
+def _same_kind(value: Any, default: Any) -> bool:
+    """Whether `value` has the parameter type of `default` (an int is a valid float)."""
+    if isinstance(default, (list, tuple)):
+        if not isinstance(value, (list, tuple)):
+            return False
+        return not default or all(_same_kind(v, default[0]) for v in value)
+    if isinstance(default, bool):
+        return isinstance(value, bool)
+    if isinstance(default, float):
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if isinstance(default, int):
+        return isinstance(value, int) and not isinstance(value, bool)
+    return isinstance(value, type(default))
 
 
 def declare_parameters(node: Node, specs: list) -> dict:
