@@ -82,3 +82,24 @@ def test_model_friction_far_below_the_real_one_goes_to_safe_hold(tmp_path):
     assert {m.reason for k, m in observer.status.items() if k >= k_from} == {status.reason}
     assert_held(observer, k_from, k_end, observer.position(k_from)[2])
     assert 'force problem infeasible' in log_text(tmp_path, 'grasp_force_optimizer')
+
+
+def test_a_lost_tactile_contact_goes_to_safe_hold_and_the_ball_stays(tmp_path):
+    # Finger Two's tactile sensor reads nothing from t = 0.4 s for 0.3 s (150 samples).
+    dropout = [2.0, 0.4, 0.3]
+    with running_graph(tmp_path, sim={'tactile_dropout': dropout}) as (observer, procs):
+        k_dropout = int(round(dropout[1] / T0))
+        k_end = k_dropout + 300
+        assert observer.wait_for_sample(k_end), log_text(tmp_path, 'compliant_motion_control')
+    k_fault = k_dropout + FAULT_SAMPLES
+    after = [observer.status[k] for k in range(k_fault + 5, k_end + 1) if k in observer.status]
+    assert after and all(s.state == ManipulationStatus.SAFE_HOLD for s in after)
+    assert all(s.reason == 'safe hold: finger 2 lost contact' for s in after)
+    before = [observer.status[k] for k in range(k_dropout - 50, k_dropout) if k in observer.status]
+    assert before and all(s.state == ManipulationStatus.IDLE for s in before)
+    # The hand kept the ball: every ground-truth contact held and the ball did not move.
+    start = observer.position(k_dropout)
+    assert_held(observer, k_dropout, k_end, start[2])
+    moved = max(np.linalg.norm(observer.position(k) - start)
+                for k in range(k_dropout, k_end + 1) if k in observer.truth)
+    assert moved < 5e-4

@@ -458,10 +458,18 @@ class CompliantMotionControl:
         return qdot
 
     def step(self, grasp: MeasuredGrasp, object_twist: np.ndarray, eta_rates: np.ndarray,
-             forces_desired: np.ndarray, efforts_desired: np.ndarray) -> np.ndarray:
-        """Joint position targets θ^d(k+1) [rad] for the servos (eq. (15), then IK)."""
+             forces_desired: np.ndarray, efforts_desired: np.ndarray,
+             hold: bool = False) -> np.ndarray:
+        """Joint position targets θ^d(k+1) [rad] for the servos (eq. (15), then IK).
+
+        hold: the safe hold: the kinematic reference stops (no motion, no compliance, which
+        would chase a faulty tactile reading), the servos keep squeezing with τ^d.
+        """
         if self.reference is None:
             self.reset(grasp.q)
+        if hold:
+            target = self.reference + np.asarray(efforts_desired) / self.servo_gains
+            return np.clip(target, self.hand.q_lower, self.hand.q_upper)
         compliance = self.compliance_velocities(grasp, forces_desired)
         if self.baseline:
             # Eq. (10) for the motion; the force loop is kept, only the motion law differs.

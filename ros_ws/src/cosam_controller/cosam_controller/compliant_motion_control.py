@@ -79,11 +79,8 @@ class CompliantMotionControlNode(ControllerNode):
         forces = np.asarray(forces_msg.contact_forces, dtype=float).reshape(3, 3)
         efforts = np.asarray(forces_msg.joint_efforts, dtype=float)
         fault = self.monitor.update(grasp, forces_msg.feasible and not forces_msg.held)
-        if fault is not None:
-            # Safe hold: stop moving the object and the contacts, keep squeezing.
-            twist = np.zeros(6)
-            rates = np.zeros((3, 5))
-        target = self.block.step(grasp, twist, rates, forces, efforts)
+        # Safe hold on a lasting fault: the object and the contacts stop, the squeeze stays.
+        target = self.block.step(grasp, twist, rates, forces, efforts, hold=fault is not None)
         command = JointState(name=self.joint_names, position=target.tolist())
         command.header.stamp = self.stamp(k)
         command.header.frame_id = topics.WORLD_FRAME

@@ -52,6 +52,9 @@ PARAMETERS = [
     ParameterSpec('vision_blackout', [0.0, 0.0], 'no camera frames from this time for this '
                   'long [s, s] (sim time since sample 0; a fault to test with)', 0.0, 1e6,
                   length=2),
+    ParameterSpec('tactile_dropout', [0.0, 0.0, 0.0], 'finger (1-3; 0: none) whose tactile '
+                  'sensor reads nothing from this time for this long [-, s, s] (a fault)',
+                  0.0, 1e6, length=3),
     ParameterSpec('vision_position_noise', 0.0, 'σ of the seen object position [m]', 0.0, 0.1),
     ParameterSpec('vision_orientation_noise', 0.0, 'σ of the seen object rotation [rad]', 0.0,
                   1.0),
@@ -94,6 +97,12 @@ class SimulatorNode(Node):
         self.physics_steps = int(round(steps))
         self.vision_every = max(1, int(round(1.0 / (p['vision_rate'] * p['control_period']))))
         self.vision_delay = int(round(p['vision_latency'] / p['control_period']))
+        finger, dropout_start, dropout_length = p['tactile_dropout']
+        if finger not in (0.0, 1.0, 2.0, 3.0):
+            raise ParameterError(f'tactile_dropout finger {finger} is not 0, 1, 2 or 3')
+        self.dropout_finger = int(finger)
+        self.dropout = (int(round(dropout_start / p['control_period'])),
+                        int(round((dropout_start + dropout_length) / p['control_period'])))
         blackout_start, blackout_length = p['vision_blackout']
         self.blackout = (int(round(blackout_start / p['control_period'])),
                          int(round((blackout_start + blackout_length) / p['control_period'])))
@@ -199,7 +208,7 @@ class SimulatorNode(Node):
         joint_state.header.stamp = stamp
         joint_state.header.frame_id = topics.WORLD_FRAME
         self.joint_pub.publish(joint_state)
-        self.contacts_pub.publish(self._contact_array(self.sim.contacts(noisy=True), stamp))
+        self.contacts_pub.publish(self._contact_array(self._tactile(), stamp))
         if republish:
             if self._last_vision is not None:
                 self.pose_pub.publish(self._last_vision)
@@ -223,6 +232,16 @@ class SimulatorNode(Node):
         while self._vision_queue and self._vision_queue[0][0] + self.vision_delay <= self.sample:
             self._last_vision = self._vision_queue.popleft()[1]
             self.pose_pub.publish(self._last_vision)
+
+    def _tactile(self) -> list:
+        """The tactile sensors' contacts, with the configured sensor dropout applied."""
+        contacts = self.sim.contacts(noisy=True)
+        if self.dropout_finger and self.dropout[0] <= self.sample < self.dropout[1]:
+            lost = contacts[self.dropout_finger - 1]
+            lost.in_contact = False
+            lost.force_contact = np.zeros(3)
+            lost.friction_use = 0.0
+        return contacts
 
     def _contact_array(self, contacts: list, stamp) -> ContactArray:
         msg = ContactArray(sample=self.sample, contacts=[contact_message(c) for c in contacts])
