@@ -228,3 +228,13 @@ def test_grasp_monitor_names_a_lasting_fault(measured):
 def test_optimal_area_is_reached_only_by_equilateral_contacts():
     assert triangle_quality(SECTION5_INITIAL_ETA, R) == pytest.approx(0.8, abs=0.01)
     assert optimal_triangle_area(R) == pytest.approx(3 * np.sqrt(3) / 4 * R**2)
+
+
+def test_no_compliance_for_a_finger_without_tactile_contact(measured):
+    cmc = CompliantMotionControl(hand(), servo_gains(hand()), T0, R, compliance_normal=0.02)
+    lost = MeasuredGrasp(**{**measured.__dict__, 'in_contact': np.array([True, False, True]),
+                            'forces': np.zeros((3, 3))})
+    desired = np.tile([0.0, 0.0, 1.0], (3, 1))
+    v = cmc.compliance_velocities(lost, desired)
+    np.testing.assert_allclose(v[1], 0.0)
+    assert np.linalg.norm(v[0, :3]) > 0.0 and np.linalg.norm(v[2, :3]) > 0.0

@@ -423,12 +423,19 @@ class CompliantMotionControl:
 
     def compliance_velocities(self, grasp: MeasuredGrasp,
                               forces_desired: np.ndarray) -> np.ndarray:
-        """K_c (F^d − F^m) of eq. (14) (3, 6): tip-centre velocity [m/s] from force errors."""
+        """K_c (F^d − F^m) of eq. (14) (3, 6): tip-centre velocity [m/s] from force errors.
+
+        A finger whose tactile sensor reports no contact gets none: its force error is unknown
+        (a sensor fault would otherwise drive the tip into the object); the grasp monitor
+        decides what a lasting loss means.
+        """
         R_world_contact = grasp.contact_rotations_world()
         gains = np.array([self.compliance_tangential, self.compliance_tangential,
                           self.compliance_normal])
         velocities = np.zeros((3, 6))
         for i in range(3):
+            if not grasp.in_contact[i]:
+                continue
             error = np.asarray(forces_desired[i], dtype=float) - grasp.forces[i]
             v = R_world_contact[i] @ (gains * error)
             speed = np.linalg.norm(v)
