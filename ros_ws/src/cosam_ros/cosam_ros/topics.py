@@ -40,22 +40,20 @@ GOAL_POSE = '/cosam/goal_pose'
 OBSTACLES = '/cosam/obstacles'
 MANIPULATE_ACTION = '/cosam/manipulate'
 
-SENSOR_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=100,
-    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-COMMAND_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=100,
-    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-CLOCK_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=10,
-    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-LATCHED_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=1,
-    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+def _reliable(depth: int, latched: bool = False) -> QoSProfile:
+    """Reliable, keep the last `depth` samples; transient local when `latched`."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+SENSOR_QOS = _reliable(100)
+COMMAND_QOS = _reliable(100)
+CLOCK_QOS = _reliable(10)
+LATCHED_QOS = _reliable(1, latched=True)
 # What the nodes subscribe their per-sample inputs with: reliable, the last 5 samples. In
 # lockstep at most a sample or two is in flight; in real time a node that falls behind works
 # on the newest samples instead of a backlog.
-INPUT_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=5,
-    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+INPUT_QOS = _reliable(5)
 SENSOR_DATA_QOS = qos_profile_sensor_data  # best effort, for consumers that prefer it
