@@ -8,10 +8,11 @@ import time
 
 import numpy as np
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.task import Future
 import yaml
+
+from cosam_ros.main import until_shutdown
 
 from .graph import CliError, full_topic_name, message_class, named_qos
 
@@ -150,13 +151,12 @@ def run(args: argparse.Namespace) -> int:
     node = None
     probe = None
     try:
-        if msg_class is None:
-            probe = rclpy.create_node('cosam_echo_discovery')
-            msg_class = message_class(resolve_type(probe, topic, args.wait))
-        node = Echo(topic, msg_class, args.qos, args.field, args.rate, args.once)
-        rclpy.spin_until_future_complete(node, node.done)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        with until_shutdown():
+            if msg_class is None:
+                probe = rclpy.create_node('cosam_echo_discovery')
+                msg_class = message_class(resolve_type(probe, topic, args.wait))
+            node = Echo(topic, msg_class, args.qos, args.field, args.rate, args.once)
+            rclpy.spin_until_future_complete(node, node.done)
     finally:
         for n in (probe, node):
             if n is not None:

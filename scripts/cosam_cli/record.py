@@ -8,9 +8,10 @@ import time
 
 import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+
+from cosam_ros.main import until_shutdown
 
 from .graph import (
     CliError,
@@ -149,20 +150,22 @@ def run(args: argparse.Namespace) -> int:
     try:
         node = Recorder(storage, topics, args.all, args.include_hidden, args.flush_period,
                         args.use_sim_time)
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        with until_shutdown():
+            rclpy.spin(node)
     except OSError as exc:  # e.g. the disk is full: stop, keep what was written
         failure = f'writing {args.output} failed: {exc.strerror or exc}'
     finally:
-        missing = node.missing if node is not None else topics
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        # The file is finished whatever happens to the node (a second Ctrl-C included).
         try:
-            storage.close()
-        except OSError as exc:
-            failure = failure or f'finishing {args.output} failed: {exc.strerror or exc}'
+            missing = node.missing if node is not None else topics
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
+        finally:
+            try:
+                storage.close()
+            except OSError as exc:
+                failure = failure or f'finishing {args.output} failed: {exc.strerror or exc}'
     for topic in missing:
         print(f'cosam record: warning: {topic} never appeared; nothing recorded',
               file=sys.stderr)

@@ -14,6 +14,7 @@ from mcap.records import Channel, Footer, Message, Schema
 from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
 import numpy as np
+import zstandard
 
 from .graph import CliError
 
@@ -27,6 +28,11 @@ STATUS = '/cosam/status'
 PATH = '/cosam/path'
 TOPICS = (CONTACTS, TRUTH_CONTACTS, TRUTH_POSE, OBJECT_POSE, GRASP_FORCES, STATUS, PATH)
 FORCES_PER_MODEL = {0: 1, 1: 3, 2: 4}  # GraspForces.contact_models -> entries of x per contact
+# What a damaged file raises while streamed: bad records, and a chunk that does not decompress
+# (the chunk CRC is over the decompressed bytes, so zstd or lz4 fails first; lz4 raises
+# RuntimeError).
+DAMAGE_ERRORS = (McapError, EOFError, ValueError, IndexError, KeyError, struct.error,
+                 zstandard.ZstdError, RuntimeError)
 
 
 @dataclass
@@ -65,7 +71,7 @@ def read_raw(path: Path, topics: tuple = TOPICS) -> Raw:
                             (schemas.get(channel.schema_id), record.log_time, record.data))
                 elif isinstance(record, Footer):
                     footer = True
-    except (McapError, EOFError, ValueError, IndexError, KeyError, struct.error) as exc:
+    except DAMAGE_ERRORS as exc:
         raw.damage = f'{type(exc).__name__}: {exc}'.splitlines()[0][:160]
     if raw.damage is None and not footer:
         raw.damage = 'no footer (the recorder did not finish the file)'

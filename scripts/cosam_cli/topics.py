@@ -4,8 +4,9 @@ import argparse
 import time
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+
+from cosam_ros.main import until_shutdown
 
 from .graph import CliError, is_hidden
 
@@ -55,11 +56,10 @@ def run(args: argparse.Namespace) -> int:
     try:
         node = TopicLister()
         deadline = time.monotonic() + args.wait
-        while time.monotonic() < deadline:
-            rclpy.spin_once(node, timeout_sec=min(0.05, args.wait))
-        lines = node.listing(args.verbose, args.include_hidden)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        with until_shutdown():
+            while time.monotonic() < deadline:
+                rclpy.spin_once(node, timeout_sec=min(0.05, args.wait))
+            lines = node.listing(args.verbose, args.include_hidden)
     finally:
         if node is not None:
             node.destroy_node()

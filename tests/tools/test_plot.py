@@ -5,6 +5,7 @@ lockstep by a synthetic controller that also publishes grasp forces and status, 
 import re
 
 from matplotlib import image
+from mcap.reader import make_reader
 import numpy as np
 import pytest
 from runutil import run_script, wait_ready
@@ -116,18 +117,21 @@ def test_missing_file_and_topics(tmp_path, recorded_run):
     result = run_cosam(['plot', str(tmp_path / 'none.mcap')], env=ENV)
     assert result.returncode == 1 and 'no such file' in result.stderr
     run_dir, _ = recorded_run
-    # A damaged chunk in the middle: the file reads up to it.
-    data = bytearray((run_dir / 'recording.mcap').read_bytes())
-    middle = len(data) // 2
-    data[middle:middle + 64] = bytes(64)
+    # The compressed bytes of the middle chunk zeroed: the file reads up to that chunk.
+    recording = run_dir / 'recording.mcap'
+    with open(recording, 'rb') as f:
+        chunks = make_reader(f).get_summary().chunk_indexes
+    assert len(chunks) >= 3, 'the recording should span several chunks'
+    chunk = chunks[len(chunks) // 2]
+    data = bytearray(recording.read_bytes())
+    start = chunk.chunk_start_offset + chunk.chunk_length - chunk.compressed_size
+    data[start:start + 64] = bytes(64)
     damaged = tmp_path / 'damaged.mcap'
     damaged.write_bytes(bytes(data))
     result = run_cosam(['plot', str(damaged), '-o', str(tmp_path / 'd')], env=ENV)
-    assert 'Traceback' not in result.stderr
-    if result.returncode == 0:
-        assert 'truncated or damaged' in result.stderr
-    else:  # the damage hit the first chunk
-        assert result.returncode == 1 and len(result.stderr.strip().splitlines()) == 1
+    assert result.returncode == 0, result.stderr
+    assert 'Traceback' not in result.stderr and 'truncated or damaged' in result.stderr, \
+        result.stderr
 
 
 def test_recording_without_controller_topics_skips_with_notes(recorded_run, tmp_path):

@@ -71,9 +71,10 @@ def test_record_sigint_reads_back_with_mcap_ros2_and_rosbags(tmp_path):
             assert wait_for(lambda: recorded_enough(bag / 'bag_0.mcap', [*RECORDED, LATE_TOPIC]),
                             TIMEOUT), log_text(tmp_path / 'bag.log')
             # Ctrl-C and SIGTERM both finish the file and exit 0.
-            for proc, sig in ((bare_proc, signal.SIGINT), (bag_proc, signal.SIGTERM)):
+            for proc, sig, log in ((bare_proc, signal.SIGINT, 'bare.log'),
+                                   (bag_proc, signal.SIGTERM, 'bag.log')):
                 os.killpg(proc.pid, sig)
-                assert proc.wait(timeout=TIMEOUT) == 0
+                assert proc.wait(timeout=TIMEOUT) == 0, log_text(tmp_path / log)
     bare_log = log_text(tmp_path / 'bare.log')
     assert 'Traceback' not in bare_log
     summary = [line for line in bare_log.splitlines() if line.startswith('recorded ')]

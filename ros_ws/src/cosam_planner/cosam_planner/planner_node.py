@@ -32,7 +32,7 @@ import numpy as np
 import rclpy
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
@@ -59,6 +59,7 @@ from cosam_planner.planning import (
 )
 from cosam_ros import topics
 from cosam_ros.conversions import NANOSECONDS, pose_from_se3, se3_from_pose
+from cosam_ros.main import until_shutdown
 from cosam_ros.parameters import ParameterError, ParameterSpec, declare_parameters
 
 PARAMETERS = [
@@ -547,9 +548,8 @@ def main(args=None):
     try:
         node = PlannerNode()
         executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        with until_shutdown():
+            executor.spin()
     except (ParameterError, CosamError) as error:
         # A bad parameter: say which, and refuse to start.
         print(f'[planner] cannot start: {error}', flush=True)
