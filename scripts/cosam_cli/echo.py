@@ -12,7 +12,7 @@ from rclpy.node import Node
 from rclpy.task import Future
 import yaml
 
-from cosam_ros.main import until_shutdown
+from cosam_ros.main import quiet_interrupt, until_shutdown
 
 from .graph import CliError, full_topic_name, message_class, named_qos
 
@@ -147,21 +147,22 @@ def run(args: argparse.Namespace) -> int:
     if args.rate is not None and not args.rate > 0:
         raise CliError('--rate must be positive')
     msg_class = message_class(args.type) if args.type else None
-    rclpy.init()
-    node = None
-    probe = None
-    try:
-        with until_shutdown():
-            if msg_class is None:
-                probe = rclpy.create_node('cosam_echo_discovery')
-                msg_class = message_class(resolve_type(probe, topic, args.wait))
-            node = Echo(topic, msg_class, args.qos, args.field, args.rate, args.once)
-            rclpy.spin_until_future_complete(node, node.done)
-    finally:
-        for n in (probe, node):
-            if n is not None:
-                n.destroy_node()
-        rclpy.try_shutdown()
+    with quiet_interrupt():
+        rclpy.init()
+        node = None
+        probe = None
+        try:
+            with until_shutdown():
+                if msg_class is None:
+                    probe = rclpy.create_node('cosam_echo_discovery')
+                    msg_class = message_class(resolve_type(probe, topic, args.wait))
+                node = Echo(topic, msg_class, args.qos, args.field, args.rate, args.once)
+                rclpy.spin_until_future_complete(node, node.done)
+        finally:
+            for n in (probe, node):
+                if n is not None:
+                    n.destroy_node()
+            rclpy.try_shutdown()
     if node is not None and node.error:
         raise CliError(node.error)
     return 0

@@ -11,7 +11,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from cosam_ros.main import until_shutdown
+from cosam_ros.main import quiet_interrupt, until_shutdown
 
 from .graph import (
     CliError,
@@ -144,28 +144,29 @@ def run(args: argparse.Namespace) -> int:
     what = 'all topics' if args.all else ', '.join(topics)
     print(f'cosam record: recording {what} to {args.output} (Ctrl-C to stop)',
           file=sys.stderr, flush=True)
-    rclpy.init()
-    node = None
-    failure = None
-    try:
-        node = Recorder(storage, topics, args.all, args.include_hidden, args.flush_period,
-                        args.use_sim_time)
-        with until_shutdown():
-            rclpy.spin(node)
-    except OSError as exc:  # e.g. the disk is full: stop, keep what was written
-        failure = f'writing {args.output} failed: {exc.strerror or exc}'
-    finally:
-        # The file is finished whatever happens to the node (a second Ctrl-C included).
+    with quiet_interrupt():
+        rclpy.init()
+        node = None
+        failure = None
         try:
-            missing = node.missing if node is not None else topics
-            if node is not None:
-                node.destroy_node()
-            rclpy.try_shutdown()
+            with until_shutdown():
+                node = Recorder(storage, topics, args.all, args.include_hidden,
+                                args.flush_period, args.use_sim_time)
+                rclpy.spin(node)
+        except OSError as exc:  # e.g. the disk is full: stop, keep what was written
+            failure = f'writing {args.output} failed: {exc.strerror or exc}'
         finally:
+            # The file is finished whatever happens to the node.
             try:
-                storage.close()
-            except OSError as exc:
-                failure = failure or f'finishing {args.output} failed: {exc.strerror or exc}'
+                missing = node.missing if node is not None else topics
+                if node is not None:
+                    node.destroy_node()
+                rclpy.try_shutdown()
+            finally:
+                try:
+                    storage.close()
+                except OSError as exc:
+                    failure = failure or f'finishing {args.output} failed: {exc.strerror or exc}'
     for topic in missing:
         print(f'cosam record: warning: {topic} never appeared; nothing recorded',
               file=sys.stderr)

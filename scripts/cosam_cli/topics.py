@@ -6,7 +6,7 @@ import time
 import rclpy
 from rclpy.node import Node
 
-from cosam_ros.main import until_shutdown
+from cosam_ros.main import quiet_interrupt, until_shutdown
 
 from .graph import CliError, is_hidden
 
@@ -50,20 +50,21 @@ def run(args: argparse.Namespace) -> int:
     """Discover for --wait seconds, then print the topics; 0 on success."""
     if args.wait < 0:
         raise CliError('--wait must not be negative')
-    rclpy.init()
-    node = None
-    lines = None
-    try:
-        node = TopicLister()
-        deadline = time.monotonic() + args.wait
-        with until_shutdown():
-            while time.monotonic() < deadline:
-                rclpy.spin_once(node, timeout_sec=min(0.05, args.wait))
-            lines = node.listing(args.verbose, args.include_hidden)
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    with quiet_interrupt():
+        rclpy.init()
+        node = None
+        lines = None
+        try:
+            node = TopicLister()
+            deadline = time.monotonic() + args.wait
+            with until_shutdown():
+                while time.monotonic() < deadline:
+                    rclpy.spin_once(node, timeout_sec=min(0.05, args.wait))
+                lines = node.listing(args.verbose, args.include_hidden)
+        finally:
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
     if lines is None:
         return 130  # interrupted before listing
     for line in lines:

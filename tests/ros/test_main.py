@@ -1,5 +1,9 @@
 """cosam_ros.main: a shutdown by signal ends a spin quietly, whenever it lands."""
 
+from pathlib import Path
+import random
+import signal
+import subprocess
 import threading
 
 import pytest
@@ -10,9 +14,12 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.signals import SignalHandlerOptions
 
 from cosam_ros.main import until_shutdown
+from rosutil import isolated_env, next_domain_id, python_args, stop_process_group
 
 pytestmark = pytest.mark.ros
 
+BUSY_NODE = Path(__file__).with_name('busy_node.py')
+SIGNALLED_RUNS = 16  # before the fix, 1 in 60 such runs exited 1 with a traceback
 SHUTDOWNS = 100  # racing shutdowns of a busy executor (the race hit 1 in 33 on a loaded CPU)
 
 
@@ -48,6 +55,20 @@ def test_a_runtime_error_on_a_live_context_propagates():
         context.try_shutdown()
 
 
+def test_a_runtime_error_just_before_the_signal_shutdown_is_a_normal_end():
+    """Ctrl-C inside rclpy's message conversion: pybind11's RuntimeError comes first, the
+    context is shut down by rclpy's signal thread a moment later."""
+    context = new_context()
+    shutdown = threading.Timer(0.05, context.try_shutdown)
+    shutdown.start()
+    try:
+        with until_shutdown(context):
+            raise RuntimeError("Unable to convert call argument '0' to Python object")
+    finally:
+        shutdown.join()
+    assert not context.ok()
+
+
 @pytest.mark.parametrize('exception', [KeyboardInterrupt, ExternalShutdownException])
 def test_ctrl_c_and_external_shutdown_end_quietly(exception):
     with until_shutdown(Context()):
@@ -79,3 +100,21 @@ def test_a_shutdown_from_another_thread_always_ends_the_spin_quietly():
             executor.shutdown()
             node.destroy_node()
         assert not context.ok()
+
+
+def test_a_busy_node_stopped_by_sigint_or_sigterm_exits_0_silently():
+    """The whole main(): whatever the node is doing when the signal comes, it exits 0 and
+    prints nothing (no traceback, no unawaited coroutine)."""
+    env = isolated_env(next_domain_id())
+    rng = random.Random(7)
+    for i in range(SIGNALLED_RUNS):
+        proc = subprocess.Popen(python_args(BUSY_NODE), env=env, stdout=subprocess.PIPE,
+                                stderr=subprocess.STDOUT, text=True, start_new_session=True)
+        try:
+            assert proc.stdout.readline().strip() == 'up'
+            threading.Event().wait(rng.uniform(0.02, 0.3))
+            proc.send_signal(signal.SIGINT if i % 2 == 0 else signal.SIGTERM)
+            output, _ = proc.communicate(timeout=30)
+        finally:
+            stop_process_group(proc)
+        assert proc.returncode == 0 and output == '', (i, proc.returncode, output)

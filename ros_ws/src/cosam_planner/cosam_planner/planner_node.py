@@ -24,7 +24,6 @@
 
 from dataclasses import dataclass, field
 import threading
-import time
 from typing import Optional
 
 from geometry_msgs.msg import PoseStamped, Wrench
@@ -32,7 +31,6 @@ import numpy as np
 import rclpy
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
@@ -59,7 +57,7 @@ from cosam_planner.planning import (
 )
 from cosam_ros import topics
 from cosam_ros.conversions import NANOSECONDS, pose_from_se3, se3_from_pose
-from cosam_ros.main import until_shutdown
+from cosam_ros.main import DrainingMultiThreadedExecutor, run
 from cosam_ros.parameters import ParameterError, ParameterSpec, declare_parameters
 
 PARAMETERS = [
@@ -127,6 +125,8 @@ FINAL_STATES = (ManipulationStatus.SUCCEEDED, ManipulationStatus.ABORTED,
 _POLL = 0.02
 # How long shutdown waits for callbacks already running [s, wall].
 _SHUTDOWN_DRAIN = 1.0
+# Executor threads: goal execution, the sample callbacks and the action's services at once.
+_THREADS = 4
 
 
 @dataclass
@@ -523,43 +523,9 @@ def obstacle_from_marker(marker: Marker) -> Obstacle:
                      f'SPHERE {Marker.SPHERE}, CYLINDER {Marker.CYLINDER})')
 
 
-class _DrainingExecutor(MultiThreadedExecutor):
-    """A MultiThreadedExecutor that can wait for the callbacks it already handed to its
-    threads. rclpy 7.1's Executor.shutdown() returns without waiting for them (it sets
-    _is_shutdown, then waits only `if not self._is_shutdown`), so on Ctrl-C the node was
-    destroyed under callbacks still queued, each printing 'The following exception was never
-    retrieved: cannot use Destroyable because destruction was requested'."""
-
-    def drain(self, timeout: float) -> None:
-        """Wait up to `timeout` [s, wall] for the submitted callbacks (a goal being executed
-        may outlast it: it ends with the context); their outcome is dropped."""
-        deadline = time.monotonic() + timeout
-        while any(not f.done() for f in self._futures) and time.monotonic() < deadline:
-            time.sleep(_POLL)
-        for future in self._futures:
-            if future.done():
-                future.exception()  # fetched: nobody is left to report it to
-
-
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    executor = _DrainingExecutor(num_threads=4)
-    try:
-        node = PlannerNode()
-        executor.add_node(node)
-        with until_shutdown():
-            executor.spin()
-    except (ParameterError, CosamError) as error:
-        # A bad parameter: say which, and refuse to start.
-        print(f'[planner] cannot start: {error}', flush=True)
-        raise SystemExit(2) from error
-    finally:
-        executor.shutdown()
-        executor.drain(_SHUTDOWN_DRAIN)
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run(PlannerNode, 'planner', args,
+        lambda: DrainingMultiThreadedExecutor(num_threads=_THREADS, drain_timeout=_SHUTDOWN_DRAIN))
 
 
 if __name__ == '__main__':

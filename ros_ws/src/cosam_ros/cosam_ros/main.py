@@ -1,6 +1,9 @@
-"""main() of every CoSAM² node: the Jazzy spin pattern.
+"""main() of every CoSAM² node: the Jazzy spin pattern (spin; Ctrl-C, SIGTERM or an external
+shutdown end it quietly; finally destroy_node and try_shutdown), hardened against rclpy's
+shutdown races (see `until_shutdown` and `quiet_interrupt`), which the command-line tools use
+too.
 
-The executor is the single-threaded one. COSAM_EXECUTOR=events selects rclpy's experimental
+The default executor is the single-threaded one. COSAM_EXECUTOR=events selects rclpy's experimental
 EventsExecutor (less latency and CPU per hop), which is for benchmarks only: with it the
 simulator's lockstep timer and its service stopped being served here (rclpy 7.1.6).
 """
@@ -8,11 +11,18 @@ simulator's lockstep timer and its service stopped being served here (rclpy 7.1.
 from collections.abc import Callable, Iterator
 import contextlib
 import os
+import signal
+import time
 from typing import Optional
 
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import (
+    Executor,
+    ExternalShutdownException,
+    MultiThreadedExecutor,
+    SingleThreadedExecutor,
+)
 from rclpy.node import Node
 
 from cosam_core.exceptions import CosamError
@@ -23,6 +33,9 @@ try:
 except ImportError:  # an rclpy without it: the single-threaded executor does the same job
     EventsExecutor = SingleThreadedExecutor
 
+SIGNAL_SHUTDOWN_GRACE = 1.0  # [s] for rclpy's signal thread to shut the context down
+SIGNAL_SHUTDOWN_POLL = 0.005  # [s]
+
 
 @contextlib.contextmanager
 def until_shutdown(context: Optional[Context] = None) -> Iterator[None]:
@@ -32,33 +45,111 @@ def until_shutdown(context: Optional[Context] = None) -> Iterator[None]:
     between the executor's ok() check and its building of the wait set, rclpy raises
     RCLError (a RuntimeError, "the given context is not valid") instead of
     ExternalShutdownException (ros2/ros2cli#854; measured here: up to 9 in 300 shutdowns of
-    a busy executor on a loaded CPU). A RuntimeError while the context is no longer ok is that
-    same shutdown; any other RuntimeError propagates.
+    a busy executor on a loaded CPU). A RuntimeError raised while the context is being shut
+    down (see `_shut_down_soon`) is that same shutdown; any other RuntimeError propagates.
     """
     try:
         yield
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:
-        if (context or rclpy.get_default_context()).ok():
+        if not _shut_down_soon(context or rclpy.get_default_context()):
             raise
 
 
-def run(node_factory: Callable[[], Node], name: str, args=None) -> None:
-    """Create the node, spin it until Ctrl-C or shutdown; a bad parameter exits with code 2."""
-    rclpy.init(args=args)
-    node = None
+def _shut_down_soon(context: Context) -> bool:
+    """True if `context` is shut down, or is within SIGNAL_SHUTDOWN_GRACE [s, wall].
+
+    On Ctrl-C, Python's KeyboardInterrupt can fire inside rclpy's C++ message conversion, which
+    pybind11 reports as RuntimeError ("Unable to convert call argument"), before rclpy's
+    deferred signal thread has shut the context down: the grace lets that thread catch up.
+    """
+    deadline = time.monotonic() + SIGNAL_SHUTDOWN_GRACE
+    while context.ok():
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(SIGNAL_SHUTDOWN_POLL)
+    return True
+
+
+def run(node_factory: Callable[[], Node], name: str, args=None,
+        executor_factory: Optional[Callable[[], Executor]] = None) -> None:
+    """Create the node, spin it until Ctrl-C or shutdown; a bad parameter exits with code 2.
+
+    `executor_factory`: the executor to spin on (default: single-threaded, or the events
+    executor with COSAM_EXECUTOR=events); created after rclpy.init.
+    """
+    with quiet_interrupt():
+        rclpy.init(args=args)
+        node = None
+        executor = None
+        try:
+            executor = (executor_factory or _default_executor)()
+            node = node_factory()
+            executor.add_node(node)
+            with until_shutdown():
+                executor.spin()
+        except (ParameterError, CosamError) as error:
+            print(f'[{name}] cannot start: {error}', flush=True)
+            raise SystemExit(2) from error
+        finally:
+            if executor is not None:
+                executor.shutdown()
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
+
+
+def _default_executor() -> Executor:
+    if os.environ.get('COSAM_EXECUTOR', 'single') == 'events':
+        return EventsExecutor()
+    return SingleThreadedExecutor()
+
+
+@contextlib.contextmanager
+def quiet_interrupt() -> Iterator[None]:
+    """Ctrl-C without KeyboardInterrupt, for the block (enter it before rclpy.init).
+
+    rclpy's SIGINT handler shuts the contexts down (spin then raises ExternalShutdownException)
+    and also calls Python's handler, whose KeyboardInterrupt fires at any bytecode: inside a
+    message conversion or a __del__ it leaves tracebacks and unawaited coroutines on stderr.
+    A Python handler that does nothing leaves the shutdown to rclpy alone.
+    """
+    previous = signal.signal(signal.SIGINT, _ignore)
     try:
-        node = node_factory()
-        use_events = os.environ.get('COSAM_EXECUTOR', 'single') == 'events'
-        executor = EventsExecutor() if use_events else SingleThreadedExecutor()
-        executor.add_node(node)
-        with until_shutdown():
-            executor.spin()
-    except (ParameterError, CosamError) as error:
-        print(f'[{name}] cannot start: {error}', flush=True)
-        raise SystemExit(2) from error
+        yield
     finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        signal.signal(signal.SIGINT, previous)
+
+
+def _ignore(signum: int, frame: object) -> None:
+    """Python's part of SIGINT: nothing (rclpy's own handler shuts the context down)."""
+
+
+class DrainingMultiThreadedExecutor(MultiThreadedExecutor):
+    """A MultiThreadedExecutor whose shutdown() waits for the callbacks it already handed to
+    its threads.
+
+    rclpy 7.1's Executor.shutdown() returns without waiting for them (it sets _is_shutdown,
+    then waits only `if not self._is_shutdown`), so on Ctrl-C the node was destroyed under
+    callbacks still queued, each printing 'The following exception was never retrieved:
+    cannot use Destroyable because destruction was requested'.
+    """
+
+    def __init__(self, num_threads: int, drain_timeout: float, poll: float = 0.02):
+        """`drain_timeout`: longest wait for running callbacks at shutdown [s, wall] (a long
+        callback may outlast it: it ends with the context); `poll`: [s, wall]."""
+        super().__init__(num_threads=num_threads)
+        self._drain_timeout = drain_timeout
+        self._poll = poll
+
+    def shutdown(self, timeout_sec: Optional[float] = None) -> bool:
+        """Shut down, then drain (outcomes of the drained callbacks are dropped)."""
+        done = super().shutdown(timeout_sec)
+        deadline = time.monotonic() + self._drain_timeout
+        while any(not f.done() for f in self._futures) and time.monotonic() < deadline:
+            time.sleep(self._poll)
+        for future in self._futures:
+            if future.done():
+                future.exception()  # fetched: nobody is left to report it to
+        return done
