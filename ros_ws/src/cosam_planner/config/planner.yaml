@@ -33,5 +33,6 @@ planner:
     seed: 0
     start_lead: 0.1                # [s, sim]
     status_timeout: 5.0            # [s, sim]
+    controller_silence_timeout: 10.0  # [s, wall]
     replan_check_stride: 10
     contacts_free: false

@@ -14,7 +14,9 @@
   + start_lead rounded up to a sample; its first configuration is the measured one.
 * Execution: /cosam/status (ManipulationStatus from the controller) of the path is relayed as
   action feedback; SUCCEEDED ends the goal with success, ABORTED or SAFE_HOLD with ABORTED;
-  no final status status_timeout after the path's end (sim time) also aborts.
+  no final status status_timeout after the path's end (sim time) also aborts, and so does no
+  status at all for controller_silence_timeout (wall time: a hung node stalls a lockstep
+  simulation's clock too), after publishing a hold path.
 * Cancel (and preemption): a hold path (the current measured configuration) is published.
 * Obstacles: visualization_msgs/MarkerArray on topics.OBSTACLES (frame 'world'; CUBE, SPHERE,
   CYLINDER; ADD/MODIFY by (ns, id), DELETE, DELETEALL; lifetime ignored: an obstacle stays
@@ -23,7 +25,9 @@
 """
 
 from dataclasses import dataclass, field
+import math
 import threading
+import time
 from typing import Optional
 
 from geometry_msgs.msg import PoseStamped, Wrench
@@ -113,6 +117,9 @@ PARAMETERS = [
                   'time]', 0.0, 10.0),
     ParameterSpec('status_timeout', 5.0, 'after the end of a path, wait this long for the '
                   "controller's final status [s, sim time]", 0.1, 3600.0),
+    ParameterSpec('controller_silence_timeout', 10.0, 'while a path runs, no status at all from '
+                  'the controller for this long means a node stopped answering: hold and abort '
+                  '[s, wall]', 0.5, 3600.0),
     ParameterSpec('replan_check_stride', 10, 'when obstacles change, check every n-th sample '
                   'ahead', 1, 1000),
     ParameterSpec('contacts_free', False, 'paths let the contact motion generator move the '
@@ -180,6 +187,7 @@ class PlannerNode(Node):
             FeasibilityChecker(self.hand, self.scene, self.feasibility), self.planner_config)
         self.next_path_id = 1
         self._lock = threading.Lock()           # node state below
+        self._last_status_wall = -math.inf      # [s, monotonic] of the newest status
         self._planning_lock = threading.Lock()  # the planner (one plan or check at a time)
         self._active: Optional[_Execution] = None
         self._pose: Optional[PoseStamped] = None
@@ -226,6 +234,7 @@ class PlannerNode(Node):
 
     def _on_status(self, msg: ManipulationStatus) -> None:
         with self._lock:
+            self._last_status_wall = time.monotonic()
             execution = self._active
             if execution is None or execution.path_id == 0 or msg.path_id != execution.path_id:
                 return
@@ -421,6 +430,8 @@ class PlannerNode(Node):
         Result = Manipulate.Result
         handle = execution.goal_handle
         last_feedback = None
+        silence_timeout = self.params['controller_silence_timeout']
+        monitor_start = time.monotonic()
         while rclpy.ok(context=self.context):
             execution.event.wait(_POLL)
             execution.event.clear()
@@ -450,6 +461,13 @@ class PlannerNode(Node):
                 ended = self._replan_if_blocked(execution, goal_pose, request)
                 if ended is not None:
                     return ended
+            with self._lock:
+                silence = time.monotonic() - max(self._last_status_wall, monitor_start)
+            if silence > silence_timeout:
+                self._hold()
+                return self._end(execution, Result.ABORTED,
+                                 f'the controller stopped answering: no status for '
+                                 f'{silence_timeout:g} s (wall); holding', status)
             end_ns = execution.start_ns + int(round(execution.path.duration * NANOSECONDS))
             if self._now_ns() > end_ns + int(self.params['status_timeout'] * NANOSECONDS):
                 self._hold()
