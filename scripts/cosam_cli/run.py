@@ -59,6 +59,7 @@ GRAPH_PERIOD = 0.5       # [s] wall between readiness checks
 TICK = 0.1               # [s] wall between status updates
 STATUS_LINE_PERIOD = 5.0  # [s] wall between status lines when not on a terminal
 LAST_LINES = 15          # log lines kept per node for the death report
+PARAMETER_RETRY = 3.0    # [s, wall] before a parameter listing is asked for again
 MAX_RESTARTS = 3         # per node, with --restart / --respawn
 DOMAIN_IDS = range(1, 102)  # valid ROS domain ids with the default ports
 PR_SET_PDEATHSIG = 1
@@ -270,6 +271,8 @@ class Monitor(Node):
         self.result_future = None
         self.rejected = False
         self.parameter_futures = {}
+        self.parameter_clients = {}
+        self.parameter_asked = {}   # node -> when it was asked [s, monotonic]
 
     def release(self, key: str) -> None:
         """Stop listening to `key` (TOPICS) (less work for the run script)."""
@@ -312,11 +315,23 @@ class Monitor(Node):
 
     def request_parameters(self, node_name: str) -> None:
         """Ask `node_name` for its declared parameter names (answer in parameter_futures)."""
+        old = self.parameter_clients.pop(node_name, None)
+        if old is not None:
+            self.destroy_client(old)
         client = self.create_client(ListParameters, f'/{node_name}/list_parameters')
         if client.service_is_ready():
+            self.parameter_clients[node_name] = client
             self.parameter_futures[node_name] = client.call_async(ListParameters.Request())
+            self.parameter_asked[node_name] = time.monotonic()
         else:
             self.destroy_client(client)
+
+    def parameter_request_stale(self, node_name: str) -> bool:
+        """No answer PARAMETER_RETRY [s, wall] after asking: right after discovery a response
+        can be lost while the client's response reader is still being matched; ask again."""
+        future = self.parameter_futures.get(node_name)
+        return future is not None and not future.done() and \
+            time.monotonic() - self.parameter_asked[node_name] > PARAMETER_RETRY
 
 
 # -- the run -----------------------------------------------------------------------------
@@ -591,7 +606,7 @@ class Run:
             if spec.name in checked or not spec.parameters:
                 continue
             future = monitor.parameter_futures.get(spec.name)
-            if future is None:
+            if future is None or monitor.parameter_request_stale(spec.name):
                 monitor.request_parameters(spec.name)
                 continue
             if not future.done():

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from cosam_msgs.msg import ManipulationStatus
-from graphutil import check_forces_in_cones, log_text, running_graph, screw_path
+from graphutil import check_forces_in_cones, log_text, nearest, running_graph, screw_path
 
 pytestmark = [pytest.mark.ros, pytest.mark.graph]
 
@@ -33,10 +33,10 @@ def test_graph_holds_and_tracks_a_screw_along_z(tmp_path):
 
 def test_graph_holds_through_a_vision_blackout_and_recovers(tmp_path):
     # 40 ms without camera frames from t = 0.5 s: no sample can be combined, the controller
-    # does not answer them, and the simulator holds the last joint command.
+    # does not answer them, and the simulator steps through them holding the last joint
+    # command (at once: it knows no command can come).
     blackout = (0.5, 0.04)
-    with running_graph(tmp_path, sim={'vision_blackout': list(blackout),
-                                      'lockstep_timeout': 0.2}) as (observer, procs):
+    with running_graph(tmp_path, sim={'vision_blackout': list(blackout)}) as (observer, procs):
         k_blackout = int(blackout[0] / 0.002)
         k_after = k_blackout + int(blackout[1] / 0.002)
         assert observer.wait_for_sample(k_after + 250)
@@ -51,7 +51,28 @@ def test_graph_holds_through_a_vision_blackout_and_recovers(tmp_path):
     held = [observer.position(k) for k in range(k_blackout, k_after + 100)
             if k in observer.truth]
     assert max(np.linalg.norm(p - before) for p in held) < 5e-4
-    assert 'advancing, holding the last command' in log_text(tmp_path, 'simulator')
+    assert f'sample {k_blackout}: its camera frame was lost, no command expected' in \
+        log_text(tmp_path, 'simulator')
     np.testing.assert_allclose(observer.position(k_end) - observer.position(k0),
                                [0.0, 0.0, 0.005], atol=1e-3)
     assert observer.status[k_end].state == ManipulationStatus.SUCCEEDED
+
+
+def test_lost_camera_frames_and_commands_are_held_through_and_the_path_still_succeeds(
+        tmp_path):
+    # 10% of the camera frames and 10% of the joint commands lost at random (seeded).
+    losses = {'vision_loss': 0.1, 'command_loss': 0.1, 'seed': 3}
+    with running_graph(tmp_path, sim=losses) as (observer, procs):
+        k0 = observer.latest_sample() + 25
+        observer.path_pub.publish(screw_path(observer, k0, [0.0, 0.0, 0.01], 1.0, 0.5))
+        k_end = k0 + 750
+        assert observer.wait_for_sample(k_end)
+    answered = sum(1 for k in range(k0, k_end + 1) if k in observer.status)
+    # About 10% of the samples had no frame, so no answer (binomial, 751 samples: ±4σ).
+    assert 0.03 < 1.0 - answered / (k_end - k0 + 1) < 0.17
+    assert 'its camera frame was lost, no command expected' in log_text(tmp_path, 'simulator')
+    assert all(c.in_contact for k in range(k0, k_end + 1) if k in observer.contacts
+               for c in observer.contacts[k].contacts)
+    np.testing.assert_allclose(observer.position(k_end) - observer.position(k0),
+                               [0.0, 0.0, 0.01], atol=1e-3)
+    assert nearest(observer.status, k_end).state == ManipulationStatus.SUCCEEDED

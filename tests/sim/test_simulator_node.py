@@ -65,12 +65,21 @@ class LockstepDriver:
         return self.ctx.spin_until(lambda: all(self.samples in t for t in tables), timeout)
 
 
+RESET_TRIES = 5
+RESET_WAIT = 10.0  # [s] wall per try: a hang guard
+
+
 def reset_grasp(ctx) -> ResetGrasp.Response:
+    """Call ResetGrasp (idempotent), again if no response came: right after discovery a
+    response can be lost while the client's response reader is still being matched."""
     client = ctx.node.create_client(ResetGrasp, topics.RESET_GRASP)
     assert ctx.spin_until(client.service_is_ready)
-    future = client.call_async(ResetGrasp.Request(use_default_position=True))
-    assert ctx.spin_until(future.done)
-    return future.result()
+    for _ in range(RESET_TRIES):
+        future = client.call_async(ResetGrasp.Request(use_default_position=True))
+        if ctx.spin_until(future.done, RESET_WAIT):
+            return future.result()
+        client.remove_pending_request(future)
+    raise AssertionError(f'no ResetGrasp response in {RESET_TRIES} tries')
 
 
 def run_hold(tmp_path, seconds: float, **overrides) -> LockstepDriver:

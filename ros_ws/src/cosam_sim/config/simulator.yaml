@@ -11,6 +11,8 @@ simulator:
     vision_rate: 500.0             # [Hz]
     vision_latency: 0.0            # [s]
     vision_blackout: [0.0, 0.0]    # [start s, duration s] without camera frames
+    vision_loss: 0.0               # probability a camera frame is lost [-]
+    command_loss: 0.0              # probability a joint command is lost [-]
     tactile_dropout: [0.0, 0.0, 0.0]  # [finger (0: none), start s, duration s] sensor reads nothing
     vision_position_noise: 0.0     # σ [m]
     vision_orientation_noise: 0.0  # σ [rad]

@@ -12,6 +12,13 @@ Clock modes:
   re-published every `lockstep_republish_period` (idempotent: consumers key on k), so start-up
   order and a lost message cannot dead-lock the loop; after `lockstep_timeout` without a
   command the simulator advances holding the last command and says so (0: wait forever).
+  A sample whose camera frame was lost (`vision_blackout`, `vision_loss`) cannot be answered
+  by the controllers: it is stepped through at once, holding the last command, as in real
+  time.
+
+Faults to test with: `vision_blackout`, `vision_loss` (camera frames lost at random),
+`command_loss` (joint commands lost at random: the servos keep the previous targets) and
+`tactile_dropout`; the losses draw from their own seeded stream.
 """
 
 from collections import deque
@@ -31,6 +38,7 @@ from cosam_ros import topics
 from cosam_ros.conversions import contact_message, nanoseconds, pose_stamped, time_from_sample
 from cosam_ros.main import run
 from cosam_ros.parameters import ParameterError, ParameterSpec, declare_parameters
+from cosam_ros.sync import vision_sample
 from cosam_sim.simulation import HandSimulation, SimulationConfig
 
 PARAMETERS = [
@@ -52,6 +60,10 @@ PARAMETERS = [
     ParameterSpec('vision_blackout', [0.0, 0.0], 'no camera frames from this time for this '
                   'long [s, s] (sim time since sample 0; a fault to test with)', 0.0, 1e6,
                   length=2),
+    ParameterSpec('vision_loss', 0.0, 'probability that a camera frame is lost [-] (the '
+                  'controller does not answer the samples that needed it)', 0.0, 0.5),
+    ParameterSpec('command_loss', 0.0, 'probability that a joint command is lost [-] (the '
+                  'servos keep the previous one)', 0.0, 0.5),
     ParameterSpec('tactile_dropout', [0.0, 0.0, 0.0], 'finger (1-3; 0: none) whose tactile '
                   'sensor reads nothing from this time for this long [-, s, s] (a fault)',
                   0.0, 1e6, length=3),
@@ -83,6 +95,9 @@ PARAMETERS = [
 ]
 
 
+LOSS_STREAM = 1  # seed stream of the message losses (the noise uses the seed alone)
+
+
 class SimulatorNode(Node):
     """MuJoCo hand simulator on ROS topics (see the module docstring)."""
 
@@ -106,6 +121,15 @@ class SimulatorNode(Node):
         blackout_start, blackout_length = p['vision_blackout']
         self.blackout = (int(round(blackout_start / p['control_period'])),
                          int(round((blackout_start + blackout_length) / p['control_period'])))
+        self.vision_loss = p['vision_loss']
+        self.command_loss = p['command_loss']
+        # Losses draw from their own stream: the sensor noise is the same with or without.
+        self._loss_rng = np.random.default_rng([p['seed'], LOSS_STREAM])
+        self._lost_frames = set()       # capture samples of the lost camera frames
+        self._frames_decided = -1       # newest capture sample whose loss was drawn
+        self._command_decided = -1      # newest sample whose command loss was drawn
+        self.lost_commands = 0
+        self.skipped_samples = 0
         self.lockstep = p['clock_mode'] == 'lockstep'
         self.lockstep_timeout = p['lockstep_timeout']
         self.publish_ground_truth = p['publish_ground_truth']
@@ -158,12 +182,22 @@ class SimulatorNode(Node):
         except ValueError as error:
             self.get_logger().warn(f'joint command rejected: {error}', throttle_duration_sec=1.0)
             return
-        self.sim.set_joint_targets(targets)
-        if not self.lockstep:
-            return
-        if nanoseconds(msg.header.stamp) != self.sample * self.period_ns:
-            return  # a duplicate of an older sample, or ahead of us: not the step we wait for
-        self._advance()
+        current = nanoseconds(msg.header.stamp) == self.sample * self.period_ns
+        if not (current and self._command_lost()):
+            self.sim.set_joint_targets(targets)
+        if self.lockstep and current:
+            self._advance()
+        # else (lockstep): a duplicate of an older sample, or ahead of us: not the step we
+        # wait for
+
+    def _command_lost(self) -> bool:
+        """Draw, once per sample, whether its command is lost (the `command_loss` fault)."""
+        if self.command_loss <= 0.0 or self._command_decided >= self.sample:
+            return False
+        self._command_decided = self.sample
+        lost = bool(self._loss_rng.random() < self.command_loss)
+        self.lost_commands += lost
+        return lost
 
     def _targets_from_command(self, msg: JointState) -> np.ndarray:
         if len(msg.name) != len(msg.position):
@@ -178,10 +212,25 @@ class SimulatorNode(Node):
         return targets
 
     def _advance(self) -> None:
-        self.sim.step(self.physics_steps)
-        self.sample += 1
-        self._last_command_wall = time.monotonic()
-        self._publish_state()
+        """Step to the next sample and publish it. In lockstep, samples that no command can
+        answer (their camera frame was lost) are stepped through at once, holding the last
+        command, as a real-time loop would."""
+        while True:
+            self.sim.step(self.physics_steps)
+            self.sample += 1
+            self._last_command_wall = time.monotonic()
+            self._publish_state()
+            if not (self.lockstep and self._frame_lost_for(self.sample)):
+                return
+            self.skipped_samples += 1
+            self.get_logger().info(
+                f'sample {self.sample}: its camera frame was lost, no command expected; '
+                f'holding the last command ({self.skipped_samples} samples so far)',
+                throttle_duration_sec=5.0)
+
+    def _frame_lost_for(self, k: int) -> bool:
+        """True if the camera frame that sample `k` needs was lost (blackout or loss)."""
+        return vision_sample(k, self.vision_every, self.vision_delay) in self._lost_frames
 
     def _on_realtime_tick(self) -> None:
         self._advance()
@@ -222,8 +271,13 @@ class SimulatorNode(Node):
                 self._contact_array(self.sim.contacts(noisy=False), stamp))
 
     def _publish_vision(self, stamp) -> None:
-        blacked_out = self.blackout[0] <= self.sample < self.blackout[1]
-        if not blacked_out and self.sample % self.vision_every == 0 and (
+        if self.sample % self.vision_every == 0 and self._frames_decided < self.sample:
+            self._frames_decided = self.sample
+            if self._frame_is_lost():
+                self._lost_frames.add(self.sample)
+            self._lost_frames = {c for c in self._lost_frames
+                                 if c >= self.sample - self.vision_delay - self.vision_every}
+        if self.sample % self.vision_every == 0 and self.sample not in self._lost_frames and (
                 not self._vision_queue or self._vision_queue[-1][0] != self.sample):
             position, quat = self.sim.object_pose(noisy=True)
             self._vision_queue.append(
@@ -232,6 +286,12 @@ class SimulatorNode(Node):
         while self._vision_queue and self._vision_queue[0][0] + self.vision_delay <= self.sample:
             self._last_vision = self._vision_queue.popleft()[1]
             self.pose_pub.publish(self._last_vision)
+
+    def _frame_is_lost(self) -> bool:
+        """Whether the frame captured now is lost: the blackout, or the `vision_loss` draw."""
+        if self.blackout[0] <= self.sample < self.blackout[1]:
+            return True
+        return self.vision_loss > 0.0 and bool(self._loss_rng.random() < self.vision_loss)
 
     def _tactile(self) -> list:
         """The tactile sensors' contacts, with the configured sensor dropout applied."""
