@@ -5,7 +5,7 @@ import importlib
 import sys
 from typing import Optional
 
-from . import echo, goal, plot, record, run, topics
+from . import echo, goal, plot, record, run, sweep, topics
 from .graph import CliError
 
 GRASP_FORCES_MODULE = 'cosam_core.grasp_forces_cli'
@@ -22,7 +22,8 @@ def build_parser() -> argparse.ArgumentParser:
             ('record', record, 'record topics to MCAP (rosbag2 layout)'),
             ('run', run, 'start the node graph of a scenario (what scripts/run does)'),
             ('goal', goal, 'send a Manipulate goal and show its progress, or --cancel'),
-            ('plot', plot, "the paper's figures 4, 7, 8 and more from a recording (PNG)")):
+            ('plot', plot, "the paper's figures 4, 7, 8 and more from a recording (PNG)"),
+            ('sweep', sweep, 'repeat a scenario over levels of uncertainty and seeds (table)')):
         sub = commands.add_parser(name, help=summary, description=summary)
         module.add_arguments(sub)
         sub.set_defaults(run=module.run)

@@ -12,6 +12,7 @@ import argparse
 import collections
 import ctypes
 import datetime
+import json
 import math
 import os
 from pathlib import Path
@@ -656,6 +657,14 @@ class Run:
         print(text, flush=True)
         with open(self.run_dir / 'summary.txt', 'w', encoding='utf-8') as f:
             f.write(text + '\n')
+        status = self.exit_status()
+        with open(self.run_dir / 'summary.json', 'w', encoding='utf-8') as f:
+            json.dump(self.summary_record(wall, status), f, indent=2)
+            f.write('\n')
+        return status
+
+    def exit_status(self) -> int:
+        """0: as expected; 1: the run failed; 3: the goal ended otherwise than expected."""
         if self.failure:
             return 1
         g = self.scenario.goal
@@ -663,6 +672,33 @@ class Run:
                 RESULT_NAMES.get(self.result.code) not in g.expect:
             return 3
         return 0
+
+    def summary_record(self, wall: float, status: int) -> dict:
+        """The summary for programs (RUN_DIR/summary.json): SI units, null when unknown."""
+        result = getattr(self, 'result', None)
+        final = getattr(self, 'final_status', None)
+        return {
+            'scenario': self.scenario.name,
+            'exit_status': status,
+            'failure': self.failure,
+            'stop_reason': self.stop_reason,
+            'simulated_time': getattr(self, 'final_time', None),     # [s]
+            'wall_time': wall,                                         # [s]
+            'result': None if result is None else {
+                'code': RESULT_NAMES.get(result.code, str(result.code)),
+                'reason': result.reason,
+                'position_error': result.position_error,               # [m]
+                'orientation_error': result.orientation_error,         # [rad]
+                'grasp_quality': result.grasp_quality},
+            'final_status': None if final is None else {
+                'state': _state_name(final.state), 'reason': final.reason,
+                'position_error': final.position_error,                # [m]
+                'orientation_error': final.orientation_error,          # [rad]
+                'friction_margin': final.friction_margin},             # [N]
+            'grasp_quality_from_contacts': getattr(self, 'final_quality', None),
+            'dropped_at': self.dropped_at,                             # [s] sim, or null
+            'contact_events': [{'time': t, 'event': e} for t, e in self.events],
+        }
 
     def summary_lines(self, wall: float, recording: Path, plots: list, notes: list) -> list:
         sim = getattr(self, 'final_time', None)

@@ -2,6 +2,7 @@
 domain: ready, recording, clean stop on SIGINT; a killed node ends the run with an error naming
 it, or is restarted with --restart; bad scenarios and options are one-line errors."""
 
+import json
 import os
 import signal
 
@@ -116,6 +117,10 @@ def test_sim_only_ready_records_and_stops_on_sigint(tmp_path):
     assert yaml.safe_load((run_dir / 'scenario.yaml').read_text())['nodes']['simulator'][
         'parameters'] == {'clock_mode': 'lockstep'}
     assert 'summary: scenario sim_only' in (run_dir / 'summary.txt').read_text()
+    summary = json.loads((run_dir / 'summary.json').read_text())
+    assert summary['scenario'] == 'sim_only' and summary['exit_status'] == 0
+    assert summary['result'] is None and summary['dropped_at'] is None
+    assert summary['simulated_time'] > 0.0
     # Every child is gone.
     for name in ('simulator', 'recorder'):
         pid = child_pid(log, name)

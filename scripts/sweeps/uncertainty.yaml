@@ -1,0 +1,52 @@
+# The uncertainty sweep of issue 9: the §5 task (scenario paper_s5: the ball lifted 100 mm
+# while the contact motion generator drives the contacts to the equilateral triangle) under
+# sensor noise, model error, message loss and latency, in lockstep, over seeds.
+# `cosam sweep` runs it (`cosam sweep --help`); `--ci` runs the `ci` levels only.
+# Overrides: `simulator` sets the simulated world (what really happens); `controller` sets
+# the four controller nodes (what the model believes). The model keeps μ = 0.9 and m = 80 g.
+description: the §5 lift under sensor noise, model error, message loss and latency
+scenario: paper_s5
+goal_duration: 4.0     # [s] asked; the planner stretches it to its speed limits (§5: 11 s)
+seeds: [1, 2, 3]       # simulator seeds (noise and losses)
+success:
+  position_error: 0.001   # [m] final object error
+  orientation_error: 0.035  # [rad] (2°)
+levels:
+  - name: nominal
+  - name: vision σ 0.5 mm, 0.25°
+    simulator: {vision_position_noise: 0.0005, vision_orientation_noise: 0.004363}
+  - name: vision σ 1 mm, 0.5°
+    simulator: {vision_position_noise: 0.001, vision_orientation_noise: 0.008727}
+  - name: vision σ 2 mm, 1°
+    simulator: {vision_position_noise: 0.002, vision_orientation_noise: 0.017453}
+  - name: tactile force σ 5%
+    simulator: {tactile_force_noise: 0.05}
+  - name: tactile force σ 10%
+    simulator: {tactile_force_noise: 0.1}
+  - name: friction -30% (μ 0.63)
+    simulator: {friction: 0.63}
+  - name: friction +30% (μ 1.17)
+    simulator: {friction: 1.17}
+  - name: ball mass -30% (56 g)
+    simulator: {ball_mass: 0.056}
+  - name: ball mass +30% (104 g)
+    simulator: {ball_mass: 0.104}
+  - name: message loss 5%
+    simulator: {vision_loss: 0.05, command_loss: 0.05}
+  - name: message loss 10%
+    simulator: {vision_loss: 0.1, command_loss: 0.1}
+  - name: vision latency 4 ms
+    simulator: {vision_latency: 0.004}
+    controller: {vision_latency: 0.004}
+  - name: vision latency 10 ms
+    simulator: {vision_latency: 0.01}
+    controller: {vision_latency: 0.01}
+  - name: all at once (vision 1 mm, tactile 5%, μ -30%, mass +30%, loss 5%, latency 4 ms)
+    simulator: {vision_position_noise: 0.001, vision_orientation_noise: 0.008727,
+                tactile_force_noise: 0.05, friction: 0.63, ball_mass: 0.104,
+                vision_loss: 0.05, command_loss: 0.05, vision_latency: 0.004}
+    controller: {vision_latency: 0.004}
+ci:   # about 10 min here: each run is the full §5 path (~5500 samples, the contacts' roll)
+  seeds: [1, 2]
+  levels: ['nominal', 'message loss 10%',
+           'all at once (vision 1 mm, tactile 5%, μ -30%, mass +30%, loss 5%, latency 4 ms)']
