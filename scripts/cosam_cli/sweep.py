@@ -32,7 +32,7 @@ SWEEP_DIR = REPO / 'scripts' / 'sweeps'
 DEFAULT_SWEEP = 'uncertainty'
 CONTROLLER_NODES = ('object_motion_generator', 'contact_motion_generator',
                     'grasp_force_optimizer', 'compliant_motion_control')
-RUN_CAP_MARGIN = 10.0   # [s] simulated after the goal's duration before a run is cut off
+RUN_CAP_MARGIN = 20.0   # [s] simulated after the goal's duration before a run is cut off
 RUN_WALL_LIMIT = 1800.0  # [s] wall: a hang guard per run (the run script has its own)
 DOCS_BEGIN = '<!-- sweep table: begin (cosam sweep --write-docs) -->'
 DOCS_END = '<!-- sweep table: end -->'

@@ -6,7 +6,7 @@
 # the four controller nodes (what the model believes). The model keeps μ = 0.9 and m = 80 g.
 description: the §5 lift under sensor noise, model error, message loss and latency
 scenario: paper_s5
-goal_duration: 4.0     # [s] asked; the planner stretches it to its speed limits (§5: 11 s)
+goal_duration: 10.0    # [s] as paper_s5 (the planner makes it 11 s: the contacts' roll)
 seeds: [1, 2, 3]       # simulator seeds (noise and losses)
 success:
   position_error: 0.001   # [m] final object error

@@ -7,6 +7,7 @@ import pytest
 from cosam_core.exceptions import InvalidInputError
 from cosam_core.screws import (
     checked_quaternion,
+    mean_pose,
     object_twist,
     pose_from_position_quaternion,
     sample_times,
@@ -91,3 +92,24 @@ def test_pose_from_position_quaternion_uses_xyzw_order() -> None:
     np.testing.assert_allclose(pose.translation, [1.0, 2.0, 3.0])
     with pytest.raises(InvalidInputError):
         pose_from_position_quaternion([np.nan, 0, 0], [0, 0, 0, 1])
+
+
+def test_mean_pose_of_noisy_frames_is_nearer_the_truth_than_a_frame():
+    rng = np.random.default_rng(4)
+    truth = pin.SE3(pin.exp3(np.array([0.2, -0.1, 0.4])), np.array([0.01, -0.02, 0.15]))
+    frames = [truth * pin.exp6(np.concatenate([rng.normal(0, 1e-3, 3), rng.normal(0, 1e-2, 3)]))
+              for _ in range(100)]
+    mean = mean_pose(frames)
+    np.testing.assert_allclose(mean.rotation @ mean.rotation.T, np.eye(3), atol=1e-12)
+    assert np.linalg.det(mean.rotation) == pytest.approx(1.0)
+    error = np.linalg.norm(pin.log6(truth.actInv(mean)).vector)
+    single = np.median([np.linalg.norm(pin.log6(truth.actInv(f)).vector) for f in frames])
+    assert error < single / 5   # 100 frames: about 10x less noise
+
+
+def test_mean_pose_of_one_pose_is_that_pose_and_of_none_an_error():
+    pose = pin.SE3(pin.exp3(np.array([0.0, 3.0, 0.0])), np.array([1.0, 2.0, 3.0]))
+    mean = mean_pose([pose])
+    np.testing.assert_allclose(mean.homogeneous, pose.homogeneous, atol=1e-12)
+    with pytest.raises(InvalidInputError):
+        mean_pose([])

@@ -4,6 +4,7 @@ Twists are [v; ω] (Pinocchio's order) [m/s, rad/s]. Quaternions are (x, y, z, w
 messages and pin.Quaternion's coeffs().
 """
 
+from collections.abc import Sequence
 import math
 
 import numpy as np
@@ -118,3 +119,15 @@ def screw_trajectory(
     times = sample_times(duration, T0)
     poses = [screw_motion(g_start, twist, magnitude, t / times[-1], spatial) for t in times]
     return times, poses
+
+
+def mean_pose(poses: Sequence[pin.SE3]) -> pin.SE3:
+    """The mean of poses (e.g. noisy camera frames of a still object): the mean position, and
+    the rotation nearest (Frobenius) to the mean rotation matrix, its polar factor, which is
+    the chordal L2 mean of the rotations [m, world frame]."""
+    if len(poses) == 0:
+        raise InvalidInputError('mean_pose needs at least one pose')
+    position = np.mean([p.translation for p in poses], axis=0)
+    u, _, vt = np.linalg.svd(np.mean([p.rotation for p in poses], axis=0))
+    rotation = u @ np.diag([1.0, 1.0, np.linalg.det(u @ vt)]) @ vt
+    return pin.SE3(rotation, position)

@@ -34,5 +34,7 @@ planner:
     start_lead: 0.1                # [s, sim]
     status_timeout: 5.0            # [s, sim]
     controller_silence_timeout: 10.0  # [s, wall]
+    pose_average_window: 0.05      # [s] of camera frames averaged for a plan's start pose
+    measurement_timeout: 10.0      # [s, wall]
     replan_check_stride: 10
     contacts_free: false

@@ -8,8 +8,10 @@
   workspace, in collision, out of the fingers' reach or with no path within the planning
   budget with UNREACHABLE; both with a reason, and no path is published, so the controller
   keeps holding.
-* Current state: /object/pose (vision), /hand/joint_states, /hand/contacts (all fingers
-  must touch); η is read off the fingertip poses so that closure (8) holds exactly.
+* Current state: /object/pose (vision: the mean of the frames of pose_average_window, so
+  camera noise does not enter the plan), /hand/joint_states, /hand/contacts (all fingers
+  must touch); η is read off the fingertip poses so that closure (8) holds exactly. A goal
+  that comes before the first measurements waits measurement_timeout for them.
 * Paths: a GraspPath, latched on topics.PATH, path_id increasing; start_time = now (sim time)
   + start_lead rounded up to a sample; its first configuration is the measured one.
 * Execution: /cosam/status (ManipulationStatus from the controller) of the path is relayed as
@@ -24,6 +26,7 @@
   one collides, a hold path is published and a new path planned from the measured state.
 """
 
+from collections import deque
 from dataclasses import dataclass, field
 import math
 import threading
@@ -42,6 +45,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from cosam_core.exceptions import CosamError, InvalidInputError
 from cosam_core.hand_model import load_hand_model
+from cosam_core.screws import mean_pose
 from cosam_msgs.action import Manipulate
 from cosam_msgs.msg import ContactArray, GraspConfiguration, GraspPath, ManipulationStatus
 from cosam_planner.feasibility import (
@@ -60,7 +64,7 @@ from cosam_planner.planning import (
     measured_state,
 )
 from cosam_ros import topics
-from cosam_ros.conversions import NANOSECONDS, pose_from_se3, se3_from_pose
+from cosam_ros.conversions import NANOSECONDS, nanoseconds, pose_from_se3, se3_from_pose
 from cosam_ros.main import DrainingMultiThreadedExecutor, run
 from cosam_ros.parameters import ParameterError, ParameterSpec, declare_parameters
 
@@ -117,6 +121,11 @@ PARAMETERS = [
                   'time]', 0.0, 10.0),
     ParameterSpec('status_timeout', 5.0, 'after the end of a path, wait this long for the '
                   "controller's final status [s, sim time]", 0.1, 3600.0),
+    ParameterSpec('pose_average_window', 0.05, 'the start pose of a plan is the mean of the '
+                  'camera frames of this long before the newest (vision noise averaged out; a '
+                  'moving object lags by half of it) [s, stamps]', 0.0, 10.0),
+    ParameterSpec('measurement_timeout', 10.0, 'a goal waits this long for a measured '
+                  'configuration before it is aborted [s, wall]', 0.0, 3600.0),
     ParameterSpec('controller_silence_timeout', 10.0, 'while a path runs, no status at all from '
                   'the controller for this long means a node stopped answering: hold and abort '
                   '[s, wall]', 0.5, 3600.0),
@@ -132,6 +141,8 @@ FINAL_STATES = (ManipulationStatus.SUCCEEDED, ManipulationStatus.ABORTED,
 _POLL = 0.02
 # How long shutdown waits for callbacks already running [s, wall].
 _SHUTDOWN_DRAIN = 1.0
+# Camera frames kept for the start pose's mean (pose_average_window) at most.
+_MAX_AVERAGED_FRAMES = 1000
 # Executor threads: goal execution, the sample callbacks and the action's services at once.
 _THREADS = 4
 
@@ -191,6 +202,7 @@ class PlannerNode(Node):
         self._planning_lock = threading.Lock()  # the planner (one plan or check at a time)
         self._active: Optional[_Execution] = None
         self._pose: Optional[PoseStamped] = None
+        self._poses = deque(maxlen=_MAX_AVERAGED_FRAMES)  # (stamp [ns], pose) newest last
         self._joints: Optional[JointState] = None
         self._contacts: Optional[ContactArray] = None
 
@@ -225,6 +237,12 @@ class PlannerNode(Node):
 
     def _on_pose(self, msg: PoseStamped) -> None:
         self._pose = msg
+        try:
+            pose = se3_from_pose(msg.pose)
+        except CosamError:
+            return  # a bad frame is not averaged; _measured reports it
+        with self._lock:
+            self._poses.append((nanoseconds(msg.header.stamp), pose))
 
     def _on_joints(self, msg: JointState) -> None:
         self._joints = msg
@@ -306,10 +324,24 @@ class PlannerNode(Node):
         if lost or len(contacts.contacts) != self.hand.num_fingers:
             return None, f'not grasping the ball: fingers {lost} out of contact'
         try:
-            T_world_object = se3_from_pose(pose.pose)
+            se3_from_pose(pose.pose)   # the newest frame must be valid
+            with self._lock:
+                newest = self._poses[-1][0]
+                window = int(self.params['pose_average_window'] * NANOSECONDS)
+                T_world_object = mean_pose([p for t, p in self._poses if t >= newest - window])
             return measured_state(self.planner.checker, T_world_object, q), ''
         except CosamError as error:
             return None, f'bad measurement: {error}'
+
+    def _wait_measured(self) -> tuple[Optional[GraspState], str]:
+        """_measured(), waiting up to measurement_timeout [s, wall] for one (a goal may come
+        before the first sensor messages do)."""
+        deadline = time.monotonic() + self.params['measurement_timeout']
+        state, why = self._measured()
+        while state is None and time.monotonic() < deadline and rclpy.ok(context=self.context):
+            time.sleep(_POLL)
+            state, why = self._measured()
+        return state, why
 
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
@@ -390,7 +422,7 @@ class PlannerNode(Node):
     def _plan(self, execution: _Execution, goal_pose, request: Manipulate.Goal):
         """Plan from the measured configuration; returns (PlanResult or None, reason)."""
         self._use_current_scene(execution)
-        start, why = self._measured()
+        start, why = self._wait_measured()
         if start is None:
             return None, why
         return self.planner.plan(start, goal_pose, self.params['control_period'],

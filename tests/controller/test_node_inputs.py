@@ -1,0 +1,76 @@
+"""One controller node in this process (tier 2): bad measurements are refused by name, the
+sample is not answered, and the node carries on."""
+
+from geometry_msgs.msg import PoseStamped
+import pytest
+import rclpy
+from sensor_msgs.msg import JointState
+
+from cosam_controller.object_motion_generator import ObjectMotionGeneratorNode
+from cosam_core.exceptions import InvalidInputError
+from cosam_msgs.msg import Contact, ContactArray
+from graphutil import JOINTS
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.fixture
+def node():
+    rclpy.init()
+    created = ObjectMotionGeneratorNode()
+    published = []
+    created.publisher.publish = published.append   # what the node would send
+    created.published = published
+    yield created
+    created.destroy_node()
+    rclpy.try_shutdown()
+
+
+def inputs(**changes) -> dict:
+    """Inputs of one sample; `changes` replace fields of them."""
+    joints = JointState(name=list(JOINTS), position=[0.0] * 12)
+    pose = PoseStamped()
+    pose.header.frame_id = 'world'
+    pose.pose.position.z = 0.09
+    pose.pose.orientation.w = 1.0
+    contacts = ContactArray(contacts=[Contact(finger=i, in_contact=True) for i in (1, 2, 3)])
+    values = {'joint_states': joints, 'pose': pose, 'contacts': contacts}
+    for key, change in changes.items():
+        change(values[key])
+    return values
+
+
+def _drop_joint(msg: JointState) -> None:
+    msg.name, msg.position = msg.name[1:], msg.position[1:]
+
+
+def _nan_joint(msg: JointState) -> None:
+    msg.position[3] = float('nan')
+
+
+def _camera_frame(msg: PoseStamped) -> None:
+    msg.header.frame_id = 'camera'
+
+
+def _zero_quaternion(msg: PoseStamped) -> None:
+    msg.pose.orientation.w = 0.0
+
+
+def _nan_position(msg: PoseStamped) -> None:
+    msg.pose.position.x = float('inf')
+
+
+@pytest.mark.parametrize('changes, message', [
+    ({'joint_states': _drop_joint}, 'joint states lack'),
+    ({'joint_states': _nan_joint}, 'not finite'),
+    ({'pose': _camera_frame}, "frame 'camera'"),
+    ({'pose': _zero_quaternion}, 'quaternion'),
+    ({'pose': _nan_position}, 'position is not finite'),
+])
+def test_a_bad_measurement_is_refused_by_name_and_not_answered(node, changes, message):
+    bad = inputs(**changes)
+    with pytest.raises(InvalidInputError, match=message):
+        node.measured_grasp(bad)
+    node._on_sample(7, bad)          # the node's own path for sample 7: logged, not raised
+    assert node.published == []
+    assert node.path is None         # no hold path was made from the bad measurement
