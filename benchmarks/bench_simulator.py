@@ -47,8 +47,7 @@ def sensor_sample_rate(samples: int) -> float:
     for _ in range(samples):
         sim.step(2)
         sim.joint_state()
-        sim.contacts(noisy=True)
-        sim.contacts(noisy=False)
+        sim.contact_readings()   # tactile (noisy) and ground truth, one geometry pass
         sim.object_pose(noisy=True)
         sim.object_pose(noisy=False)
     return samples / (time.perf_counter() - start)

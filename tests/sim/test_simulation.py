@@ -141,3 +141,27 @@ def test_scene_steps_without_warnings_from_keyframe():
     mujoco.mj_resetDataKeyframe(sim.model, sim.data, sim.model.key('home').id)
     sim.step(1000)
     assert sim.warnings() == {}
+
+
+def test_contact_readings_are_the_truth_plus_sensor_noise_only():
+    """One geometry pass gives both: the noise-free reading equals the truth field for field,
+    a noisy one differs only in force, friction use and point."""
+    clean = HandSimulation(SimulationConfig())
+    clean.reset_grasp()
+    readings, truth = clean.contact_readings()
+    for reading, true in zip(readings, truth, strict=True):
+        assert reading is not true
+        for name in ('point_world', 'force_contact', 'contact_coordinates', 'point_fingertip'):
+            np.testing.assert_array_equal(getattr(reading, name), getattr(true, name))
+        assert reading.friction_use == true.friction_use
+    noisy = HandSimulation(SimulationConfig(tactile_force_noise=0.1,
+                                            tactile_position_noise=1e-3))
+    noisy.reset_grasp()
+    readings, truth = noisy.contact_readings()
+    for reading, true in zip(readings, truth, strict=True):
+        assert not np.allclose(reading.force_contact, true.force_contact)
+        assert 0.0 < np.linalg.norm(reading.point_world - true.point_world) < 0.01
+        np.testing.assert_allclose(
+            np.linalg.norm(reading.point_fingertip - true.point_fingertip),
+            np.linalg.norm(reading.point_world - true.point_world))
+        np.testing.assert_array_equal(reading.contact_coordinates, true.contact_coordinates)

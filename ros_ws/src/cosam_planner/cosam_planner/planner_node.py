@@ -27,6 +27,7 @@
 """
 
 from collections import deque
+import contextlib
 from dataclasses import dataclass, field
 import math
 import threading
@@ -39,6 +40,7 @@ import rclpy
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker, MarkerArray
@@ -201,21 +203,22 @@ class PlannerNode(Node):
         self._last_status_wall = -math.inf      # [s, monotonic] of the newest status
         self._planning_lock = threading.Lock()  # the planner (one plan or check at a time)
         self._active: Optional[_Execution] = None
-        self._pose: Optional[PoseStamped] = None
-        self._poses = deque(maxlen=_MAX_AVERAGED_FRAMES)  # (stamp [ns], pose) newest last
-        self._joints: Optional[JointState] = None
-        self._contacts: Optional[ContactArray] = None
+        # Sensor messages as received (serialised): deserialised only when a plan needs them,
+        # which keeps the planner's load per sample low.
+        self._poses = deque(maxlen=_MAX_AVERAGED_FRAMES)   # newest camera frames, last newest
+        self._joints: Optional[bytes] = None
+        self._contacts: Optional[bytes] = None
 
         sensors = MutuallyExclusiveCallbackGroup()
         obstacles = MutuallyExclusiveCallbackGroup()
         goals = ReentrantCallbackGroup()
         self.path_pub = self.create_publisher(GraspPath, topics.PATH, topics.LATCHED_QOS)
         self.create_subscription(PoseStamped, topics.OBJECT_POSE, self._on_pose,
-                                 topics.SENSOR_DATA_QOS, callback_group=sensors)
+                                 topics.SENSOR_DATA_QOS, callback_group=sensors, raw=True)
         self.create_subscription(JointState, topics.JOINT_STATES, self._on_joints,
-                                 topics.SENSOR_DATA_QOS, callback_group=sensors)
+                                 topics.SENSOR_DATA_QOS, callback_group=sensors, raw=True)
         self.create_subscription(ContactArray, topics.CONTACTS, self._on_contacts,
-                                 topics.SENSOR_DATA_QOS, callback_group=sensors)
+                                 topics.SENSOR_DATA_QOS, callback_group=sensors, raw=True)
         self.create_subscription(ManipulationStatus, topics.STATUS, self._on_status,
                                  topics.SENSOR_QOS, callback_group=sensors)
         self.create_subscription(MarkerArray, topics.OBSTACLES, self._on_obstacles,
@@ -235,20 +238,14 @@ class PlannerNode(Node):
 
     # -- inputs ------------------------------------------------------------------------------
 
-    def _on_pose(self, msg: PoseStamped) -> None:
-        self._pose = msg
-        try:
-            pose = se3_from_pose(msg.pose)
-        except CosamError:
-            return  # a bad frame is not averaged; _measured reports it
-        with self._lock:
-            self._poses.append((nanoseconds(msg.header.stamp), pose))
+    def _on_pose(self, data: bytes) -> None:
+        self._poses.append(data)
 
-    def _on_joints(self, msg: JointState) -> None:
-        self._joints = msg
+    def _on_joints(self, data: bytes) -> None:
+        self._joints = data
 
-    def _on_contacts(self, msg: ContactArray) -> None:
-        self._contacts = msg
+    def _on_contacts(self, data: bytes) -> None:
+        self._contacts = data
 
     def _on_status(self, msg: ManipulationStatus) -> None:
         with self._lock:
@@ -309,12 +306,15 @@ class PlannerNode(Node):
 
     def _measured(self) -> tuple[Optional[GraspState], str]:
         """The measured configuration c⁰, or (None, why not)."""
-        pose, joints, contacts = self._pose, self._joints, self._contacts
-        missing = [name for name, msg in ((topics.OBJECT_POSE, pose),
+        frames, joints, contacts = list(self._poses), self._joints, self._contacts
+        missing = [name for name, msg in ((topics.OBJECT_POSE, frames),
                                           (topics.JOINT_STATES, joints),
-                                          (topics.CONTACTS, contacts)) if msg is None]
+                                          (topics.CONTACTS, contacts)) if not msg]
         if missing:
             return None, f'no measured configuration yet (waiting for {", ".join(missing)})'
+        frames = [deserialize_message(f, PoseStamped) for f in frames]
+        joints = deserialize_message(joints, JointState)
+        contacts = deserialize_message(contacts, ContactArray)
         index = {name: i for i, name in enumerate(joints.name)}
         try:
             q = np.array([joints.position[index[n]] for n in self.hand.joint_names])
@@ -324,11 +324,14 @@ class PlannerNode(Node):
         if lost or len(contacts.contacts) != self.hand.num_fingers:
             return None, f'not grasping the ball: fingers {lost} out of contact'
         try:
-            se3_from_pose(pose.pose)   # the newest frame must be valid
-            with self._lock:
-                newest = self._poses[-1][0]
-                window = int(self.params['pose_average_window'] * NANOSECONDS)
-                T_world_object = mean_pose([p for t, p in self._poses if t >= newest - window])
+            newest = nanoseconds(frames[-1].header.stamp)
+            window = int(self.params['pose_average_window'] * NANOSECONDS)
+            poses = [se3_from_pose(frames[-1].pose)]   # the newest frame must be valid
+            for f in frames[:-1]:
+                if nanoseconds(f.header.stamp) >= newest - window:
+                    with contextlib.suppress(CosamError):   # a bad older frame: left out
+                        poses.append(se3_from_pose(f.pose))
+            T_world_object = mean_pose(poses)
             return measured_state(self.planner.checker, T_world_object, q), ''
         except CosamError as error:
             return None, f'bad measurement: {error}'

@@ -11,7 +11,7 @@ Everything random comes from one seeded generator, so equal seeds and commands g
 states, bit for bit.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import hashlib
 from typing import Optional
 
@@ -318,14 +318,27 @@ class HandSimulation:
         return names
 
     def contacts(self, noisy: bool = True) -> list:
-        """The three fingertips' tactile contacts (TactileContact), in finger order."""
+        """The three fingertips' tactile contacts (TactileContact), in finger order: as the
+        sensors read them (`noisy`), or the ground truth."""
+        truth, frames = self._true_contacts()
+        return [self._read(c, f) for c, f in zip(truth, frames, strict=True)] if noisy \
+            else truth
+
+    def contact_readings(self) -> tuple[list, list]:
+        """(tactile readings with noise, ground truth) from one evaluation of the contact
+        geometry (what the simulator publishes every sample)."""
+        truth, frames = self._true_contacts()
+        return [self._read(c, f) for c, f in zip(truth, frames, strict=True)], truth
+
+    def _true_contacts(self) -> tuple[list, list]:
+        """Noise-free contacts, and each fingertip's (R_world_tip, tip centre [m])."""
         forces = self.ball_contact_forces_world()
         R = self.config.ball_radius
         r = self.tip_radius
         ball_center = self.data.xpos[self._ball_body].copy()
         T_world_object = pin.SE3(self.data.xmat[self._ball_body].reshape(3, 3).copy(),
                                  ball_center)
-        result = []
+        result, frames = [], []
         for i, finger in enumerate(FINGERS):
             site = self._tip_sites[i]
             tip_center = self.data.site_xpos[site].copy()
@@ -335,18 +348,9 @@ class HandSimulation:
             normal /= np.linalg.norm(normal)
             # Where the two spheres touch: on the line of centres, r from the tip centre.
             point = tip_center + r * normal
-            f_world = forces[i]
             _, R_world_contact = contact_frame(point, normal)
-            f_contact = R_world_contact.T @ f_world
+            f_contact = R_world_contact.T @ forces[i]
             in_contact = bool(f_contact[2] > self.config.contact_force_threshold)
-            if noisy and self.config.tactile_force_noise > 0.0:
-                sigma = self.config.tactile_force_noise * np.linalg.norm(f_contact)
-                f_contact = f_contact + self._rng.normal(0.0, sigma, 3)
-            if noisy and self.config.tactile_position_noise > 0.0:
-                point = point + self._rng.normal(0.0, self.config.tactile_position_noise, 3)
-            f_n = f_contact[2]
-            f_t = np.linalg.norm(f_contact[:2])
-            friction_use = float(f_t / (self.config.friction * f_n)) if f_n > 1e-9 else 0.0
             eta = contact_coordinates(T_world_object, T_world_tip, R, r)
             result.append(TactileContact(
                 finger=finger,
@@ -357,10 +361,34 @@ class HandSimulation:
                 normal_fingertip=R_world_tip.T @ normal,
                 force_contact=f_contact if in_contact else np.zeros(3),
                 contact_coordinates=np.asarray(eta, dtype=float),
-                friction_use=friction_use if in_contact else 0.0,
+                friction_use=self._friction_use(f_contact) if in_contact else 0.0,
                 slip_speed=self._slip_speed(point, normal, self._tip_bodies[i]),
             ))
-        return result
+            frames.append((R_world_tip, tip_center))
+        return result, frames
+
+    def _friction_use(self, f_contact: np.ndarray) -> float:
+        """||f_t|| / (μ f_n) of a contact force [-] (0 without a normal force)."""
+        f_n = f_contact[2]
+        return float(np.linalg.norm(f_contact[:2]) / (self.config.friction * f_n)) \
+            if f_n > 1e-9 else 0.0
+
+    def _read(self, truth: TactileContact, frame: tuple) -> TactileContact:
+        """What the tactile sensor reports of `truth`: relative force noise and point noise
+        (tactile_force_noise, tactile_position_noise); a copy either way."""
+        reading = replace(truth)
+        if self.config.tactile_force_noise > 0.0:
+            sigma = self.config.tactile_force_noise * np.linalg.norm(truth.force_contact)
+            noise = self._rng.normal(0.0, sigma, 3)
+            if truth.in_contact:
+                reading.force_contact = truth.force_contact + noise
+                reading.friction_use = self._friction_use(reading.force_contact)
+        if self.config.tactile_position_noise > 0.0:
+            R_world_tip, tip_center = frame
+            reading.point_world = truth.point_world + self._rng.normal(
+                0.0, self.config.tactile_position_noise, 3)
+            reading.point_fingertip = R_world_tip.T @ (reading.point_world - tip_center)
+        return reading
 
     def _slip_speed(self, point: np.ndarray, normal: np.ndarray, tip_body: int) -> float:
         """Tangential speed [m/s] of the tip's material point at `point` over the ball's."""

@@ -257,7 +257,8 @@ class SimulatorNode(Node):
         joint_state.header.stamp = stamp
         joint_state.header.frame_id = topics.WORLD_FRAME
         self.joint_pub.publish(joint_state)
-        self.contacts_pub.publish(self._contact_array(self._tactile(), stamp))
+        readings, truth = self.sim.contact_readings()
+        self.contacts_pub.publish(self._contact_array(self._tactile(readings), stamp))
         if republish:
             if self._last_vision is not None:
                 self.pose_pub.publish(self._last_vision)
@@ -267,8 +268,7 @@ class SimulatorNode(Node):
             position, quat = self.sim.object_pose(noisy=False)
             self.truth_pose_pub.publish(pose_stamped(_se3(position, quat), stamp,
                                                      topics.WORLD_FRAME))
-            self.truth_contacts_pub.publish(
-                self._contact_array(self.sim.contacts(noisy=False), stamp))
+            self.truth_contacts_pub.publish(self._contact_array(truth, stamp))
 
     def _publish_vision(self, stamp) -> None:
         if self.sample % self.vision_every == 0 and self._frames_decided < self.sample:
@@ -293,9 +293,8 @@ class SimulatorNode(Node):
             return True
         return self.vision_loss > 0.0 and bool(self._loss_rng.random() < self.vision_loss)
 
-    def _tactile(self) -> list:
-        """The tactile sensors' contacts, with the configured sensor dropout applied."""
-        contacts = self.sim.contacts(noisy=True)
+    def _tactile(self, contacts: list) -> list:
+        """The tactile sensors' readings, with the configured sensor dropout applied."""
         if self.dropout_finger and self.dropout[0] <= self.sample < self.dropout[1]:
             lost = contacts[self.dropout_finger - 1]
             lost.in_contact = False
