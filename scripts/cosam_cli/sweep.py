@@ -17,6 +17,7 @@ import math
 import os
 from pathlib import Path
 import re
+import shutil
 import subprocess
 import sys
 from typing import Optional
@@ -184,7 +185,9 @@ def run_scenario(sweep: Sweep, level: Level, seed: int, run_dir: Path,
     scenario = {'description': f'{sweep.scenario} - sweep level {level.name}, seed {seed}',
                 'nodes': nodes, 'goal': goal,
                 'duration': sweep.goal_duration + RUN_CAP_MARGIN}
-    run_dir.mkdir(parents=True, exist_ok=True)
+    if run_dir.exists():
+        shutil.rmtree(run_dir)   # a run of an earlier sweep: never report its results
+    run_dir.mkdir(parents=True)
     scenario_file = run_dir / 'sweep-scenario.yaml'
     scenario_file.write_text(yaml.safe_dump(scenario, sort_keys=False, allow_unicode=True))
     command = [sys.executable, '-m', 'cosam_cli', 'run', '--scenario', str(scenario_file),
@@ -201,7 +204,11 @@ def run_scenario(sweep: Sweep, level: Level, seed: int, run_dir: Path,
     if not summary_file.exists():
         return {'exit_status': code, 'failure': f'the run script exited {code} without a '
                                                'summary (see run.log)'}
-    return json.loads(summary_file.read_text())
+    summary = json.loads(summary_file.read_text())
+    if summary.get('exit_status') != code:
+        summary['failure'] = (f'the run script exited {code}, its summary says '
+                              f'{summary.get("exit_status")} (see run.log)')
+    return summary
 
 
 def contact_extremes(mcap: Path) -> tuple:

@@ -74,3 +74,12 @@ def test_a_bad_measurement_is_refused_by_name_and_not_answered(node, changes, me
     node._on_sample(7, bad)          # the node's own path for sample 7: logged, not raised
     assert node.published == []
     assert node.path is None         # no hold path was made from the bad measurement
+
+
+def test_a_good_measurement_is_answered_once(node):
+    """The same path with valid inputs publishes the sample's twist: the refusals above are
+    the measurement's doing."""
+    node._on_sample(7, inputs())
+    assert len(node.published) == 1
+    assert node.published[0].header.frame_id == 'ball'
+    assert node.path is not None     # holding where it first saw the object

@@ -4,6 +4,7 @@ from pathlib import Path
 import random
 import signal
 import subprocess
+import sys
 import threading
 
 import pytest
@@ -118,3 +119,29 @@ def test_a_busy_node_stopped_by_sigint_or_sigterm_exits_0_silently():
         finally:
             stop_process_group(proc)
         assert proc.returncode == 0 and output == '', (i, proc.returncode, output)
+
+
+ROUNDS = """
+import os, signal, time
+import rclpy
+from cosam_ros.main import quiet_interrupt
+for i in range(3):
+    with quiet_interrupt():
+        rclpy.init()
+        context = rclpy.get_default_context()
+        os.kill(os.getpid(), signal.SIGINT)
+        deadline = time.monotonic() + 10.0
+        while context.ok() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        print(f'round {i}: shut down {not context.ok()}', flush=True)
+        rclpy.try_shutdown()
+"""
+
+
+def test_quiet_interrupt_leaves_rclpy_able_to_install_its_handler_again():
+    """Three init/SIGINT rounds in one process: each SIGINT shuts the context down (restoring
+    Python's handler over rclpy's once broke the second round), no KeyboardInterrupt."""
+    result = subprocess.run([sys.executable, '-c', ROUNDS], env=isolated_env(next_domain_id()),
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split('\n')[:3] == [f'round {i}: shut down True' for i in range(3)]

@@ -312,7 +312,6 @@ class PlannerNode(Node):
                                           (topics.CONTACTS, contacts)) if not msg]
         if missing:
             return None, f'no measured configuration yet (waiting for {", ".join(missing)})'
-        frames = [deserialize_message(f, PoseStamped) for f in frames]
         joints = deserialize_message(joints, JointState)
         contacts = deserialize_message(contacts, ContactArray)
         index = {name: i for i, name in enumerate(joints.name)}
@@ -324,27 +323,45 @@ class PlannerNode(Node):
         if lost or len(contacts.contacts) != self.hand.num_fingers:
             return None, f'not grasping the ball: fingers {lost} out of contact'
         try:
-            newest = nanoseconds(frames[-1].header.stamp)
-            window = int(self.params['pose_average_window'] * NANOSECONDS)
-            poses = [se3_from_pose(frames[-1].pose)]   # the newest frame must be valid
-            for f in frames[:-1]:
-                if nanoseconds(f.header.stamp) >= newest - window:
-                    with contextlib.suppress(CosamError):   # a bad older frame: left out
-                        poses.append(se3_from_pose(f.pose))
-            T_world_object = mean_pose(poses)
+            T_world_object = mean_pose(self._recent_poses(frames))
             return measured_state(self.planner.checker, T_world_object, q), ''
         except CosamError as error:
             return None, f'bad measurement: {error}'
 
+    def _recent_poses(self, frames: list) -> list:
+        """The poses of the serialised camera frames `frames` (oldest first) stamped within
+        pose_average_window before the newest, one per stamp (lockstep re-publishes a
+        frame); the newest must be valid (CosamError), an invalid older one is left out."""
+        newest_frame = deserialize_message(frames[-1], PoseStamped)
+        newest = nanoseconds(newest_frame.header.stamp)
+        window = int(self.params['pose_average_window'] * NANOSECONDS)
+        poses, stamps = [se3_from_pose(newest_frame.pose)], {newest}
+        for data in reversed(frames[:-1]):
+            frame = deserialize_message(data, PoseStamped)
+            stamp = nanoseconds(frame.header.stamp)
+            if stamp < newest - window:
+                break
+            if stamp in stamps or stamp > newest:   # a duplicate, or from before a restart
+                continue
+            stamps.add(stamp)
+            with contextlib.suppress(CosamError):
+                poses.append(se3_from_pose(frame.pose))
+        return poses
+
     def _wait_measured(self) -> tuple[Optional[GraspState], str]:
-        """_measured(), waiting up to measurement_timeout [s, wall] for one (a goal may come
-        before the first sensor messages do)."""
+        """_measured(), waiting up to measurement_timeout [s, wall] while an input has not
+        arrived yet (a goal may come before the first sensor messages do); any other reason
+        is final at once."""
         deadline = time.monotonic() + self.params['measurement_timeout']
         state, why = self._measured()
-        while state is None and time.monotonic() < deadline and rclpy.ok(context=self.context):
+        while state is None and self._inputs_missing() and time.monotonic() < deadline \
+                and rclpy.ok(context=self.context):
             time.sleep(_POLL)
             state, why = self._measured()
         return state, why
+
+    def _inputs_missing(self) -> bool:
+        return not self._poses or self._joints is None or self._contacts is None
 
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds

@@ -24,6 +24,7 @@ from rclpy.executors import (
     SingleThreadedExecutor,
 )
 from rclpy.node import Node
+from rclpy.signals import uninstall_signal_handlers
 
 from cosam_core.exceptions import CosamError
 from cosam_ros.parameters import ParameterError
@@ -84,10 +85,12 @@ def run(node_factory: Callable[[], Node], name: str, args=None,
         node = None
         executor = None
         try:
-            executor = (executor_factory or _default_executor)()
-            node = node_factory()
-            executor.add_node(node)
+            # Inside the guard: a Ctrl-C while the node starts (model load, settling) shuts
+            # the context down under node_factory too.
             with until_shutdown():
+                executor = (executor_factory or _default_executor)()
+                node = node_factory()
+                executor.add_node(node)
                 executor.spin()
         except (ParameterError, CosamError) as error:
             print(f'[{name}] cannot start: {error}', flush=True)
@@ -119,7 +122,11 @@ def quiet_interrupt() -> Iterator[None]:
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        # rclpy's handler goes first: restoring Python's over it would leave rclpy believing
+        # it is installed, and a later rclpy.init in this process would not install it again.
+        uninstall_signal_handlers()
+        if previous is not None:   # None: a handler not set from Python, left as it is
+            signal.signal(signal.SIGINT, previous)
 
 
 def _ignore(signum: int, frame: object) -> None:

@@ -170,6 +170,8 @@ class SimulatorNode(Node):
         else:
             self.create_timer(p['control_period'], self._on_realtime_tick)
         self._publish_state()
+        if self.lockstep and self._frame_lost_for(self.sample):
+            self._advance()   # no command can answer sample 0 (vision latency, a blackout)
         self.get_logger().info(
             f'simulating {p["scene"]} in {p["clock_mode"]} mode, T0 = {p["control_period"]} s '
             f'({self.physics_steps} physics steps), vision every {self.vision_every} samples')
@@ -182,19 +184,21 @@ class SimulatorNode(Node):
         except ValueError as error:
             self.get_logger().warn(f'joint command rejected: {error}', throttle_duration_sec=1.0)
             return
-        current = nanoseconds(msg.header.stamp) == self.sample * self.period_ns
-        if not (current and self._command_lost()):
+        k = nanoseconds(msg.header.stamp) // self.period_ns
+        current = k == self.sample and nanoseconds(msg.header.stamp) % self.period_ns == 0
+        if not self._command_lost(k):
             self.sim.set_joint_targets(targets)
         if self.lockstep and current:
             self._advance()
         # else (lockstep): a duplicate of an older sample, or ahead of us: not the step we
         # wait for
 
-    def _command_lost(self) -> bool:
-        """Draw, once per sample, whether its command is lost (the `command_loss` fault)."""
-        if self.command_loss <= 0.0 or self._command_decided >= self.sample:
+    def _command_lost(self, k: int) -> bool:
+        """Draw, once per command sample k, whether it is lost (the `command_loss` fault); a
+        re-sent command of a sample already drawn for is not lost again."""
+        if self.command_loss <= 0.0 or k <= self._command_decided:
             return False
-        self._command_decided = self.sample
+        self._command_decided = k
         lost = bool(self._loss_rng.random() < self.command_loss)
         self.lost_commands += lost
         return lost
@@ -215,7 +219,7 @@ class SimulatorNode(Node):
         """Step to the next sample and publish it. In lockstep, samples that no command can
         answer (their camera frame was lost) are stepped through at once, holding the last
         command, as a real-time loop would."""
-        while True:
+        while self.context.ok():
             self.sim.step(self.physics_steps)
             self.sample += 1
             self._last_command_wall = time.monotonic()
@@ -229,8 +233,10 @@ class SimulatorNode(Node):
                 throttle_duration_sec=5.0)
 
     def _frame_lost_for(self, k: int) -> bool:
-        """True if the camera frame that sample `k` needs was lost (blackout or loss)."""
-        return vision_sample(k, self.vision_every, self.vision_delay) in self._lost_frames
+        """True if sample `k` has no camera frame to be answered with: its frame was lost
+        (blackout or loss), or none was delivered yet (k < the vision latency)."""
+        frame = vision_sample(k, self.vision_every, self.vision_delay)
+        return frame < 0 or frame in self._lost_frames
 
     def _on_realtime_tick(self) -> None:
         self._advance()
