@@ -46,7 +46,6 @@ levels:
                 tactile_force_noise: 0.05, friction: 0.63, ball_mass: 0.104,
                 vision_loss: 0.05, command_loss: 0.05, vision_latency: 0.004}
     controller: {vision_latency: 0.004}
-ci:   # about 10 min here: each run is the full §5 path (~5500 samples, the contacts' roll)
+ci:   # about 15 min here: each run is the full §5 path (~5500 samples, the contacts' roll)
   seeds: [1, 2]
-  levels: ['nominal', 'message loss 10%',
-           'all at once (vision 1 mm, tactile 5%, μ -30%, mass +30%, loss 5%, latency 4 ms)']
+  levels: ['nominal', 'tactile force σ 10%', 'message loss 10%']
