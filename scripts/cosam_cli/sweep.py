@@ -229,8 +229,10 @@ def contact_extremes(mcap: Path) -> tuple:
 def outcome(sweep: Sweep, level: Level, seed: int, summary: dict, run_dir: Path) -> Outcome:
     """Success and the failure's name from a run's summary and recording."""
     result = summary.get('result') or {}
-    position = result.get('position_error')
-    orientation = result.get('orientation_error')
+    # Final errors mean something only where the object was moved (not for a refused goal).
+    moved = result.get('code') in ('SUCCEEDED', 'ABORTED', 'CANCELED')
+    position = result.get('position_error') if moved else None
+    orientation = result.get('orientation_error') if moved else None
     slip = friction_use = None
     mcap = run_dir / 'recording.mcap'
     if mcap.exists():
