@@ -10,6 +10,7 @@ import pytest
 
 from cosam_core.inverse_kinematics import grasp_configuration
 from cosam_core.screws import sample_times
+from cosam_planner import planning as planner_module
 from cosam_planner.feasibility import CollisionScene, FeasibilityChecker, Obstacle
 from cosam_planner.planning import (
     PLANNED,
@@ -216,6 +217,32 @@ def test_a_goal_no_path_reaches_is_unreachable_after_the_time_budget():
     assert result.status == UNREACHABLE
     assert 'within the planning budget of 1.5 s' in result.reason
     assert 'configurations checked' in result.reason
+
+
+def test_sampling_a_path_keeps_to_the_planning_budget(monkeypatch):
+    """Sampling (IK at every knot, the check of every sample) looks at the budget too: a
+    budget that runs out while the §5 path is sampled ends the plan as UNREACHABLE."""
+    planner = make_planner(time_budget=600.0)
+    sampling = []
+    original = planner_module._Search.tick
+
+    def tick(search):
+        if sampling:   # the budget "runs out" as soon as sampling has started
+            raise planner_module._BudgetExceededError()
+        original(search)
+
+    real_sample = ManipulationPlanner._sample
+
+    def sample(self, *args, **kwargs):
+        sampling.append(kwargs.get('search'))
+        return real_sample(self, *args, **kwargs)
+
+    monkeypatch.setattr(planner_module._Search, 'tick', tick)
+    monkeypatch.setattr(ManipulationPlanner, '_sample', sample)
+    result = planner.plan(home_state(planner), LIFT_GOAL, T0)
+    assert sampling and sampling[0] is not None   # sampling got the search, with its budget
+    assert result.status == UNREACHABLE
+    assert 'within the planning budget of 600 s' in result.reason
 
 
 @pytest.mark.parametrize('position, quaternion, frame, duration, expected', [

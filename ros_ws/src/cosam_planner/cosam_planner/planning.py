@@ -532,7 +532,7 @@ class ManipulationPlanner:
         """_sample, or None (the failure recorded in search) if a sample is infeasible."""
         t0 = time.perf_counter()
         try:
-            path = self._sample(*sampling[:2], waypoints, *sampling[2:])
+            path = self._sample(*sampling[:2], waypoints, *sampling[2:], search=search)
         except (CosamError, ValueError) as error:
             search.last_failure = f'sampling the {method} path: {error}'
             search.failures['sampling'] = search.failures.get('sampling', 0) + 1
@@ -666,8 +666,10 @@ class ManipulationPlanner:
 
     def _sample(self, start: GraspState, depth: np.ndarray, waypoints: list[_Node],
                 sample_period: float, duration: float, max_linear_speed: float,
-                max_angular_speed: float, extra_wrench) -> PlannedPath:
-        """Time-parametrise the waypoints and sample them at T0 (eq. (11))."""
+                max_angular_speed: float, extra_wrench,
+                search: Optional[_Search] = None) -> PlannedPath:
+        """Time-parametrise the waypoints and sample them at T0 (eq. (11)); `search`: its
+        budget is checked at every IK knot and verified sample (None: no budget)."""
         cfg = self.config
         linear = min(cfg.max_linear_speed, max_linear_speed or math.inf)
         angular = min(cfg.max_angular_speed, max_angular_speed or math.inf)
@@ -678,7 +680,7 @@ class ManipulationPlanner:
             T = max(profile.duration, duration)
             times = sample_times(T, sample_period)
             states = self._dense_states(start, waypoints, segment, profile, T, times, depth,
-                                        extra_wrench)
+                                        extra_wrench, search)
             ratio = self._joint_speed_ratio(states, times)
             if ratio <= 1.0 + 1e-9:
                 break
@@ -688,6 +690,8 @@ class ManipulationPlanner:
             raise ValueError(f'joint speeds stay {ratio:.2f} × over the limit')
         stride = self.config.verify_stride
         for k, state in enumerate(states):
+            if search is not None:
+                search.tick()
             result = self.checker.check(state, check_forces=False,
                                         check_closure=(k % stride == 0 or k == len(states) - 1))
             if not result.feasible:
@@ -700,7 +704,7 @@ class ManipulationPlanner:
 
     def _dense_states(self, start: GraspState, waypoints: list[_Node], segment: np.ndarray,
                       profile: 'SpeedProfile', T: float, times: np.ndarray, depth: np.ndarray,
-                      extra_wrench) -> list[GraspState]:
+                      extra_wrench, search: Optional[_Search] = None) -> list[GraspState]:
         """c(t_k) for every sample; the first is the start itself.
 
         At the knots (at most ik_stride samples and half a resolution step apart, on both sides
@@ -740,13 +744,16 @@ class ManipulationPlanner:
         states: list[Optional[GraspState]] = [None] * K
         states[0] = start
         for a, b in zip(knots[:-1], knots[1:], strict=True):
-            states[b] = self._knot(states[a], poses[b], alphas[b], depth, extra_wrench)
-            self._fill(states, a, b, tau, poses, alphas, depth, extra_wrench)
+            states[b] = self._knot(states[a], poses[b], alphas[b], depth, extra_wrench, search)
+            self._fill(states, a, b, tau, poses, alphas, depth, extra_wrench, search)
         return states
 
     def _knot(self, previous: GraspState, pose: pin.SE3, alpha: np.ndarray, depth: np.ndarray,
-              extra_wrench) -> GraspState:
-        """The configuration at (pose, alpha) by IK from previous, the tips rolled along."""
+              extra_wrench, search: Optional[_Search] = None) -> GraspState:
+        """The configuration at (pose, alpha) by IK from previous, the tips rolled along
+        (`search`: its budget checked first)."""
+        if search is not None:
+            search.tick()
         eta = self._eta_target(alpha, self._rolled(previous, alpha))
         q = np.asarray(previous.joint_positions, dtype=float)
         for iterations in (3, self.config.ik_iterations, 200):
@@ -759,7 +766,7 @@ class ManipulationPlanner:
         return self._state(pose, q, depth, extra_wrench)
 
     def _fill(self, states: list, a: int, b: int, tau: np.ndarray, poses: list, alphas: list,
-              depth: np.ndarray, extra_wrench) -> None:
+              depth: np.ndarray, extra_wrench, search: Optional[_Search] = None) -> None:
         """Interpolate θ and η between the knots a and b; where the middle sample misses the
         closure (8) by more than a quarter of its tolerance, make it a knot and recurse."""
         if b - a <= 1:
@@ -783,9 +790,9 @@ class ManipulationPlanner:
             for k in range(a + 1, b):
                 states[k] = middle if k == m else interpolated(k)
             return
-        states[m] = self._knot(states[a], poses[m], alphas[m], depth, extra_wrench)
-        self._fill(states, a, m, tau, poses, alphas, depth, extra_wrench)
-        self._fill(states, m, b, tau, poses, alphas, depth, extra_wrench)
+        states[m] = self._knot(states[a], poses[m], alphas[m], depth, extra_wrench, search)
+        self._fill(states, a, m, tau, poses, alphas, depth, extra_wrench, search)
+        self._fill(states, m, b, tau, poses, alphas, depth, extra_wrench, search)
 
     def _rolled(self, state: GraspState, alpha: np.ndarray) -> np.ndarray:
         """η of the tips rolled (no slip, no spin about the normal) from state's contacts to
