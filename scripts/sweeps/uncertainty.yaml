@@ -19,6 +19,12 @@ levels:
     simulator: {vision_position_noise: 0.001, vision_orientation_noise: 0.008727}
   - name: vision σ 2 mm, 1°
     simulator: {vision_position_noise: 0.002, vision_orientation_noise: 0.017453}
+  - name: vision σ 1 mm, 0.5°, filtered (τ 20 ms)
+    simulator: {vision_position_noise: 0.001, vision_orientation_noise: 0.008727}
+    controller: {vision_filter_time_constant: 0.02}
+  - name: vision σ 2 mm, 1°, filtered (τ 20 ms)
+    simulator: {vision_position_noise: 0.002, vision_orientation_noise: 0.017453}
+    controller: {vision_filter_time_constant: 0.02}
   - name: tactile force σ 5%
     simulator: {tactile_force_noise: 0.05}
   - name: tactile force σ 10%

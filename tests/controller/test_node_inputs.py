@@ -1,6 +1,8 @@
 """One controller node in this process (tier 2): bad measurements are refused by name, the
 sample is not answered, and the node carries on."""
 
+import math
+
 from geometry_msgs.msg import PoseStamped
 import pytest
 import rclpy
@@ -83,3 +85,31 @@ def test_a_good_measurement_is_answered_once(node):
     assert len(node.published) == 1
     assert node.published[0].header.frame_id == 'ball'
     assert node.path is not None     # holding where it first saw the object
+
+
+def frame(z: float, k: int) -> PoseStamped:
+    """A camera frame of sample k (T0 = 2 ms) with the ball at height z [m]."""
+    msg = PoseStamped()
+    msg.header.frame_id = 'world'
+    msg.header.stamp.nanosec = 2_000_000 * k
+    msg.pose.position.z = z
+    msg.pose.orientation.w = 1.0
+    return msg
+
+
+def test_the_camera_pose_filter_smooths_frames_and_ignores_resent_ones():
+    tau = 0.02
+    rclpy.init(args=['--ros-args', '-p', f'vision_filter_time_constant:={tau}'])
+    node = ObjectMotionGeneratorNode()
+    try:
+        node._on_pose(frame(0.09, 1))
+        node._on_pose(frame(0.10, 2))
+        node._on_pose(frame(0.50, 2))     # a re-sent sample 2 (other values): no effect
+        stored = node.sync.store['pose']
+        a = 1.0 - math.exp(-0.002 / tau)
+        assert stored[1].pose.position.z == pytest.approx(0.09)
+        assert stored[2].pose.position.z == pytest.approx(0.09 + a * 0.01)
+        assert stored[2].header.frame_id == 'world'
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()

@@ -7,6 +7,7 @@ import pytest
 from cosam_core.exceptions import InvalidInputError
 from cosam_core.screws import (
     checked_quaternion,
+    low_pass_pose,
     mean_pose,
     object_twist,
     pose_from_position_quaternion,
@@ -113,3 +114,22 @@ def test_mean_pose_of_one_pose_is_that_pose_and_of_none_an_error():
     np.testing.assert_allclose(mean.homogeneous, pose.homogeneous, atol=1e-12)
     with pytest.raises(InvalidInputError):
         mean_pose([])
+
+
+def test_low_pass_pose_reduces_frame_noise_and_follows_a_step():
+    rng = np.random.default_rng(5)
+    truth = pin.SE3(pin.exp3(np.array([0.1, 0.2, -0.3])), np.array([0.0, 0.01, 0.12]))
+    estimate, errors = truth, []
+    for _ in range(2000):
+        frame = truth * pin.exp6(np.concatenate([rng.normal(0, 1e-3, 3), np.zeros(3)]))
+        estimate = low_pass_pose(estimate, frame, 0.002, 0.02)
+        errors.append(np.linalg.norm(estimate.translation - truth.translation))
+    # a = 1 − e^(−0.1) ≈ 0.095: σ × √(a / (2 − a)) ≈ 0.22 σ per axis
+    assert np.sqrt(np.mean(np.square(errors[100:]))) < 0.3 * np.sqrt(3) * 1e-3
+    step = pin.SE3(truth.rotation, truth.translation + np.array([0.0, 0.0, 0.01]))
+    estimate = truth
+    for _ in range(250):    # 10 τ
+        estimate = low_pass_pose(estimate, step, 0.002, 0.02)
+    np.testing.assert_allclose(estimate.translation, step.translation, atol=1e-6)
+    with pytest.raises(InvalidInputError):
+        low_pass_pose(truth, step, 0.002, 0.0)

@@ -10,6 +10,7 @@
     lock_spin_joints: false
     vision_period: 0.002         # camera frame period [s]
     vision_latency: 0.0          # [s]
+    vision_filter_time_constant: 0.0  # τ of the camera-pose low-pass [s]; 0: none
 
 object_motion_generator:
   ros__parameters:

@@ -18,9 +18,16 @@ from cosam_controller.blocks import DesiredPath, MeasuredGrasp, gravity_compensa
 from cosam_controller.messages import contact_forces, desired_path
 from cosam_core.exceptions import CosamError, InvalidInputError
 from cosam_core.hand_model import load_hand_model
+from cosam_core.screws import low_pass_pose
 from cosam_msgs.msg import ContactArray, GraspPath
 from cosam_ros import topics
-from cosam_ros.conversions import sample_from_time, se3_from_pose, time_from_sample
+from cosam_ros.conversions import (
+    nanoseconds,
+    pose_from_se3,
+    sample_from_time,
+    se3_from_pose,
+    time_from_sample,
+)
 from cosam_ros.main import run
 from cosam_ros.parameters import ParameterError, ParameterSpec, declare_parameters
 from cosam_ros.sync import SampleSynchronizer, vision_sample
@@ -38,6 +45,9 @@ COMMON_PARAMETERS = [
                   '(a multiple of T0)', 1e-4, 1.0),
     ParameterSpec('vision_latency', 0.0, 'camera latency, capture to delivery [s] (a '
                   'multiple of T0)', 0.0, 1.0),
+    ParameterSpec('vision_filter_time_constant', 0.0, 'τ of a first-order low-pass filter on '
+                  'the camera pose (SE(3)) before the blocks use it [s]; 0: the frames as '
+                  'they come', 0.0, 1.0),
 ]
 
 
@@ -68,8 +78,10 @@ class ControllerNode(Node):
                   'pose': lambda k: vision_sample(k, frame_period, latency)}
         others.update({n: None for n in self.UPSTREAM})
         self.sync = SampleSynchronizer('joint_states', others, self._on_sample)
-        self.create_subscription(PoseStamped, topics.OBJECT_POSE,
-                                 lambda m: self._add('pose', m), topics.INPUT_QOS)
+        self._vision_filter = self.params['vision_filter_time_constant']
+        self._filtered: Optional[tuple] = None   # (stamp [ns], filtered pose) of the newest
+        self.create_subscription(PoseStamped, topics.OBJECT_POSE, self._on_pose,
+                                 topics.INPUT_QOS)
         self.create_subscription(ContactArray, topics.CONTACTS,
                                  lambda m: self._add('contacts', m), topics.INPUT_QOS)
         for input_name, (msg_type, topic) in self.UPSTREAM.items():
@@ -81,6 +93,25 @@ class ControllerNode(Node):
                                  lambda m: self._add('joint_states', m), topics.INPUT_QOS)
 
     # -- inputs --------------------------------------------------------------------------
+
+    def _on_pose(self, msg: PoseStamped) -> None:
+        """A camera frame, low-pass filtered when vision_filter_time_constant > 0. Every node
+        gets the same frames in order (reliable), so all filter alike; a re-sent or older frame
+        and a bad one (left for measured_grasp to refuse) do not move the filter."""
+        if self._vision_filter > 0.0:
+            stamp = nanoseconds(msg.header.stamp)
+            try:
+                measured = se3_from_pose(msg.pose)
+            except CosamError:
+                measured = None
+            if measured is not None and (self._filtered is None or stamp > self._filtered[0]):
+                pose = measured if self._filtered is None else low_pass_pose(
+                    self._filtered[1], measured, 1e-9 * (stamp - self._filtered[0]),
+                    self._vision_filter)
+                self._filtered = (stamp, pose)
+            if measured is not None and stamp == self._filtered[0]:
+                msg = PoseStamped(header=msg.header, pose=pose_from_se3(self._filtered[1]))
+        self._add('pose', msg)
 
     def _add(self, name: str, msg) -> None:
         self.sync.add(name, sample_from_time(msg.header.stamp, self.period_ns), msg)

@@ -131,3 +131,19 @@ def mean_pose(poses: Sequence[pin.SE3]) -> pin.SE3:
     u, _, vt = np.linalg.svd(np.mean([p.rotation for p in poses], axis=0))
     rotation = u @ np.diag([1.0, 1.0, np.linalg.det(u @ vt)]) @ vt
     return pin.SE3(rotation, position)
+
+
+def low_pass_pose(previous: pin.SE3, measured: pin.SE3, dt: float,
+                  time_constant: float) -> pin.SE3:
+    """One step of a first-order low-pass filter on SE(3): previous ⊕ a·log(previous⁻¹
+    measured), a = 1 − exp(−dt / time_constant) (a = 1: no filtering).
+
+    dt: time since the previous estimate [s]; time_constant: τ [s] (> 0). A pose moving at a
+    constant twist lags by about τ of its motion; white frame noise is reduced by
+    √(a / (2 − a)).
+    """
+    if not time_constant > 0.0 or not dt >= 0.0:
+        raise InvalidInputError(f'low_pass_pose needs dt >= 0 and time_constant > 0, got '
+                                f'{dt}, {time_constant}')
+    a = 1.0 - math.exp(-dt / time_constant)
+    return previous * pin.exp6(a * pin.log6(previous.actInv(measured)))
