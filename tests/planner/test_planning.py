@@ -220,11 +220,11 @@ def test_a_goal_no_path_reaches_is_unreachable_after_the_time_budget():
 
 
 def test_sampling_a_path_keeps_to_the_planning_budget(monkeypatch):
-    """Sampling (IK at every knot, the check of every sample) looks at the budget too: a
-    budget that runs out while the §5 path is sampled ends the plan as UNREACHABLE."""
+    """Sampling (IK at every knot, the check of every sample) has a deadline too (one more
+    budget): one that runs out while the §5 path is sampled ends the plan as UNREACHABLE."""
     planner = make_planner(time_budget=600.0)
     sampling = []
-    original = planner_module._Search.tick
+    original = planner_module._Search.tick_sampling
 
     def tick(search):
         if sampling:   # the budget "runs out" as soon as sampling has started
@@ -237,7 +237,7 @@ def test_sampling_a_path_keeps_to_the_planning_budget(monkeypatch):
         sampling.append(kwargs.get('search'))
         return real_sample(self, *args, **kwargs)
 
-    monkeypatch.setattr(planner_module._Search, 'tick', tick)
+    monkeypatch.setattr(planner_module._Search, 'tick_sampling', tick)
     monkeypatch.setattr(ManipulationPlanner, '_sample', sample)
     result = planner.plan(home_state(planner), LIFT_GOAL, T0)
     assert sampling and sampling[0] is not None   # sampling got the search, with its budget

@@ -199,9 +199,15 @@ class _BudgetExceededError(Exception):
 
 @dataclass
 class _Search:
-    """Book-keeping of one plan() call: the wall-time deadline and the last failure."""
+    """Book-keeping of one plan() call: the wall-time deadlines and the last failure.
+
+    deadline: of the search [s, perf_counter]; sampling_deadline: of sampling a path found
+    (IK at every knot), which may go one more budget beyond it: a path found late is still
+    delivered, a pathological one (IK failing knot after knot) is not waited for forever.
+    """
 
     deadline: float
+    sampling_deadline: float = math.inf
     last_failure: str = ''
     checks: int = 0
     iterations: int = 0
@@ -210,6 +216,10 @@ class _Search:
 
     def tick(self) -> None:
         if time.perf_counter() > self.deadline:
+            raise _BudgetExceededError()
+
+    def tick_sampling(self) -> None:
+        if time.perf_counter() > self.sampling_deadline:
             raise _BudgetExceededError()
 
     def record(self, result: FeasibilityResult) -> None:
@@ -475,7 +485,7 @@ class ManipulationPlanner:
         t0 = time.perf_counter()
         cfg = self.config
         budget = cfg.time_budget if time_budget is None else float(time_budget)
-        search = _Search(deadline=t0 + budget)
+        search = _Search(deadline=t0 + budget, sampling_deadline=t0 + 2.0 * budget)
         rng = np.random.default_rng(cfg.seed)
         if not (math.isfinite(sample_period) and sample_period > 0.0):
             raise InvalidInputError(f'sample_period must be positive [s], got {sample_period}')
@@ -669,7 +679,7 @@ class ManipulationPlanner:
                 max_angular_speed: float, extra_wrench,
                 search: Optional[_Search] = None) -> PlannedPath:
         """Time-parametrise the waypoints and sample them at T0 (eq. (11)); `search`: its
-        budget is checked at every IK knot and verified sample (None: no budget)."""
+        sampling deadline is checked at every IK knot and verified sample (None: none)."""
         cfg = self.config
         linear = min(cfg.max_linear_speed, max_linear_speed or math.inf)
         angular = min(cfg.max_angular_speed, max_angular_speed or math.inf)
@@ -691,7 +701,7 @@ class ManipulationPlanner:
         stride = self.config.verify_stride
         for k, state in enumerate(states):
             if search is not None:
-                search.tick()
+                search.tick_sampling()
             result = self.checker.check(state, check_forces=False,
                                         check_closure=(k % stride == 0 or k == len(states) - 1))
             if not result.feasible:
@@ -751,9 +761,9 @@ class ManipulationPlanner:
     def _knot(self, previous: GraspState, pose: pin.SE3, alpha: np.ndarray, depth: np.ndarray,
               extra_wrench, search: Optional[_Search] = None) -> GraspState:
         """The configuration at (pose, alpha) by IK from previous, the tips rolled along
-        (`search`: its budget checked first)."""
+        (`search`: its sampling deadline checked first)."""
         if search is not None:
-            search.tick()
+            search.tick_sampling()
         eta = self._eta_target(alpha, self._rolled(previous, alpha))
         q = np.asarray(previous.joint_positions, dtype=float)
         for iterations in (3, self.config.ik_iterations, 200):
