@@ -193,6 +193,11 @@ class _Node:
     forces: object = None
 
 
+# Sampling a found path may go on until this many budgets after the start of plan() (IK at
+# every knot is slow on a loaded machine; a pathological path must still end).
+SAMPLING_BUDGETS = 3.0
+
+
 class _BudgetExceededError(Exception):
     pass
 
@@ -202,8 +207,9 @@ class _Search:
     """Book-keeping of one plan() call: the wall-time deadlines and the last failure.
 
     deadline: of the search [s, perf_counter]; sampling_deadline: of sampling a path found
-    (IK at every knot), which may go one more budget beyond it: a path found late is still
-    delivered, a pathological one (IK failing knot after knot) is not waited for forever.
+    (IK at every knot), which may go on beyond it (SAMPLING_BUDGETS): a path found late is
+    still delivered, a pathological one (IK failing knot after knot) is not waited for
+    forever.
     """
 
     deadline: float
@@ -485,7 +491,7 @@ class ManipulationPlanner:
         t0 = time.perf_counter()
         cfg = self.config
         budget = cfg.time_budget if time_budget is None else float(time_budget)
-        search = _Search(deadline=t0 + budget, sampling_deadline=t0 + 2.0 * budget)
+        search = _Search(deadline=t0 + budget, sampling_deadline=t0 + SAMPLING_BUDGETS * budget)
         rng = np.random.default_rng(cfg.seed)
         if not (math.isfinite(sample_period) and sample_period > 0.0):
             raise InvalidInputError(f'sample_period must be positive [s], got {sample_period}')
