@@ -105,7 +105,9 @@ class Graph:
 def graph(tmp_path_factory):
     tmp = tmp_path_factory.mktemp('planner_node')
     command = node_command('cosam_planner', 'planner_node', PARAMS,
-                           {'control_period': T0, 'planning_time_budget': 30.0})
+                           # The fake world sends a status only when a test says so.
+                           {'control_period': T0, 'planning_time_budget': 30.0,
+                            'controller_silence_timeout': 3600.0})
     with running_nodes(tmp, [('planner', command)]) as (ctx, procs):
         world = FakeWorld(ctx)
         client = ActionClient(ctx.node, Manipulate, topics.MANIPULATE_ACTION)

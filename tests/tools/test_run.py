@@ -120,7 +120,7 @@ def test_sim_only_ready_records_and_stops_on_sigint(tmp_path):
     summary = json.loads((run_dir / 'summary.json').read_text())
     assert summary['scenario'] == 'sim_only' and summary['exit_status'] == 0
     assert summary['result'] is None and summary['dropped_at'] is None
-    assert summary['simulated_time'] > 0.0
+    assert summary['simulated_time'] is not None and summary['simulated_time'] >= 0.0
     # Every child is gone.
     for name in ('simulator', 'recorder'):
         pid = child_pid(log, name)

@@ -368,13 +368,18 @@ class PlannerNode(Node):
 
     # -- paths -------------------------------------------------------------------------------
 
-    def _publish(self, path: PlannedPath) -> tuple[int, int]:
-        """Publish path as a GraspPath; returns (path_id, start time [ns, sim])."""
+    def _publish(self, path: PlannedPath, execution: Optional[_Execution] = None
+                 ) -> tuple[int, int]:
+        """Publish path as a GraspPath; returns (path_id, start time [ns, sim]). The path of
+        `execution` is registered before it goes out, so no status of it can come first."""
+        lead = self._now_ns() + int(self.params['start_lead'] * NANOSECONDS)
+        start_ns = -(-lead // self.period_ns) * self.period_ns
         with self._lock:
             path_id = self.next_path_id
             self.next_path_id += 1
-        lead = self._now_ns() + int(self.params['start_lead'] * NANOSECONDS)
-        start_ns = -(-lead // self.period_ns) * self.period_ns
+            if execution is not None:
+                execution.path, execution.start_ns = path, start_ns
+                execution.path_id, execution.status = path_id, None
         msg = GraspPath(path_id=path_id, sample_period=path.sample_period,
                         contacts_free=self.params['contacts_free'],
                         joint_names=list(self.hand.joint_names))
@@ -472,10 +477,7 @@ class PlannerNode(Node):
         return self._monitor(execution, goal_pose, request)
 
     def _start(self, execution: _Execution, path: PlannedPath) -> None:
-        path_id, start_ns = self._publish(path)
-        with self._lock:
-            execution.path, execution.start_ns = path, start_ns
-            execution.path_id, execution.status = path_id, None
+        self._publish(path, execution)
 
     def _monitor(self, execution: _Execution, goal_pose, request) -> Manipulate.Result:
         """Relay the controller's status of the path until it ends (see the module doc)."""
