@@ -102,6 +102,7 @@ def test_write_docs_replaces_only_between_the_markers(tmp_path):
 
 @pytest.mark.ros
 @pytest.mark.graph
+@pytest.mark.timeout(HANG_GUARD)   # six full §5 runs: beyond pytest.ini's 600 s per test
 def test_the_ci_size_sweep_runs_every_level_and_seed_and_names_every_failure(tmp_path):
     out = tmp_path / 'sweep'
     result = run_cosam(['sweep', '--ci', '--out', str(out)], tool_env(next_domain_id()),
