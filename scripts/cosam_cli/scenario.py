@@ -171,7 +171,8 @@ def scenario_path(name: str) -> Path:
     raise CliError(f'unknown scenario {name!r} (available: {", ".join(available_scenarios())})')
 
 
-def _finite_list(value: object, length: int, what: str) -> tuple:
+def finite_list(value: object, length: int, what: str) -> tuple:
+    """`value` as a tuple of `length` finite floats; CliError naming `what` otherwise."""
     if not isinstance(value, (list, tuple)) or len(value) != length:
         raise CliError(f'{what} must be a list of {length} numbers, got {value!r}')
     out = []
@@ -197,8 +198,8 @@ def _parse_goal(data: object, where: str) -> Goal:
     if not isinstance(expect, list) or not expect or any(e not in RESULT_CODES for e in expect):
         raise CliError(f'{where}: goal expect must list result codes of '
                        f'{sorted(RESULT_CODES)}, got {expect!r}')
-    return Goal(position=_finite_list(data.get('position'), 3, f'{where}: goal position'),
-                rpy=_finite_list(data.get('rpy', [0.0, 0.0, 0.0]), 3, f'{where}: goal rpy'),
+    return Goal(position=finite_list(data.get('position'), 3, f'{where}: goal position'),
+                rpy=finite_list(data.get('rpy', [0.0, 0.0, 0.0]), 3, f'{where}: goal rpy'),
                 relative=bool(data.get('relative', False)), duration=float(duration),
                 frame=str(data.get('frame', 'world')), expect=tuple(expect))
 

@@ -27,7 +27,7 @@ import yaml
 
 from . import recording as rec
 from .graph import CliError
-from .scenario import REPO, scenario_path
+from .scenario import REPO, finite_list, scenario_path
 
 SWEEP_DIR = REPO / 'scripts' / 'sweeps'
 DEFAULT_SWEEP = 'uncertainty'
@@ -148,13 +148,8 @@ def load_sweep(name: str) -> Sweep:
 
 
 def _position(value, what: str) -> Optional[list]:
-    if value is None:
-        return None
-    if not isinstance(value, list) or len(value) != 3 or not all(
-            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-            for v in value):
-        raise CliError(f'{what} must be 3 finite numbers [m], got {value!r}')
-    return [float(v) for v in value]
+    """A goal position [m] from the sweep file or the command line (None stays None)."""
+    return None if value is None else list(finite_list(value, 3, what))
 
 
 def _seeds(value, where: str) -> list:
