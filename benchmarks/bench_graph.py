@@ -15,6 +15,7 @@ Run (it starts five nodes at a time; nothing else should be running):
 """
 
 import argparse
+from collections.abc import Callable
 import contextlib
 import os
 from pathlib import Path
@@ -47,32 +48,54 @@ from cosam_sim.simulation import HandSimulation, SimulationConfig
 REPO = Path(__file__).resolve().parents[1]
 SIM_CONFIG = REPO / 'ros_ws' / 'src' / 'cosam_sim' / 'config' / 'simulator.yaml'
 CONTROLLER_CONFIG = REPO / 'ros_ws' / 'src' / 'cosam_controller' / 'config' / 'controller.yaml'
+LAYOUTS = ('separate', 'composed')
 CONTROLLERS = ('object_motion_generator', 'contact_motion_generator', 'grasp_force_optimizer',
                'compliant_motion_control')
 
 
-def node_commands(mode: str, period: float) -> list:
-    common = [f'control_period:={period}']
+def node_commands(mode: str, period: float, layout: str) -> list:
+    """The simulator and the controller: four processes ('separate') or one ('composed')."""
     sim = [sys.executable, '-m', 'cosam_sim.simulator_node', '--ros-args', '--params-file',
            str(SIM_CONFIG), '-p', f'simulator:clock_mode:={mode}', '-p',
            f'simulator:control_period:={period}', '-p', f'simulator:vision_rate:={1 / period}']
+    overrides = [f'control_period:={period}', f'vision_period:={period}']
+    modules = CONTROLLERS if layout == 'separate' else ('composed',)
     commands = [sim]
-    for name in CONTROLLERS:
-        args = [sys.executable, '-m', f'cosam_controller.{name}', '--ros-args',
+    for module in modules:
+        args = [sys.executable, '-m', f'cosam_controller.{module}', '--ros-args',
                 '--params-file', str(CONTROLLER_CONFIG)]
-        for override in common + [f'vision_period:={period}']:
-            args += ['-p', f'{name}:{override}']
+        for name in (CONTROLLERS if layout == 'composed' else (module,)):
+            for override in overrides:
+                args += ['-p', f'{name}:{override}']
         commands.append(args)
     return commands
 
 
+def process_cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a running process [s] (Linux /proc)."""
+    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
 @contextlib.contextmanager
-def graph(mode: str, period: float, domain: int):
+def graph(mode: str, period: float, domain: int, layout: str, executor: str = 'single'):
+    """The graph running; yields a probe of each process's CPU seconds, by module.
+
+    executor: COSAM_EXECUTOR of the controller processes (the simulator keeps the default)."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    procs = [subprocess.Popen(c, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                              start_new_session=True) for c in node_commands(mode, period)]
+    commands = node_commands(mode, period, layout)
+    procs = [subprocess.Popen(c, env=dict(env, COSAM_EXECUTOR=executor) if i else env,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              start_new_session=True) for i, c in enumerate(commands)]
+
+    def cpu_probe() -> dict:
+        out = {}
+        for command, p in zip(commands, procs, strict=True):
+            with contextlib.suppress(OSError):
+                out[command[2].rsplit('.', 1)[1]] = process_cpu_seconds(p.pid)
+        return out
     try:
-        yield
+        yield cpu_probe
     finally:
         for p in procs:
             with contextlib.suppress(ProcessLookupError):
@@ -85,8 +108,10 @@ def graph(mode: str, period: float, domain: int):
                 p.wait()
 
 
-def observe(domain: int, period: float, seconds: float, warmup: float) -> dict:
-    """Joint-state and command arrivals of the running graph, for `seconds` after `warmup`."""
+def observe(domain: int, period: float, seconds: float, warmup: float,
+            cpu_probe: Callable[[], dict]) -> dict:
+    """Joint-state and command arrivals of the running graph, for `seconds` after `warmup`;
+    'cpu' is each process's CPU time per sample in that window [ms]."""
     context = Context()
     rclpy.init(context=context, domain_id=domain)
     node = rclpy.create_node('bench_graph', context=context)
@@ -102,11 +127,18 @@ def observe(domain: int, period: float, seconds: float, warmup: float) -> dict:
         JointState, topics.JOINT_COMMANDS,
         lambda m: commands.setdefault(nanoseconds(m.header.stamp) // period_ns,
                                       time.perf_counter()), 1000)
+    cpu_start = cpu_end = None
     try:
         start = time.perf_counter()
         while time.perf_counter() - start < warmup + seconds + 60.0:
             executor.spin_once(timeout_sec=0.01)
-            if commands and time.perf_counter() - min(commands.values()) > warmup + seconds:
+            if not commands:
+                continue
+            since = time.perf_counter() - min(commands.values())
+            if cpu_start is None and since > warmup:
+                cpu_start = (cpu_probe(), len(states))
+            if since > warmup + seconds:
+                cpu_end = (cpu_probe(), len(states))
                 break
     finally:
         executor.shutdown()
@@ -127,6 +159,9 @@ def observe(domain: int, period: float, seconds: float, warmup: float) -> dict:
         'jitter_ms': 1e3 * float(np.std(gaps)),
         'latency_median_ms': 1e3 * float(np.median(latencies)) if latencies else float('nan'),
         'latency_p99_ms': 1e3 * float(np.percentile(latencies, 99)) if latencies else float('nan'),
+        'cpu': {} if cpu_start is None or cpu_end is None else {
+            name: 1e3 * (cpu_end[0][name] - cpu_start[0].get(name, 0.0))
+            / max(1, cpu_end[1] - cpu_start[1]) for name in cpu_end[0]},
         'sim_seconds': (max(states) - min(states)) * period if states else 0.0,
         'wall_seconds': (max(states.values()) - min(states.values())) if states else 0.0,
     }
@@ -188,38 +223,52 @@ def grasp_force_times(count: int = 300) -> tuple:
     return ours_us, theirs_us
 
 
+def loop_row(label: str, r: dict) -> str:
+    if not r:
+        return f'| {label} | no command arrived | | | |'
+    return (f'| {label} | {r["rate"]:.0f} Hz | {100 * r["missed"]:.1f} % | '
+            f'{r["jitter_ms"]:.2f} ms | {r["latency_median_ms"]:.2f} / '
+            f'{r["latency_p99_ms"]:.2f} ms |')
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--seconds', type=float, default=10.0, help='wall seconds measured')
     parser.add_argument('--warmup', type=float, default=5.0, help='wall seconds skipped')
     parser.add_argument('--domain-id', type=int, default=78)
+    parser.add_argument('--layouts', nargs='+', choices=LAYOUTS, default=list(LAYOUTS),
+                        help='controller process layouts measured (default: both)')
+    parser.add_argument('--periods', nargs='+', type=float, default=[0.005, 0.002, 0.001],
+                        help='real-time control periods T0 measured [s]')
+    parser.add_argument('--executor', choices=('single', 'events'), default='single',
+                        help="the controller processes' executor (COSAM_EXECUTOR)")
     parser.add_argument('--write', action='store_true', help='write docs/benchmarks.md')
     args = parser.parse_args()
-    rows = []
-    for period in (0.005, 0.002, 0.001):
-        with graph('realtime', period, args.domain_id):
-            r = observe(args.domain_id, period, args.seconds, args.warmup)
-        if not r:
-            rows.append(f'| real time, T0 = {period * 1e3:g} ms | no command arrived | | | |')
-            continue
-        rows.append(f'| real time, T0 = {period * 1e3:g} ms ({1 / period:.0f} Hz) | '
-                    f'{r["rate"]:.0f} Hz | {100 * r["missed"]:.1f} % | '
-                    f'{r["jitter_ms"]:.2f} ms | {r["latency_median_ms"]:.2f} / '
-                    f'{r["latency_p99_ms"]:.2f} ms |')
-    with graph('lockstep', 0.002, args.domain_id):
-        r = observe(args.domain_id, 0.002, args.seconds, args.warmup)
-    lockstep = r['sim_seconds'] / r['wall_seconds'] if r and r['wall_seconds'] else 0.0
-    lockstep_row = (f'| lockstep, T0 = 2 ms | {r.get("rate", 0):.0f} samples/s | — | '
-                    f'{r.get("jitter_ms", float("nan")):.2f} ms | '
-                    f'{r.get("latency_median_ms", float("nan")):.2f} / '
-                    f'{r.get("latency_p99_ms", float("nan")):.2f} ms |')
+    rows, cpu_rows, lockstep = [], [], {}
+    for layout in args.layouts:
+        for period in args.periods:
+            with graph('realtime', period, args.domain_id, layout, args.executor) as probe:
+                r = observe(args.domain_id, period, args.seconds, args.warmup, probe)
+            rows.append(loop_row(f'{layout}, real time, T0 = {period * 1e3:g} ms '
+                                 f'({1 / period:.0f} Hz)', r))
+        with graph('lockstep', 0.002, args.domain_id, layout, args.executor) as probe:
+            r = observe(args.domain_id, 0.002, args.seconds, args.warmup, probe)
+        lockstep[layout] = r['sim_seconds'] / r['wall_seconds'] if r and r['wall_seconds'] \
+            else 0.0
+        row = loop_row(f'{layout}, lockstep, T0 = 2 ms', r)
+        rows.append(row.replace(' Hz |', ' samples/s |', 1))
+        cpu_rows += [f'| {layout} | {name} | {ms:.2f} ms |'
+                     for name, ms in r.get('cpu', {}).items()]
     blocks = block_times()
     ours_us, cvxpy_us = grasp_force_times()
     load = os.getloadavg()[0]
     lines = ['| closed loop | command rate | missed samples | jitter | latency median / p99 |',
-             '| --- | --- | --- | --- | --- |', *rows, lockstep_row, '',
-             f'Lockstep: {lockstep:.3f} simulated seconds per wall second.', '',
-             '| block (in-process, per sample) | median compute |', '| --- | --- |']
+             '| --- | --- | --- | --- | --- |', *rows, '']
+    lines += [f'Lockstep, {layout}: {value:.3f} simulated seconds per wall second.'
+              for layout, value in lockstep.items()]
+    lines += ['', '| layout (lockstep) | process | CPU per sample |', '| --- | --- | --- |',
+              *cpu_rows, '',
+              '| block (in-process, per sample) | median compute |', '| --- | --- |']
     lines += [f'| {name} | {ms:.2f} ms |' for name, ms in blocks.items()]
     lines += ['', f'Grasp force optimisation, warm, per solve: {ours_us:.0f} µs; CVXPY + '
               f'Clarabel on the same problems: {cvxpy_us:.0f} µs ({cvxpy_us / ours_us:.1f}×).',

@@ -3,7 +3,8 @@
 Up means: every started node is in the graph under its name; each publishes the topics its
 kind must publish (scenario.NODES) and serves its action; each subscribes to the topics it
 must consume, with a QoS compatible with the started node that provides the topic; and, when
-recording, the recorder subscribes to every topic the started nodes publish.
+recording, the recorder subscribes to every topic the started nodes publish. Nodes composed in
+one process (`--composed`) subscribe to an outside topic once between them.
 """
 
 from rclpy.action import get_action_server_names_and_types_by_node
@@ -51,11 +52,18 @@ def missing_conditions(node: Node, scenario: Scenario, recording: bool) -> list:
                 node, spec.name, '/')}
             if spec.kind.action_server not in served:
                 missing.append(f'{spec.name} does not serve {spec.kind.action_server}')
+        process = scenario.process_of(spec.name)
+        # Nodes composed in one process subscribe to an outside topic once for all of them
+        # and get each other's topics intra-process (cosam_ros.intra_process).
+        same_process = [n.name for n in scenario.nodes if scenario.process_of(n.name) == process]
         for topic in spec.kind.subscribes:
             provider = provided.get(topic)
             if provider is None:
                 continue  # nothing started provides it (e.g. a partial scenario)
-            subs = _endpoints(node.get_subscriptions_info_by_topic(topic), spec.name)
+            if scenario.process_of(provider) == process:
+                continue
+            subs = [s for name in same_process
+                    for s in _endpoints(node.get_subscriptions_info_by_topic(topic), name)]
             if not subs:
                 missing.append(f'{spec.name} does not subscribe to {topic}')
                 continue

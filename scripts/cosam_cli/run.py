@@ -45,6 +45,7 @@ from .graph import CliError
 from .graphcheck import missing_conditions
 from .metrics import DEFAULT_BALL_RADIUS, grasp_quality
 from .scenario import (
+    COMPOSED_PROCESS,
     CONTROLLER_NODES,
     DEFAULT_SCENARIO,
     REPO,
@@ -90,6 +91,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--restart', nargs='+', default=[], metavar='NODE',
                         help=f'restart these nodes when they die (at most {MAX_RESTARTS} '
                              'times each) instead of ending the run')
+    parser.add_argument('--composed', action='store_true',
+                        help='run the four controller nodes in one process, intra-process '
+                             '(cosam_controller.composed): two DDS hops a sample instead of '
+                             'four processes in series')
     parser.add_argument('--respawn', action='store_true',
                         help='restart any dead node but the simulator (as --restart)')
     parser.add_argument('--ready-timeout', type=float, default=READY_TIMEOUT, metavar='S',
@@ -384,9 +389,10 @@ class Run:
         self.failure: Optional[str] = None
         self.children: list = []
         self.recorder: Optional[Child] = None
-        self.restartable = set(args.restart)
+        self.restartable = {scenario.process_of(n) for n in args.restart}
         if args.respawn:
-            self.restartable |= {n.name for n in scenario.nodes if n.name != 'simulator'}
+            self.restartable |= {scenario.process_of(n.name) for n in scenario.nodes
+                                 if n.name != 'simulator'}
         self.duration = args.duration if args.duration is not None else scenario.duration
         self.ready_at: Optional[float] = None
         self.events: list = []           # (sim time, text) of contact losses and drops
@@ -419,7 +425,8 @@ class Run:
     def start_children(self) -> None:
         env = self.child_env()
         logs = self.run_dir / 'logs'
-        width = max(len(n.name) for n in self.scenario.nodes)
+        processes = self.scenario.processes(sys.executable)
+        width = max(len(name) for name, _ in processes)
         width = max(width, len('recorder')) if self.args.record else width
         if self.args.record:
             command = [sys.executable, '-m', 'cosam_cli', 'record', '--all', '-o',
@@ -428,9 +435,8 @@ class Run:
                                   width)
             self.recorder.start()
             self.children.append(self.recorder)
-        for spec in self.scenario.nodes:
-            child = Child(spec.name, spec.command(sys.executable), env,
-                          logs / f'{spec.name}.log', self.out, width)
+        for name, command in processes:
+            child = Child(name, command, env, logs / f'{name}.log', self.out, width)
             child.start()
             self.children.append(child)
 
@@ -459,8 +465,9 @@ class Run:
 
     def stop(self) -> None:
         nodes = self.node_children()
-        order = [c for c in nodes if c.name in CONTROLLER_NODES] + \
-                [c for c in nodes if c.name not in CONTROLLER_NODES and c.name != 'simulator'] \
+        controllers = set(CONTROLLER_NODES) | {COMPOSED_PROCESS}
+        order = [c for c in nodes if c.name in controllers] + \
+                [c for c in nodes if c.name not in controllers and c.name != 'simulator'] \
                 + [c for c in nodes if c.name == 'simulator']
         stop_children(order, self.args.stop_timeout, self.out)
         for child in order:
@@ -762,6 +769,9 @@ def _scenario_yaml(scenario: Scenario, args: argparse.Namespace) -> str:
             'description': scenario.description,
             'nodes': {n.name: {'command': ' '.join(n.command('python')),
                                'parameters': n.parameters} for n in scenario.nodes}}
+    if scenario.composed:
+        data['composed'] = {'process': COMPOSED_PROCESS,
+                            'command': ' '.join(scenario.composed_command('python'))}
     if scenario.goal is not None:
         g = scenario.goal
         data['goal'] = {'position': list(g.position), 'rpy': list(g.rpy),
@@ -799,6 +809,8 @@ def prepare(args: argparse.Namespace) -> Scenario:
     for spec in scenario.nodes:
         if spec.name != 'simulator':
             spec.parameters.setdefault('use_sim_time', True)
+    if args.composed:
+        scenario.compose()
     check_nodes_available(scenario)
     return scenario
 

@@ -93,6 +93,9 @@ NODES = {
 }
 CONTROLLER_NODES = ('object_motion_generator', 'contact_motion_generator',
                     'grasp_force_optimizer', 'compliant_motion_control')
+# `--composed`: the four controller nodes in one process (cosam_controller.composed).
+COMPOSED_PROCESS = 'controller'
+COMPOSED_MODULE = 'composed'
 
 
 @dataclass
@@ -139,9 +142,52 @@ class Scenario:
     nodes: list
     goal: Optional[Goal] = None
     duration: Optional[float] = None   # [s] simulated
+    composed: bool = False             # the controller nodes in one process (compose())
 
     def node(self, name: str) -> Optional[NodeSpec]:
         return next((n for n in self.nodes if n.name == name), None)
+
+    def process_of(self, name: str) -> str:
+        """The name of the process that runs node `name` (its own name unless composed)."""
+        return COMPOSED_PROCESS if self.composed and name in CONTROLLER_NODES else name
+
+    def compose(self) -> None:
+        """Run the four controller nodes in one process, intra-process (see
+        cosam_controller.composed); CliError unless the scenario has all four, each the
+        graph's own node with the same parameter file."""
+        specs = [n for n in self.nodes if n.name in CONTROLLER_NODES]
+        if len(specs) != len(CONTROLLER_NODES):
+            raise CliError(f'--composed: scenario {self.name} must start all four controller '
+                           f'nodes ({", ".join(CONTROLLER_NODES)})')
+        for spec in specs:
+            if spec.kind.package != NODES[spec.name].package \
+                    or spec.kind.module != NODES[spec.name].module \
+                    or spec.config != specs[0].config:
+                raise CliError(f'--composed: node {spec.name} is not one of the graph nodes '
+                               'with the shared parameter file; it cannot be composed')
+        self.composed = True
+
+    def processes(self, python: str) -> list:
+        """`[(process name, command)]` to start, in order; the composed controller takes the
+        place of its first node."""
+        out = []
+        for spec in self.nodes:
+            if not self.composed or spec.name not in CONTROLLER_NODES:
+                out.append((spec.name, spec.command(python)))
+            elif not any(name == COMPOSED_PROCESS for name, _ in out):
+                out.append((COMPOSED_PROCESS, self.composed_command(python)))
+        return out
+
+    def composed_command(self, python: str) -> list:
+        """`python -m cosam_controller.composed --ros-args --params-file CONFIG -p
+        node:name:=value ...` (each override names its node, as in NodeSpec.command)."""
+        specs = [n for n in self.nodes if n.name in CONTROLLER_NODES]
+        args = [python, '-m', f'{specs[0].kind.package}.{COMPOSED_MODULE}', '--ros-args',
+                '--params-file', str(specs[0].config)]
+        for spec in specs:
+            for name, value in spec.parameters.items():
+                args += ['-p', f'{spec.name}:{name}:={parameter_text(value)}']
+        return args
 
 
 def parameter_text(value: object) -> str:

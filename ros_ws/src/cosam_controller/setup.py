@@ -25,6 +25,7 @@ setup(
             'contact_motion_generator = cosam_controller.contact_motion_generator:main',
             'grasp_force_optimizer = cosam_controller.grasp_force_optimizer:main',
             'compliant_motion_control = cosam_controller.compliant_motion_control:main',
+            'controller = cosam_controller.composed:main',
         ],
     },
 )

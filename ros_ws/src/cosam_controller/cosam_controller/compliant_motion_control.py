@@ -51,8 +51,8 @@ class CompliantMotionControlNode(ControllerNode):
         'grasp_forces': (GraspForces, topics.GRASP_FORCES),
     }
 
-    def __init__(self):
-        super().__init__('compliant_motion_control', PARAMETERS)
+    def __init__(self, bus=None):
+        super().__init__('compliant_motion_control', PARAMETERS, bus)
         p = self.params
         self.block = CompliantMotionControl(
             self.hand, servo_gains(self.hand), p['control_period'], p['object_radius'],
@@ -62,9 +62,9 @@ class CompliantMotionControlNode(ControllerNode):
             baseline=p['baseline'], spin_locked=p['lock_spin_joints'])
         self.monitor = GraspMonitor(p['friction'], p['friction_use_limit'],
                                     p['fault_samples'])
-        self.command_publisher = self.create_publisher(JointState, topics.JOINT_COMMANDS,
+        self.command_publisher = self.output_publisher(JointState, topics.JOINT_COMMANDS,
                                                        topics.COMMAND_QOS)
-        self.status_publisher = self.create_publisher(ManipulationStatus, topics.STATUS,
+        self.status_publisher = self.output_publisher(ManipulationStatus, topics.STATUS,
                                                       topics.SENSOR_QOS)
         self.result_state = None
 

@@ -29,8 +29,8 @@ PARAMETERS = [
 class ContactMotionGeneratorNode(ControllerNode):
     """Publishes the desired contact velocities of every sample on /cosam/contact_velocities."""
 
-    def __init__(self):
-        super().__init__('contact_motion_generator', PARAMETERS)
+    def __init__(self, bus=None):
+        super().__init__('contact_motion_generator', PARAMETERS, bus)
         p = self.params
         # With locked spin joints a contact cannot roll along the ball: hold the contacts.
         self.contacts_fixed = p['baseline'] or p['lock_spin_joints']
@@ -43,7 +43,7 @@ class ContactMotionGeneratorNode(ControllerNode):
             quality_gain=p['quality_gain'], latitude_limit=p['latitude_limit'],
             joint_limit_margin=p['joint_limit_margin'],
             control_latitude=p['control_latitude'], baseline=self.contacts_fixed)
-        self.publisher = self.create_publisher(ContactVelocities, topics.CONTACT_VELOCITIES,
+        self.publisher = self.output_publisher(ContactVelocities, topics.CONTACT_VELOCITIES,
                                                topics.COMMAND_QOS)
 
     def on_new_path(self, path):

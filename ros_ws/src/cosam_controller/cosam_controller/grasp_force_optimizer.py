@@ -27,14 +27,14 @@ PARAMETERS = [
 class GraspForceOptimizerNode(ControllerNode):
     """Publishes the optimised grasp forces and efforts of every sample on /cosam/grasp_forces."""
 
-    def __init__(self):
-        super().__init__('grasp_force_optimizer', PARAMETERS)
+    def __init__(self, bus=None):
+        super().__init__('grasp_force_optimizer', PARAMETERS, bus)
         p = self.params
         self.block = GraspForceOptimizer(
             self.hand, friction=p['friction'], min_normal_force=p['min_normal_force'],
             max_normal_force=p['max_normal_force'], objective=p['objective'],
             solver=p['solver'], effort_margin=p['effort_margin'])
-        self.publisher = self.create_publisher(GraspForces, topics.GRASP_FORCES,
+        self.publisher = self.output_publisher(GraspForces, topics.GRASP_FORCES,
                                                topics.COMMAND_QOS)
 
     def compute(self, k, inputs, grasp, path):

@@ -28,6 +28,8 @@ from cosam_ros.conversions import (
     se3_from_pose,
     time_from_sample,
 )
+from cosam_ros.events import publisher_events, subscription_events
+from cosam_ros.intra_process import IntraProcessBus
 from cosam_ros.main import run
 from cosam_ros.parameters import ParameterError, ParameterSpec, declare_parameters
 from cosam_ros.sync import SampleSynchronizer, vision_sample
@@ -64,8 +66,11 @@ class ControllerNode(Node):
     # Upstream block outputs needed for a sample: {name: (message type, topic)}.
     UPSTREAM: dict = {}
 
-    def __init__(self, name: str, parameters: list):
+    def __init__(self, name: str, parameters: list, bus: Optional[IntraProcessBus] = None):
+        """bus: shared by the nodes of one process (cosam_controller.composed); None: every
+        input and output goes through DDS."""
         super().__init__(name)
+        self.bus = bus
         self.params = declare_parameters(self, COMMON_PARAMETERS + parameters)
         T0 = self.params['control_period']
         self.period_ns = int(round(T0 * 1e9))
@@ -80,17 +85,30 @@ class ControllerNode(Node):
         self.sync = SampleSynchronizer('joint_states', others, self._on_sample)
         self._vision_filter = self.params['vision_filter_time_constant']
         self._filtered: Optional[tuple] = None   # (stamp [ns], filtered pose) of the newest
-        self.create_subscription(PoseStamped, topics.OBJECT_POSE, self._on_pose,
-                                 topics.INPUT_QOS)
-        self.create_subscription(ContactArray, topics.CONTACTS,
-                                 lambda m: self._add('contacts', m), topics.INPUT_QOS)
+        self.subscribe_input(PoseStamped, topics.OBJECT_POSE, self._on_pose, topics.INPUT_QOS)
+        self.subscribe_input(ContactArray, topics.CONTACTS,
+                             lambda m: self._add('contacts', m), topics.INPUT_QOS)
         for input_name, (msg_type, topic) in self.UPSTREAM.items():
-            self.create_subscription(msg_type, topic,
-                                     lambda m, n=input_name: self._add(n, m),
-                                     topics.INPUT_QOS)
-        self.create_subscription(GraspPath, topics.PATH, self._on_path, topics.LATCHED_QOS)
-        self.create_subscription(JointState, topics.JOINT_STATES,
-                                 lambda m: self._add('joint_states', m), topics.INPUT_QOS)
+            self.subscribe_input(msg_type, topic, lambda m, n=input_name: self._add(n, m),
+                                 topics.INPUT_QOS)
+        self.subscribe_input(GraspPath, topics.PATH, self._on_path, topics.LATCHED_QOS)
+        self.subscribe_input(JointState, topics.JOINT_STATES,
+                             lambda m: self._add('joint_states', m), topics.INPUT_QOS)
+
+    # -- endpoints: DDS, or the process's intra-process bus ------------------------------
+
+    def subscribe_input(self, msg_type: type, topic: str, callback, qos) -> None:
+        if self.bus is None:
+            self.create_subscription(msg_type, topic, callback, qos,
+                                     event_callbacks=subscription_events(self, topic))
+        else:
+            self.bus.subscribe(self, msg_type, topic, callback, qos)
+
+    def output_publisher(self, msg_type: type, topic: str, qos):
+        if self.bus is None:
+            return self.create_publisher(msg_type, topic, qos,
+                                         event_callbacks=publisher_events(self, topic))
+        return self.bus.publisher(self, msg_type, topic, qos)
 
     # -- inputs --------------------------------------------------------------------------
 
@@ -131,7 +149,12 @@ class ControllerNode(Node):
 
     def _on_sample(self, k: int, inputs: dict) -> None:
         try:
-            grasp = self.measured_grasp(inputs)
+            if self.bus is None:
+                grasp = self.measured_grasp(inputs)
+            else:  # the nodes of one process got the same message objects: compute it once
+                refs = (inputs['joint_states'], inputs['pose'], inputs['contacts'])
+                key = ('measured_grasp', *map(id, refs), self.params['object_radius'])
+                grasp = self.bus.shared(key, refs, lambda: self.measured_grasp(inputs))
         except (CosamError, ValueError) as error:
             self.get_logger().warn(f'sample {k}: bad measurement, holding: {error}',
                                    throttle_duration_sec=1.0)

@@ -21,12 +21,12 @@ PARAMETERS = [
 class ObjectMotionGeneratorNode(ControllerNode):
     """Publishes the desired object twist of every sample on /cosam/object_twist."""
 
-    def __init__(self):
-        super().__init__('object_motion_generator', PARAMETERS)
+    def __init__(self, bus=None):
+        super().__init__('object_motion_generator', PARAMETERS, bus)
         p = self.params
         self.block = ObjectMotionGenerator(p['control_period'], p['time_constant'],
                                            p['max_linear_speed'], p['max_angular_speed'])
-        self.publisher = self.create_publisher(TwistStamped, topics.OBJECT_TWIST,
+        self.publisher = self.output_publisher(TwistStamped, topics.OBJECT_TWIST,
                                                topics.COMMAND_QOS)
 
     def compute(self, k, inputs, grasp, path):

@@ -8,12 +8,12 @@ EventsExecutor (less latency and CPU per hop), which is for benchmarks only: wit
 simulator's lockstep timer and its service stopped being served here (rclpy 7.1.6).
 """
 
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 import contextlib
 import os
 import signal
 import time
-from typing import Optional
+from typing import Optional, Union
 
 import rclpy
 from rclpy.context import Context
@@ -73,24 +73,27 @@ def _shut_down_soon(context: Context) -> bool:
     return True
 
 
-def run(node_factory: Callable[[], Node], name: str, args=None,
+def run(node_factory: Callable[[], Union[Node, Sequence[Node]]], name: str, args=None,
         executor_factory: Optional[Callable[[], Executor]] = None) -> None:
-    """Create the node, spin it until Ctrl-C or shutdown; a bad parameter exits with code 2.
+    """Create the node (or the nodes of one process), spin until Ctrl-C or shutdown; a bad
+    parameter exits with code 2.
 
     `executor_factory`: the executor to spin on (default: single-threaded, or the events
     executor with COSAM_EXECUTOR=events); created after rclpy.init.
     """
     with quiet_interrupt():
         rclpy.init(args=args)
-        node = None
+        nodes: list = []
         executor = None
         try:
             # Inside the guard: a Ctrl-C while the node starts (model load, settling) shuts
             # the context down under node_factory too.
             with until_shutdown():
                 executor = (executor_factory or _default_executor)()
-                node = node_factory()
-                executor.add_node(node)
+                made = node_factory()
+                nodes = [made] if isinstance(made, Node) else list(made)
+                for node in nodes:
+                    executor.add_node(node)
                 executor.spin()
         except (ParameterError, CosamError) as error:
             print(f'[{name}] cannot start: {error}', flush=True)
@@ -98,7 +101,7 @@ def run(node_factory: Callable[[], Node], name: str, args=None,
         finally:
             if executor is not None:
                 executor.shutdown()
-            if node is not None:
+            for node in reversed(nodes):
                 node.destroy_node()
             rclpy.try_shutdown()
 

@@ -36,6 +36,7 @@ from cosam_msgs.msg import ContactArray
 from cosam_msgs.srv import ResetGrasp
 from cosam_ros import topics
 from cosam_ros.conversions import contact_message, nanoseconds, pose_stamped, time_from_sample
+from cosam_ros.events import publisher_events, subscription_events
 from cosam_ros.main import run
 from cosam_ros.parameters import ParameterError, ParameterSpec, declare_parameters
 from cosam_ros.sync import vision_sample
@@ -149,21 +150,19 @@ class SimulatorNode(Node):
         self.sample = 0
         self._last_command_wall = time.monotonic()
         self._vision_queue = deque()
-        self.clock_pub = self.create_publisher(Clock, topics.CLOCK, topics.CLOCK_QOS)
-        self.joint_pub = self.create_publisher(JointState, topics.JOINT_STATES,
-                                               topics.SENSOR_QOS)
-        self.contacts_pub = self.create_publisher(ContactArray, topics.CONTACTS,
-                                                  topics.SENSOR_QOS)
+        per_sample = dict(qos_profile=topics.SENSOR_QOS)
+        self.clock_pub = self._sample_publisher(Clock, topics.CLOCK, topics.CLOCK_QOS)
+        self.joint_pub = self._sample_publisher(JointState, topics.JOINT_STATES, **per_sample)
+        self.contacts_pub = self._sample_publisher(ContactArray, topics.CONTACTS, **per_sample)
         self._last_vision = None
-        self.pose_pub = self.create_publisher(PoseStamped, topics.OBJECT_POSE,
-                                              topics.SENSOR_QOS)
-        self.truth_pose_pub = self.create_publisher(PoseStamped,
-                                                    topics.GROUND_TRUTH_OBJECT_POSE,
-                                                    topics.SENSOR_QOS)
-        self.truth_contacts_pub = self.create_publisher(
-            ContactArray, topics.GROUND_TRUTH_CONTACTS, topics.SENSOR_QOS)
+        self.pose_pub = self._sample_publisher(PoseStamped, topics.OBJECT_POSE, **per_sample)
+        self.truth_pose_pub = self._sample_publisher(
+            PoseStamped, topics.GROUND_TRUTH_OBJECT_POSE, **per_sample)
+        self.truth_contacts_pub = self._sample_publisher(
+            ContactArray, topics.GROUND_TRUTH_CONTACTS, **per_sample)
         self.create_subscription(JointState, topics.JOINT_COMMANDS, self._on_command,
-                                 topics.INPUT_QOS)
+                                 topics.INPUT_QOS,
+                                 event_callbacks=subscription_events(self, topics.JOINT_COMMANDS))
         self.create_service(ResetGrasp, topics.RESET_GRASP, self._on_reset)
         if self.lockstep:
             self.create_timer(p['lockstep_republish_period'], self._on_lockstep_wait)
@@ -177,6 +176,11 @@ class SimulatorNode(Node):
             f'({self.physics_steps} physics steps), vision every {self.vision_every} samples')
 
     # -- stepping ------------------------------------------------------------------------
+
+    def _sample_publisher(self, msg_type: type, topic: str, qos_profile):
+        """A publisher of a per-sample topic (one QoS event handler, cosam_ros.events)."""
+        return self.create_publisher(msg_type, topic, qos_profile,
+                                     event_callbacks=publisher_events(self, topic))
 
     def _on_command(self, msg: JointState) -> None:
         try:
@@ -270,10 +274,12 @@ class SimulatorNode(Node):
                 self.pose_pub.publish(self._last_vision)
         else:
             self._publish_vision(stamp)
-        if self.publish_ground_truth:
+        # Ground truth is for recorders and tests: built only while someone subscribes.
+        if self.publish_ground_truth and self.truth_pose_pub.get_subscription_count() > 0:
             position, quat = self.sim.object_pose(noisy=False)
             self.truth_pose_pub.publish(pose_stamped(_se3(position, quat), stamp,
                                                      topics.WORLD_FRAME))
+        if self.publish_ground_truth and self.truth_contacts_pub.get_subscription_count() > 0:
             self.truth_contacts_pub.publish(self._contact_array(truth, stamp))
 
     def _publish_vision(self, stamp) -> None:

@@ -1,0 +1,38 @@
+"""QoS event handlers of the per-sample endpoints: the incompatible-QoS warning only.
+
+rclpy gives every publisher and subscription two default event handlers (incompatible QoS,
+incompatible type), and each is a waitable that the executor adds to its wait set on every
+wake-up, in Python. On the endpoints that carry a message every sample we keep the one that
+says why nothing arrives (a QoS mismatch; the same warning as rclpy's default) and drop the
+type check: within the graph a topic has one type (cosam_ros.topics), and the run script's
+graph check (scripts/cosam_cli/graphcheck.py) checks the whole graph at start.
+"""
+
+from rclpy.event_handler import (
+    PublisherEventCallbacks,
+    QoSOfferedIncompatibleQoSInfo,
+    QoSRequestedIncompatibleQoSInfo,
+    SubscriptionEventCallbacks,
+)
+from rclpy.node import Node
+from rclpy.qos import qos_policy_name_from_kind
+
+
+def subscription_events(node: Node, topic: str) -> SubscriptionEventCallbacks:
+    """For `create_subscription(..., event_callbacks=)`: warns of an incompatible publisher."""
+    def incompatible(event: QoSRequestedIncompatibleQoSInfo) -> None:
+        node.get_logger().warn(
+            f"New publisher discovered on topic '{topic}', offering incompatible QoS. No "
+            'messages will be received from it. Last incompatible policy: '
+            f'{qos_policy_name_from_kind(event.last_policy_kind)}')
+    return SubscriptionEventCallbacks(incompatible_qos=incompatible, use_default_callbacks=False)
+
+
+def publisher_events(node: Node, topic: str) -> PublisherEventCallbacks:
+    """For `create_publisher(..., event_callbacks=)`: warns of an incompatible subscriber."""
+    def incompatible(event: QoSOfferedIncompatibleQoSInfo) -> None:
+        node.get_logger().warn(
+            f"New subscription discovered on topic '{topic}', requesting incompatible QoS. No "
+            'messages will be sent to it. Last incompatible policy: '
+            f'{qos_policy_name_from_kind(event.last_policy_kind)}')
+    return PublisherEventCallbacks(incompatible_qos=incompatible, use_default_callbacks=False)

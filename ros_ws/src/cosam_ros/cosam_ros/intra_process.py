@@ -1,0 +1,116 @@
+"""Intra-process communication for rclpy: nodes of one process hand messages to each other as
+Python objects, the way rclcpp's intra-process manager does for composed components.
+
+rclpy has no intra-process path: two nodes of one process still serialise, pass through DDS
+and deserialise every message. An `IntraProcessBus` shared by the nodes of one process
+(`cosam_controller.composed`) removes that for the topics it carries:
+
+- a topic published in the process (`local_topics`) is delivered to the process's
+  subscribers by a direct call at publish time, and published on DDS as well, but only while
+  some other process subscribes to it (a recorder, a monitor);
+- a topic from outside the process is subscribed once for the whole process and each message,
+  deserialised once, is handed to every subscriber in the process, in the order they
+  subscribed;
+- `shared(key, refs, compute)` lets the nodes compute a value of the same inputs once (the
+  measured grasp of sample k).
+
+QoS within the process is not applied: local delivery is immediate and lossless (reliable,
+unbounded); the QoS given is the one the DDS endpoints use. Callbacks run in the caller's
+thread: use one single-threaded executor for the process.
+"""
+
+from collections.abc import Callable, Iterable
+from typing import Any, Optional
+
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+
+from cosam_ros.events import publisher_events, subscription_events
+
+
+class IntraProcessError(Exception):
+    """A bus used against its rules (a local topic without a publisher, two publishers)."""
+
+
+class IntraProcessPublisher:
+    """Publishes to the subscribers in the process and, when others listen, on DDS."""
+
+    def __init__(self, publisher, subscribers: list):
+        self.publisher = publisher          # the rclpy publisher of the topic
+        self._subscribers = subscribers     # callbacks in the process, shared with the bus
+
+    @property
+    def topic_name(self) -> str:
+        return self.publisher.topic_name
+
+    def publish(self, msg: Any) -> None:
+        # Count first: a subscriber in the process may publish in turn (dataflow order).
+        remote = self.publisher.get_subscription_count() > 0
+        for callback in self._subscribers:
+            callback(msg)
+        if remote:
+            self.publisher.publish(msg)
+
+    def get_subscription_count(self) -> int:
+        return self.publisher.get_subscription_count() + len(self._subscribers)
+
+
+class IntraProcessBus:
+    """Topics between the nodes of one process (see the module docstring).
+
+    local_topics: the topics some node of the process publishes; each needs exactly one
+    publisher, created with `publisher()` before `check()`.
+    """
+
+    def __init__(self, local_topics: Iterable[str]):
+        self.local_topics = frozenset(local_topics)
+        self._subscribers: dict = {}        # topic -> [callback]
+        self._publishers: dict = {}         # topic -> IntraProcessPublisher
+        self._subscriptions: dict = {}      # topic -> rclpy subscription of an outside topic
+        self._shared_key: Optional[tuple] = None
+        self._shared_refs: tuple = ()
+        self._shared_value: Any = None
+
+    def publisher(self, node: Node, msg_type: type, topic: str, qos: QoSProfile):
+        """A publisher of `topic` for `node`: intra-process for local topics, else rclpy's."""
+        publisher = node.create_publisher(msg_type, topic, qos,
+                                          event_callbacks=publisher_events(node, topic))
+        if topic not in self.local_topics:
+            return publisher
+        if topic in self._publishers:
+            raise IntraProcessError(f'{topic} has a publisher in this process already')
+        self._publishers[topic] = IntraProcessPublisher(
+            publisher, self._subscribers.setdefault(topic, []))
+        return self._publishers[topic]
+
+    def subscribe(self, node: Node, msg_type: type, topic: str, callback: Callable,
+                  qos: QoSProfile) -> None:
+        """Call `callback(msg)` for every message on `topic`, deserialised once per process."""
+        self._subscribers.setdefault(topic, []).append(callback)
+        if topic in self.local_topics or topic in self._subscriptions:
+            return
+        subscribers = self._subscribers[topic]
+
+        def deliver(msg: Any) -> None:
+            for each in subscribers:
+                each(msg)
+        self._subscriptions[topic] = node.create_subscription(
+            msg_type, topic, deliver, qos, event_callbacks=subscription_events(node, topic))
+
+    def check(self) -> None:
+        """IntraProcessError unless every local topic got its publisher."""
+        missing = sorted(self.local_topics - set(self._publishers))
+        if missing:
+            raise IntraProcessError(f'no publisher in this process for {", ".join(missing)}')
+
+    def shared(self, key: tuple, refs: tuple, compute: Callable[[], Any]) -> Any:
+        """`compute()`, or its value for the same `key` if the last call had that key.
+
+        key: what the value depends on, compared with ==; refs: objects the key names by
+        id(), kept alive with the value so that their ids cannot be reused meanwhile.
+        An exception of `compute` propagates and nothing is kept.
+        """
+        if key != self._shared_key:
+            value = compute()
+            self._shared_key, self._shared_refs, self._shared_value = key, refs, value
+        return self._shared_value
