@@ -22,6 +22,9 @@ def vision_sample(k: int, frame_period: int, latency: int) -> int:
     return -1 if seen < 0 else seen - seen % frame_period
 
 
+PRUNE_FRACTION = 0.1   # old inputs are forgotten in steps of this share of the history
+
+
 class SampleSynchronizer:
     """Calls `callback(k, inputs)` once per control sample k whose required inputs all came.
 
@@ -39,12 +42,13 @@ class SampleSynchronizer:
         self.store: dict = {tick: {}, **{name: {} for name in others}}
         self.last_done = -1
         self.dropped = 0
+        self._pruned_below = -history
 
     def add(self, name: str, sample: int, msg: Any) -> None:
         """Store input `name` stamped at sample `sample`; run the callback if that completes
         a sample (the newest complete one; older incomplete ones are dropped)."""
-        if sample < 0:
-            return  # not a sample instant
+        if sample < 0 or (name == self.tick and sample <= self.last_done):
+            return  # not a sample instant, or a sample done already (re-sent)
         self.store[name].setdefault(sample, msg)
         complete: Optional[int] = None
         for k in sorted(self.store[self.tick], reverse=True):
@@ -58,15 +62,21 @@ class SampleSynchronizer:
             return
         inputs = {self.tick: self.store[self.tick][complete]}
         inputs.update({n: self.store[n][self.keys[n](complete)] for n in self.keys})
-        self.dropped += sum(1 for j in self.store[self.tick] if self.last_done < j < complete)
+        ticks = self.store[self.tick]
+        self.dropped += sum(1 for j in ticks if self.last_done < j < complete)
         self.last_done = complete
+        for k in [k for k in ticks if k <= complete]:
+            del ticks[k]
         self._prune(complete)
         self.callback(complete, inputs)
 
     def _prune(self, newest: int) -> None:
+        """Forget inputs older than `history` samples; amortised: every PRUNE_FRACTION of
+        the history (so up to history · (1 + PRUNE_FRACTION) samples are kept)."""
         oldest = min(newest, self.last_done) - self.history
+        if oldest - self._pruned_below < max(1, int(self.history * PRUNE_FRACTION)):
+            return
         for table in self.store.values():
             for k in [k for k in table if k < oldest]:
                 del table[k]
-        for k in [k for k in self.store[self.tick] if k <= self.last_done]:
-            del self.store[self.tick][k]
+        self._pruned_below = oldest
