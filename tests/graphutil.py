@@ -57,6 +57,16 @@ def controller_nodes(**overrides) -> list:
             for name in CONTROLLER_NODES]
 
 
+def composed_controller(**overrides) -> tuple:
+    """(name, command) of the four controller nodes composed in one process, each node with
+    `overrides` (cosam_controller.composed)."""
+    params = CONFIG_DIRS['cosam_controller'] / 'controller.yaml'
+    command = node_command('cosam_controller', 'composed', params, {})
+    for name in CONTROLLER_NODES:
+        command += node_command('cosam_controller', name, params, overrides)[6:]
+    return ('controller', command)
+
+
 def node_command(package: str, module: str, params_file: Path, overrides: dict,
                  node_name: str = None) -> list:
     """Command line of a node: `python -m package.module --ros-args --params-file ... -p ...`.
@@ -196,11 +206,14 @@ def check_forces_in_cones(observer, mu=0.9):
 
 @contextlib.contextmanager
 def running_graph(tmp_path: Path, sim: dict = None, controller: dict = None,
-                  ready_timeout: float = 120.0) -> Iterator[tuple]:
-    """The simulator and the four controller nodes in lockstep on an isolated domain; yields
-    (GraphObserver, procs) once the graph closes the loop, and checks no node died."""
+                  ready_timeout: float = 120.0, composed: bool = False) -> Iterator[tuple]:
+    """The simulator and the four controller nodes (`composed`: in one process) in lockstep on
+    an isolated domain; yields (GraphObserver, procs) once the graph closes the loop, and
+    checks no node died."""
     sim = {'lockstep_timeout': 2.0, **(sim or {})}
-    nodes = [simulator_node(**sim)] + controller_nodes(**(controller or {}))
+    controllers = [composed_controller(**(controller or {}))] if composed \
+        else controller_nodes(**(controller or {}))
+    nodes = [simulator_node(**sim)] + controllers
     with running_nodes(tmp_path, nodes) as (ctx, procs):
         observer = GraphObserver(ctx)
         logs = lambda: {n: log_text(tmp_path, n)[-2000:] for n in procs}  # noqa: E731

@@ -11,6 +11,7 @@ run has the run script's ready timeout and a simulated-time cap.
 """
 
 import argparse
+import contextlib
 from dataclasses import dataclass, field
 import json
 import math
@@ -18,6 +19,7 @@ import os
 from pathlib import Path
 import re
 import shutil
+import signal
 import subprocess
 import sys
 from typing import Optional
@@ -35,6 +37,7 @@ CONTROLLER_NODES = ('object_motion_generator', 'contact_motion_generator',
                     'grasp_force_optimizer', 'compliant_motion_control')
 RUN_CAP_MARGIN = 20.0   # [s] simulated after the goal's duration before a run is cut off
 RUN_WALL_LIMIT = 1800.0  # [s] wall: a hang guard per run (the run script has its own)
+RUN_STOP_TIMEOUT = 30.0  # [s] wall for a stopped run script to stop its nodes
 DOCS_BEGIN = '<!-- sweep table: begin (cosam sweep --write-docs) -->'
 DOCS_END = '<!-- sweep table: end -->'
 
@@ -89,6 +92,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--goal-position', type=float, nargs=3, metavar=('X', 'Y', 'Z'),
                         help="the goal's relative position [m] (default: the sweep file's, "
                              "else the scenario's)")
+    parser.add_argument('--composed', action='store_true',
+                        help='run the controller nodes composed in one process (scripts/run '
+                             '--composed): the same results, faster')
     parser.add_argument('--out', type=Path, metavar='DIR',
                         help='folder of the runs (default: runs/sweep-<name>)')
     parser.add_argument('--write-docs', type=Path, metavar='MD', nargs='?',
@@ -165,9 +171,10 @@ def slug(name: str) -> str:
 
 
 def run_scenario(sweep: Sweep, level: Level, seed: int, run_dir: Path,
-                 goal_position: Optional[list]) -> dict:
+                 goal_position: Optional[list], composed: bool = False) -> dict:
     """Write the scenario of (level, seed) and run it in lockstep; its summary.json.
-    `goal_position`: the goal's (relative) position [m], None: the scenario's."""
+    `goal_position`: the goal's (relative) position [m], None: the scenario's; `composed`:
+    the controller nodes in one process."""
     base = yaml.safe_load(scenario_path(sweep.scenario).read_text())
     nodes = {name: dict(params or {}) for name, params in base['nodes'].items()}
     nodes.setdefault('simulator', {}).update({**level.simulator, 'seed': seed})
@@ -187,14 +194,21 @@ def run_scenario(sweep: Sweep, level: Level, seed: int, run_dir: Path,
     scenario_file.write_text(yaml.safe_dump(scenario, sort_keys=False, allow_unicode=True))
     command = [sys.executable, '-m', 'cosam_cli', 'run', '--scenario', str(scenario_file),
                '--clock', 'lockstep', '--headless', '--no-plot', '--record',
-               '--run-dir', str(run_dir)]
+               '--run-dir', str(run_dir)] + (['--composed'] if composed else [])
     env = dict(os.environ, COSAM_NO_SETUP='1')
     with open(run_dir / 'run.log', 'w', encoding='utf-8') as log:
+        # Its own session (a Ctrl-C of ours reaches it once, through us); whatever ends this
+        # wait (a hang, Ctrl-C, SIGTERM) stops the run script, which stops its nodes.
+        proc = subprocess.Popen(command, env=env, stdout=log, stderr=subprocess.STDOUT,
+                                start_new_session=True)
         try:
-            code = subprocess.run(command, env=env, stdout=log, stderr=subprocess.STDOUT,
-                                  timeout=RUN_WALL_LIMIT, start_new_session=True).returncode
+            code = proc.wait(timeout=RUN_WALL_LIMIT)
         except subprocess.TimeoutExpired:
+            stop_run(proc)
             return {'exit_status': None, 'failure': f'no end in {RUN_WALL_LIMIT:g} s wall'}
+        except BaseException:
+            stop_run(proc)
+            raise
     summary_file = run_dir / 'summary.json'
     if not summary_file.exists():
         return {'exit_status': code, 'failure': f'the run script exited {code} without a '
@@ -204,6 +218,23 @@ def run_scenario(sweep: Sweep, level: Level, seed: int, run_dir: Path,
         summary['failure'] = (f'the run script exited {code}, its summary says '
                               f'{summary.get("exit_status")} (see run.log)')
     return summary
+
+
+def _exit_on_signal(signum: int, frame: object) -> None:
+    raise SystemExit(128 + signum)
+
+
+def stop_run(proc: subprocess.Popen) -> None:
+    """Stop a run script as Ctrl-C does (it stops its nodes), SIGKILL its group after
+    RUN_STOP_TIMEOUT."""
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(proc.pid, signal.SIGINT)
+    try:
+        proc.wait(timeout=RUN_STOP_TIMEOUT)
+    except subprocess.TimeoutExpired:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
 
 
 def contact_extremes(mcap: Path) -> tuple:
@@ -304,15 +335,21 @@ def run(args: argparse.Namespace) -> int:
     out = args.out or REPO / 'runs' / f'sweep-{sweep.path.stem}'
     outcomes = []
     total = len(levels) * len(seeds)
-    for level in levels:
-        for seed in seeds:
-            run_dir = out / slug(level.name) / f'seed{seed}'
-            summary = run_scenario(sweep, level, seed, run_dir, goal_position)
-            result = outcome(sweep, level, seed, summary, run_dir)
-            outcomes.append(result)
-            verdict = 'ok' if result.success else f'FAILED: {result.failure}'
-            print(f'sweep: [{len(outcomes)}/{total}] {level.name}, seed {seed}: {verdict} '
-                  f'({run_dir})', file=sys.stderr, flush=True)
+    # SIGTERM ends the sweep as Ctrl-C does: the current run is stopped, not orphaned.
+    previous = signal.signal(signal.SIGTERM, _exit_on_signal)
+    try:
+        for level in levels:
+            for seed in seeds:
+                run_dir = out / slug(level.name) / f'seed{seed}'
+                summary = run_scenario(sweep, level, seed, run_dir, goal_position,
+                                       args.composed)
+                result = outcome(sweep, level, seed, summary, run_dir)
+                outcomes.append(result)
+                verdict = 'ok' if result.success else f'FAILED: {result.failure}'
+                print(f'sweep: [{len(outcomes)}/{total}] {level.name}, seed {seed}: '
+                      f'{verdict} ({run_dir})', file=sys.stderr, flush=True)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     rows = table(outcomes, levels)
     size = 'CI size' if args.ci else 'size'
     target = 'its goal' if goal_position is None else \

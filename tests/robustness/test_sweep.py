@@ -4,14 +4,15 @@ task in lockstep over its levels and seeds with every run accounted for."""
 import json
 import math
 from pathlib import Path
+import signal
 
 import pytest
-from toolutil import log_text, run_cosam, tool_env
+from toolutil import COSAM, log_text, run_cosam, tool_env
 import yaml
 
 from cosam_cli import sweep
 from cosam_cli.graph import CliError
-from rosutil import next_domain_id
+from rosutil import managed_process, next_domain_id, wait_for
 
 HANG_GUARD = 3600.0  # [s] wall for the whole CI-size sweep: a hang guard only
 UNCERTAINTY = sweep.SWEEP_DIR / 'uncertainty.yaml'
@@ -105,8 +106,8 @@ def test_write_docs_replaces_only_between_the_markers(tmp_path):
 @pytest.mark.timeout(HANG_GUARD)   # six full §5 runs: beyond pytest.ini's 600 s per test
 def test_the_ci_size_sweep_runs_every_level_and_seed_and_names_every_failure(tmp_path):
     out = tmp_path / 'sweep'
-    result = run_cosam(['sweep', '--ci', '--out', str(out)], tool_env(next_domain_id()),
-                       timeout=HANG_GUARD)
+    result = run_cosam(['sweep', '--ci', '--composed', '--out', str(out)],
+                       tool_env(next_domain_id()), timeout=HANG_GUARD)
     assert result.returncode == 0, result.stderr[-4000:]
     loaded = sweep.load_sweep('uncertainty')
     outcomes = json.loads((out / 'outcomes.json').read_text())
@@ -126,3 +127,36 @@ def test_the_ci_size_sweep_runs_every_level_and_seed_and_names_every_failure(tmp
     table = (out / 'table.md').read_text()
     assert all(f'| {level} | ' in table for level in loaded.ci_levels)
     assert table in result.stdout
+
+
+def processes_on_domain(domain_id: int) -> list:
+    """Command lines of the processes whose environment has ROS_DOMAIN_ID=domain_id."""
+    found = []
+    for proc in Path('/proc').iterdir():
+        try:
+            environ = (proc / 'environ').read_bytes().split(b'\0')
+            if f'ROS_DOMAIN_ID={domain_id}'.encode() in environ:
+                found.append((proc / 'cmdline').read_bytes().replace(b'\0', b' ').decode())
+        except (OSError, ValueError):
+            continue
+    return found
+
+
+@pytest.mark.ros
+@pytest.mark.graph
+def test_sigterm_stops_the_sweep_and_the_run_it_was_doing(tmp_path):
+    domain_id = next_domain_id()
+    out = tmp_path / 'sweep'
+    log = tmp_path / 'sweep.log'
+    command = [str(COSAM), 'sweep', '--ci', '--levels', 'nominal', '--seeds', '1',
+               '--composed', '--out', str(out)]
+    with managed_process(command, tool_env(domain_id), log) as proc:
+        run_log = out / 'nominal' / 'seed1' / 'run.log'
+        assert wait_for(lambda: run_log.exists() and 'goal:' in run_log.read_text(), 300.0), \
+            log.read_text()[-3000:]
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=120.0) == 128 + signal.SIGTERM, log.read_text()[-3000:]
+    # Every process of the run (the run script, its nodes, the recorder) has ended with it.
+    assert wait_for(lambda: not processes_on_domain(domain_id), 10.0), \
+        processes_on_domain(domain_id)
+    assert 'stopped: SIGINT received' in run_log.read_text(), run_log.read_text()[-3000:]

@@ -41,19 +41,23 @@ def never_dropped(observer, k0, k_end) -> bool:
 
 
 def run_task(tmp_path, displacement, duration, hold, contacts_free, sim=None,
-             controller=None):
-    with running_graph(tmp_path, sim=sim, controller=controller) as (observer, procs):
+             controller=None, composed=False):
+    with running_graph(tmp_path, sim=sim, controller=controller, composed=composed) as (
+            observer, procs):
         k0 = observer.latest_sample() + 25
         observer.path_pub.publish(screw_path(observer, k0, displacement, duration, hold,
                                              contacts_free=contacts_free))
         k_end = k0 + int(round((duration + hold) / T0))
-        assert observer.wait_for_sample(k_end, timeout=1200.0), log_text(
-            tmp_path, 'compliant_motion_control')[-3000:]
+        log = 'controller' if composed else 'compliant_motion_control'
+        assert observer.wait_for_sample(k_end, timeout=1200.0), log_text(tmp_path,
+                                                                          log)[-3000:]
     return observer, k0, k_end
 
 
-def test_section5_lift_with_contacts_to_the_equilateral_triangle(tmp_path):
-    observer, k0, k_end = run_task(tmp_path, [0.0, 0.0, 0.1], 10.0, 1.0, contacts_free=True)
+@pytest.mark.parametrize('composed', [False, True], ids=['separate', 'composed'])
+def test_section5_lift_with_contacts_to_the_equilateral_triangle(tmp_path, composed):
+    observer, k0, k_end = run_task(tmp_path, [0.0, 0.0, 0.1], 10.0, 1.0, contacts_free=True,
+                                   composed=composed)
     status = nearest(observer.status, k_end)
     # Object within 1 mm of the goal, never dropped.
     error = observer.position(k_end) - observer.position(k0) - np.array([0.0, 0.0, 0.1])
