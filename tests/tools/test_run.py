@@ -14,7 +14,13 @@ from toolutil import TIMEOUT, log_text, messages_by_topic, read_records
 import yaml
 
 from cosam_cli.main import main
-from cosam_cli.scenario import NODES, available_scenarios, load_scenario
+from cosam_cli.scenario import (
+    COMPOSED_PROCESS,
+    CONTROLLER_NODES,
+    NODES,
+    available_scenarios,
+    load_scenario,
+)
 from rosutil import wait_for
 
 SIM_TOPICS = ['/clock', '/hand/contacts', '/hand/joint_states', '/object/pose',
@@ -64,6 +70,32 @@ def test_missing_node_is_named(tmp_path):
     assert 'node ghost is not available: module cosam_ghost.ghost_node is not installed' \
         in text, text
     assert 'started:' not in text and 'Traceback' not in text
+
+
+def test_composed_runs_the_four_controller_nodes_as_one_process():
+    s5 = load_scenario('paper_s5')
+    s5.node('compliant_motion_control').parameters['damping'] = 0.001
+    s5.compose()
+    processes = s5.processes('python')
+    assert [name for name, _ in processes] == ['simulator', 'planner', COMPOSED_PROCESS]
+    command = dict(processes)[COMPOSED_PROCESS]
+    assert command[:3] == ['python', '-m', 'cosam_controller.composed']
+    assert '__node:=' not in ' '.join(command)      # one rename would rename all four
+    assert 'compliant_motion_control:damping:=0.001' in command
+    assert {s5.process_of(n) for n in CONTROLLER_NODES} == {COMPOSED_PROCESS}
+    assert s5.process_of('planner') == 'planner'
+
+
+def test_composed_needs_all_four_graph_nodes(tmp_path, capsys):
+    path = tmp_path / 'partial.yaml'
+    path.write_text('nodes:\n  simulator:\n  object_motion_generator:\n')
+    assert main(['run', '--scenario', str(path), '--composed']) == 1
+    assert 'must start all four controller nodes' in capsys.readouterr().err
+    custom = tmp_path / 'custom.yaml'
+    custom.write_text('nodes:\n' + ''.join(f'  {n}:\n' for n in CONTROLLER_NODES[:3])
+                      + f'  {CONTROLLER_NODES[3]}:\n    module: my_controller\n')
+    assert main(['run', '--scenario', str(custom), '--composed']) == 1
+    assert 'cannot be composed' in capsys.readouterr().err
 
 
 def test_unknown_scenario_and_bad_options(tmp_path):

@@ -290,6 +290,7 @@ class MeasuredGrasp:
     in_contact: np.ndarray
     eta: np.ndarray
     gaps: np.ndarray
+    T_world_tips: tuple = field(default=(), repr=False)   # fingertip poses of q (FK)
     _rotations: Optional[np.ndarray] = field(default=None, repr=False)
 
     @classmethod
@@ -312,7 +313,8 @@ class MeasuredGrasp:
             gaps.append(contact_gap(T_world_object, T_world_tip, object_radius, r))
         return cls(np.asarray(q, dtype=float), T_world_object, np.array(points),
                    np.array(normals), np.asarray(forces, dtype=float),
-                   np.asarray(in_contact, dtype=bool), np.array(etas), np.array(gaps))
+                   np.asarray(in_contact, dtype=bool), np.array(etas), np.array(gaps),
+                   tuple(tips))
 
     def contact_rotations_world(self) -> np.ndarray:
         """(3, 3, 3) contact frames R_world_contact (z = inward normal), computed once."""
@@ -411,7 +413,7 @@ class CompliantMotionControl:
     def kinematic_tip_velocities(self, grasp: MeasuredGrasp, object_twist: np.ndarray,
                                  eta_rates: np.ndarray) -> np.ndarray:
         """V_pf^K (3, 6): eq. (9) per finger, [v (tip centre); ω] in the world frame."""
-        tips = fingertip_poses(self.hand, grasp.q)
+        tips = grasp.T_world_tips or fingertip_poses(self.hand, grasp.q)
         velocities = np.zeros((3, 6))
         for i, T_world_tip in enumerate(tips):
             V_tip = fingertip_twist(grasp.eta[i], object_twist, eta_rates[i],

@@ -172,9 +172,12 @@ def relative_pose_jacobian(
     Lengths [m]; twist [v; ω] in the tip frame per unit rate of each coordinate of η.
     """
     eta = _checked_eta(eta)
-    T_o_f = relative_pose(eta, object_radius, tip_radius, gap)
-    R_o_f = T_o_f.rotation
-    distance = object_radius + tip_radius + gap
+    R_o_f = relative_pose(eta, object_radius, tip_radius, gap).rotation
+    return _relative_pose_jacobian(eta, R_o_f, object_radius + tip_radius + gap)
+
+
+def _relative_pose_jacobian(eta: np.ndarray, R_o_f: np.ndarray, distance: float) -> np.ndarray:
+    """relative_pose_jacobian for a checked η, given R_o_f of g_of(η) and R + r + gap [m]."""
     u_o, _, _, u_f, _ = eta
     east_o, north_o, n_o = sphere_gauss_frame(eta[0:2]).T
     east_f = sphere_gauss_frame(eta[3:5])[:, 0]
@@ -224,9 +227,13 @@ def contact_rates(
     V = np.asarray(V_of_tip, dtype=float)
     if V.shape != (6,) or not np.all(np.isfinite(V)):
         raise InvalidInputError('V_of_tip must be a finite twist (6,)', V)
-    T_o_f = relative_pose(eta, object_radius, tip_radius, gap)
-    R_o_f = T_o_f.rotation
-    distance = object_radius + tip_radius + gap
+    R_o_f = relative_pose(eta, object_radius, tip_radius, gap).rotation
+    return _contact_rates(eta, V, R_o_f, object_radius + tip_radius + gap)
+
+
+def _contact_rates(eta: np.ndarray, V: np.ndarray, R_o_f: np.ndarray,
+                   distance: float) -> np.ndarray:
+    """contact_rates for checked η and V, given R_o_f of g_of(η) and R + r + gap [m]."""
     east_o, north_o, _ = sphere_gauss_frame(eta[0:2]).T
     east_f, north_f, n_f = sphere_gauss_frame(eta[3:5]).T
     p_dot = R_o_f @ V[0:3]
@@ -293,7 +300,7 @@ def rolling_contact_rates(
     omega_o = cross(n_o, p_dot) / tip_radius - normal_spin_rate * n_o
     R_o_f = relative_pose(eta, object_radius, tip_radius).rotation
     V = np.concatenate([R_o_f.T @ p_dot, R_o_f.T @ omega_o])
-    return contact_rates(eta, V, object_radius, tip_radius)
+    return _contact_rates(eta, V, R_o_f, distance)
 
 
 def fingertip_twist(
@@ -315,9 +322,11 @@ def fingertip_twist(
         raise InvalidInputError('V_po must be (6,), eta_rate (5,)')
     if not (np.all(np.isfinite(V_po)) and np.all(np.isfinite(eta_rate))):
         raise InvalidInputError('V_po and eta_rate must be finite')
-    T_f_o = relative_pose(eta, object_radius, tip_radius, gap).inverse()
-    T_map = contact_velocity_map(eta, object_radius, tip_radius, gap)
-    return T_f_o.action @ (V_po - T_map @ eta_rate)
+    eta = _checked_eta(eta)
+    T_o_f = relative_pose(eta, object_radius, tip_radius, gap)
+    J = _relative_pose_jacobian(eta, T_o_f.rotation, object_radius + tip_radius + gap)
+    # T(η) = −Ad_{g_of} J (contact_velocity_map), so Ad_{g_fo} (V_po − T η̇) = Ad_{g_fo} V_po + J η̇.
+    return T_o_f.inverse().action @ V_po + J @ eta_rate
 
 
 def closure_residual(
