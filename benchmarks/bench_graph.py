@@ -1,17 +1,22 @@
 """Benchmark of the whole CoSAM² graph; prints a table (and writes it with --write).
 
+Each for both controller layouts: four processes ('separate') and the four nodes composed in
+one process on an intra-process bus ('composed', cosam_controller.composed).
+
 1. The closed loop in real time (simulator clock_mode realtime) at T0 = 5, 2 and 1 ms: the
    achieved control rate (joint commands per wall second), the share of samples that got no
    command (missed), the jitter of the commands' arrival, and the sensor-to-command latency
    (from receiving the joint states of sample k to receiving the command stamped k, both in
    this process, through all four controller nodes).
-2. The closed loop in lockstep: simulated seconds per wall second.
+2. The closed loop in lockstep: simulated seconds per wall second, and each process's CPU
+   time per sample.
 3. Per-block compute time per sample, in-process (the blocks of cosam_controller.blocks on the
    simulated hand, no ROS): what each node spends in its block.
 4. Grasp force optimisation per solve against CVXPY + Clarabel on the same problems.
 
-Run (it starts five nodes at a time; nothing else should be running):
-  source scripts/env.sh && python benchmarks/bench_graph.py [--seconds S] [--write]
+Run (it starts up to five processes at a time; nothing else should be running):
+  source scripts/env.sh && python benchmarks/bench_graph.py [--seconds S] [--layouts ...]
+      [--periods T0 ...] [--executor single|events] [--write]
 """
 
 import argparse
@@ -49,6 +54,8 @@ REPO = Path(__file__).resolve().parents[1]
 SIM_CONFIG = REPO / 'ros_ws' / 'src' / 'cosam_sim' / 'config' / 'simulator.yaml'
 CONTROLLER_CONFIG = REPO / 'ros_ws' / 'src' / 'cosam_controller' / 'config' / 'controller.yaml'
 LAYOUTS = ('separate', 'composed')
+DOCS_BEGIN = '<!-- bench_graph: begin (benchmarks/bench_graph.py --write replaces this) -->'
+DOCS_END = '<!-- bench_graph: end -->'
 CONTROLLERS = ('object_motion_generator', 'contact_motion_generator', 'grasp_force_optimizer',
                'compliant_motion_control')
 
@@ -238,7 +245,7 @@ def main() -> int:
     parser.add_argument('--domain-id', type=int, default=78)
     parser.add_argument('--layouts', nargs='+', choices=LAYOUTS, default=list(LAYOUTS),
                         help='controller process layouts measured (default: both)')
-    parser.add_argument('--periods', nargs='+', type=float, default=[0.005, 0.002, 0.001],
+    parser.add_argument('--periods', nargs='*', type=float, default=[0.005, 0.002, 0.001],
                         help='real-time control periods T0 measured [s]')
     parser.add_argument('--executor', choices=('single', 'events'), default='single',
                         help="the controller processes' executor (COSAM_EXECUTOR)")
@@ -278,16 +285,16 @@ def main() -> int:
     if args.write:
         path = REPO / 'docs' / 'benchmarks.md'
         text = path.read_text()
-        marker = '## The whole graph (benchmarks/bench_graph.py)'
-        section = (f'{marker}\n\nRun: `source scripts/env.sh && python benchmarks/bench_graph.py '
-                   f'--write` ({time.strftime("%Y-%m-%d")}).\n\n{table}\n')
-        if marker in text:
-            head, _, tail = text.partition(marker)
-            rest = tail.split('\n## ', 1)
-            text = head + section + ('\n## ' + rest[1] if len(rest) > 1 else '')
-        else:
-            text = text.rstrip('\n') + '\n\n' + section
-        path.write_text(text)
+        if DOCS_BEGIN not in text or DOCS_END not in text:
+            print(f'{path} has no {DOCS_BEGIN} / {DOCS_END} markers; not written',
+                  file=sys.stderr)
+            return 1
+        head, rest = text.split(DOCS_BEGIN, 1)
+        tail = rest.split(DOCS_END, 1)[1]
+        stamp = time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())
+        path.write_text(f'{head}{DOCS_BEGIN}\nMeasured {stamp} (`--seconds {args.seconds:g} '
+                        f'--warmup {args.warmup:g}`, executor {args.executor}):\n\n{table}\n'
+                        f'{DOCS_END}{tail}')
     return 0
 
 
