@@ -8,31 +8,32 @@ type check: within the graph a topic has one type (cosam_ros.topics), and the ru
 graph check (scripts/cosam_cli/graphcheck.py) checks the whole graph at start.
 """
 
-from rclpy.event_handler import (
-    PublisherEventCallbacks,
-    QoSOfferedIncompatibleQoSInfo,
-    QoSRequestedIncompatibleQoSInfo,
-    SubscriptionEventCallbacks,
-)
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import qos_policy_name_from_kind
 
 
 def subscription_events(node: Node, topic: str) -> SubscriptionEventCallbacks:
     """For `create_subscription(..., event_callbacks=)`: warns of an incompatible publisher."""
-    def incompatible(event: QoSRequestedIncompatibleQoSInfo) -> None:
-        node.get_logger().warn(
-            f"New publisher discovered on topic '{topic}', offering incompatible QoS. No "
-            'messages will be received from it. Last incompatible policy: '
-            f'{qos_policy_name_from_kind(event.last_policy_kind)}')
-    return SubscriptionEventCallbacks(incompatible_qos=incompatible, use_default_callbacks=False)
+    return SubscriptionEventCallbacks(
+        incompatible_qos=_incompatible_qos_warning(node, topic, 'publisher', 'offering',
+                                                   'received from'),
+        use_default_callbacks=False)
 
 
 def publisher_events(node: Node, topic: str) -> PublisherEventCallbacks:
     """For `create_publisher(..., event_callbacks=)`: warns of an incompatible subscriber."""
-    def incompatible(event: QoSOfferedIncompatibleQoSInfo) -> None:
+    return PublisherEventCallbacks(
+        incompatible_qos=_incompatible_qos_warning(node, topic, 'subscription', 'requesting',
+                                                   'sent to'),
+        use_default_callbacks=False)
+
+
+def _incompatible_qos_warning(node: Node, topic: str, peer: str, verb: str, flow: str):
+    """rclpy's default incompatible-QoS warning, for `node`'s endpoint on `topic`."""
+    def warn(event) -> None:
         node.get_logger().warn(
-            f"New subscription discovered on topic '{topic}', requesting incompatible QoS. No "
-            'messages will be sent to it. Last incompatible policy: '
+            f"New {peer} discovered on topic '{topic}', {verb} incompatible QoS. No messages "
+            f'will be {flow} it. Last incompatible policy: '
             f'{qos_policy_name_from_kind(event.last_policy_kind)}')
-    return PublisherEventCallbacks(incompatible_qos=incompatible, use_default_callbacks=False)
+    return warn
