@@ -1,10 +1,11 @@
 """Controller nodes failing mid-task, through the run script and the planner's action.
 
-Killed (SIGKILL) and restarted by the run script (`--respawn`): the simulator holds the last
-command while no commands come, the restarted node picks up the latched path at the current
-sample, and the ball is never dropped; the goal ends either reached or aborted with its
-reason, never silently. Hung (SIGSTOP): the planner hears no status, holds and aborts the goal
-naming it; the ball stays held, and the node resumes (SIGCONT) into the hold."""
+Killed (SIGKILL) and restarted by the run script (`--respawn`), one node or the composed
+controller process with all four: the simulator holds the last command while no commands
+come, the restarted node picks up the latched path at the current sample, and the ball is
+never dropped; the goal ends either reached or aborted with its reason, never silently. Hung
+(SIGSTOP): the planner hears no status, holds and aborts the goal naming it; the ball stays
+held, and the node resumes (SIGCONT) into the hold."""
 
 import os
 from pathlib import Path
@@ -64,11 +65,16 @@ def wait_progress(goal, goal_log: Path) -> None:
     assert goal.poll() is None, 'the goal ended before the fault: ' + log_text(goal_log)
 
 
-@pytest.mark.parametrize('node', ['grasp_force_optimizer', 'compliant_motion_control'])
-def test_a_controller_node_killed_mid_task_is_restarted_and_the_ball_stays_held(tmp_path, node):
+@pytest.mark.parametrize('node, layout', [
+    ('grasp_force_optimizer', []),
+    ('compliant_motion_control', []),
+    ('controller', ['--composed']),      # the four nodes in one process: all four die
+], ids=['grasp_force_optimizer', 'compliant_motion_control', 'composed_controller'])
+def test_a_controller_node_killed_mid_task_is_restarted_and_the_ball_stays_held(tmp_path, node,
+                                                                                layout):
     with run_script(tmp_path, '--scenario', 'interactive', '--clock', 'lockstep', '--record',
-                    '--no-plot', '--respawn', '--duration', '120', '--ready-timeout', '300') \
-            as (proc, log, env, run_dir):
+                    '--no-plot', '--respawn', '--duration', '120', '--ready-timeout', '300',
+                    *layout) as (proc, log, env, run_dir):
         wait_ready(proc, log)
         goal_log = tmp_path / 'goal.log'
         with send_goal(env, goal_log) as goal:
