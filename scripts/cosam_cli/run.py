@@ -574,6 +574,9 @@ class Run:
                 next_graph = now + GRAPH_PERIOD
                 self.check_parameters(monitor, checked_parameters)
                 missing = missing_conditions(monitor, self.scenario, self.args.record)
+                if self.scenario.node('simulator') is not None and monitor.sim_time() is None:
+                    # Data must flow too: the summary's simulated time starts here.
+                    missing.append('no /clock heard from the simulator yet')
                 if missing:
                     if now - started > self.args.ready_timeout:
                         self.failure = (f'the graph is not up after '
