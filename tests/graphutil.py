@@ -63,7 +63,7 @@ def composed_controller(**overrides) -> tuple:
     params = CONFIG_DIRS['cosam_controller'] / 'controller.yaml'
     command = node_command('cosam_controller', 'composed', params, {})
     for name in CONTROLLER_NODES:
-        command += node_command('cosam_controller', name, params, overrides)[6:]
+        command += parameter_args(name, overrides)
     return ('controller', command)
 
 
@@ -76,8 +76,13 @@ def node_command(package: str, module: str, params_file: Path, overrides: dict,
     """
     # The nodes are named after their modules, less a '_node' suffix (simulator_node: simulator).
     node_name = node_name or module.removesuffix('_node')
-    args = [sys.executable, '-m', f'{package}.{module}', '--ros-args',
-            '--params-file', str(params_file)]
+    return [sys.executable, '-m', f'{package}.{module}', '--ros-args',
+            '--params-file', str(params_file), *parameter_args(node_name, overrides)]
+
+
+def parameter_args(node_name: str, overrides: dict) -> list:
+    """`-p node_name:name:=value ...` for each override."""
+    args = []
     for name, value in overrides.items():
         if isinstance(value, bool):
             value = 'true' if value else 'false'

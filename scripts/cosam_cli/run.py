@@ -45,6 +45,7 @@ from .graph import CliError
 from .graphcheck import missing_conditions
 from .metrics import DEFAULT_BALL_RADIUS, grasp_quality
 from .scenario import (
+    COMPOSED_MODULE,
     COMPOSED_PROCESS,
     CONTROLLER_NODES,
     DEFAULT_SCENARIO,
@@ -358,11 +359,13 @@ def free_domain_id() -> int:
 
 
 def check_nodes_available(scenario: Scenario) -> None:
-    """Every node's module is importable and its parameter file exists; CliError naming the
-    first that is not."""
+    """Every node's module (composed: the controller process's) is importable and its
+    parameter file exists; CliError naming the first that is not."""
     import importlib.util
     for spec in scenario.nodes:
         module = f'{spec.kind.package}.{spec.kind.module}'
+        if scenario.process_of(spec.name) == COMPOSED_PROCESS:
+            module = f'{spec.kind.package}.{COMPOSED_MODULE}'
         try:
             found = importlib.util.find_spec(module) is not None
         except ModuleNotFoundError:
@@ -797,7 +800,7 @@ def prepare(args: argparse.Namespace) -> Scenario:
             raise CliError(f'{name} must be positive, got {value}')
     if args.domain_id is not None and args.domain_id not in DOMAIN_IDS and args.domain_id != 0:
         raise CliError(f'--domain-id must be in 0..101, got {args.domain_id}')
-    names = {n.name for n in scenario.nodes}
+    names = {n.name for n in scenario.nodes} | ({COMPOSED_PROCESS} if args.composed else set())
     for name in args.restart:
         if name not in names:
             raise CliError(f'--restart {name}: not a node of scenario {scenario.name} '

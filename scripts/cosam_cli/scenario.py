@@ -165,6 +165,10 @@ class Scenario:
                     or spec.config != specs[0].config:
                 raise CliError(f'--composed: node {spec.name} is not one of the graph nodes '
                                'with the shared parameter file; it cannot be composed')
+        sim_times = {repr(s.parameters.get('use_sim_time')) for s in specs}
+        if len(sim_times) > 1:   # the composed nodes share one clock (share_time_source)
+            raise CliError('--composed: the controller nodes must agree on use_sim_time '
+                           f'(got {", ".join(sorted(sim_times))})')
         self.composed = True
 
     def processes(self, python: str) -> list:

@@ -199,15 +199,17 @@ def run_scenario(sweep: Sweep, level: Level, seed: int, run_dir: Path,
     with open(run_dir / 'run.log', 'w', encoding='utf-8') as log:
         # Its own session (a Ctrl-C of ours reaches it once, through us); whatever ends this
         # wait (a hang, Ctrl-C, SIGTERM) stops the run script, which stops its nodes.
-        proc = subprocess.Popen(command, env=env, stdout=log, stderr=subprocess.STDOUT,
-                                start_new_session=True)
+        proc = None
         try:
+            proc = subprocess.Popen(command, env=env, stdout=log, stderr=subprocess.STDOUT,
+                                    start_new_session=True)
             code = proc.wait(timeout=RUN_WALL_LIMIT)
         except subprocess.TimeoutExpired:
             stop_run(proc)
             return {'exit_status': None, 'failure': f'no end in {RUN_WALL_LIMIT:g} s wall'}
         except BaseException:
-            stop_run(proc)
+            if proc is not None:
+                stop_run(proc)
             raise
     summary_file = run_dir / 'summary.json'
     if not summary_file.exists():
@@ -226,15 +228,20 @@ def _exit_on_signal(signum: int, frame: object) -> None:
 
 def stop_run(proc: subprocess.Popen) -> None:
     """Stop a run script as Ctrl-C does (it stops its nodes), SIGKILL its group after
-    RUN_STOP_TIMEOUT."""
-    with contextlib.suppress(ProcessLookupError):
-        os.killpg(proc.pid, signal.SIGINT)
+    RUN_STOP_TIMEOUT; a second Ctrl-C or SIGTERM meanwhile does not cut this short."""
+    previous = {s: signal.signal(s, signal.SIG_IGN) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        proc.wait(timeout=RUN_STOP_TIMEOUT)
-    except subprocess.TimeoutExpired:
         with contextlib.suppress(ProcessLookupError):
-            os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait()
+            os.killpg(proc.pid, signal.SIGINT)
+        try:
+            proc.wait(timeout=RUN_STOP_TIMEOUT)
+        except subprocess.TimeoutExpired:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
 
 
 def contact_extremes(mcap: Path) -> tuple:

@@ -24,9 +24,16 @@ SAMPLES = 60            # lockstep samples compared
 HANG_GUARD = 120.0      # [s] wall, only against a hang
 
 
-def lockstep_run(composed: bool) -> tuple:
-    """Joint commands {k: positions} and grasp forces {k: forces} of the first SAMPLES."""
-    rclpy.init(domain_id=next_domain_id())
+# Parameters for every node of the process (each takes those it declares).
+CAMERA = ['vision_rate:=250.0', 'vision_period:=0.004', 'vision_latency:=0.004',
+          'vision_filter_time_constant:=0.05']   # a frame every 2 samples, 2 late, filtered
+
+
+def lockstep_run(composed: bool, parameters: list) -> tuple:
+    """Joint commands {k: positions [rad]} and grasp forces {k: contact forces [N]} of the
+    first SAMPLES, with `parameters` (`name:=value`) for all nodes."""
+    args = ['--ros-args'] + [a for p in parameters for a in ('-p', p)]
+    rclpy.init(args=args, domain_id=next_domain_id())
     nodes = []
     executor = SingleThreadedExecutor()
     try:
@@ -57,9 +64,10 @@ def lockstep_run(composed: bool) -> tuple:
         rclpy.try_shutdown()
 
 
-def test_composed_and_separate_nodes_command_the_same_sample_for_sample():
-    separate_commands, separate_forces = lockstep_run(composed=False)
-    composed_commands, composed_forces = lockstep_run(composed=True)
+@pytest.mark.parametrize('parameters', [[], CAMERA], ids=['defaults', 'slow_late_filtered_camera'])
+def test_composed_and_separate_nodes_command_the_same_sample_for_sample(parameters):
+    separate_commands, separate_forces = lockstep_run(False, parameters)
+    composed_commands, composed_forces = lockstep_run(True, parameters)
     assert len(separate_commands) >= SAMPLES and len(composed_commands) >= SAMPLES
     common = sorted(set(separate_commands) & set(composed_commands))[:SAMPLES]
     assert len(common) == SAMPLES and common == list(range(common[0], common[0] + SAMPLES))

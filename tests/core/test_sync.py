@@ -85,3 +85,19 @@ def test_old_inputs_are_forgotten_within_the_history_bound(history):
         assert kept <= history * (1 + PRUNE_FRACTION) + 2
     assert len(done.calls) == 5 * history
     assert not sync.store['joint_states']             # done ticks are not kept
+
+
+def test_a_camera_frame_older_than_the_default_history_is_kept_when_the_key_needs_it():
+    # Frames every 300 samples (e.g. 0.6 s at T0 = 2 ms): the node keeps that much history.
+    frame_period, latency = 300, 0
+    done = Recorder()
+    sync = SampleSynchronizer(
+        'joint_states', {'contacts': None,
+                         'pose': lambda k: vision_sample(k, frame_period, latency)},
+        done, history=latency + frame_period + 200)
+    sync.add('pose', 0, 'frame 0')
+    for k in range(frame_period):
+        sync.add('joint_states', k, k)
+        sync.add('contacts', k, k)
+    assert len(done.calls) == frame_period
+    assert all(inputs['pose'] == 'frame 0' for _, inputs in done.calls)

@@ -69,7 +69,9 @@ def test_model_friction_far_below_the_real_one_goes_to_safe_hold(tmp_path):
     # limits satisfies the model's cones, from the first sample on, and the measured forces
     # lie outside them. The hold keeps the optimiser's best (elastic) forces.
     with running_graph(tmp_path, controller={'friction': 0.05}) as (observer, procs):
-        k_from = observer.latest_sample()
+        # From the sample the faults have lasted FAULT_SAMPLES (counted from sample 0) on,
+        # whenever the graph came up: not the moment this test looks.
+        k_from = max(observer.latest_sample(), FAULT_SAMPLES)
         k_end = k_from + 150
         assert observer.wait_for_sample(k_end), log_text(tmp_path, 'compliant_motion_control')
     assert all(not m.feasible and m.held for m in observer.forces.values())

@@ -101,6 +101,9 @@ def test_misuse_is_refused(nodes):
         bus.publisher(second, String, LOCAL, topics.COMMAND_QOS)
     with pytest.raises(IntraProcessError, match='/test/never_published'):
         bus.check()
+    bus.subscribe(first, String, OUTSIDE, lambda m: None, topics.INPUT_QOS)
+    with pytest.raises(IntraProcessError, match='subscribed in this process as'):
+        bus.subscribe(second, String, OUTSIDE, lambda m: None, topics.SENSOR_QOS)
 
 
 def test_a_shared_value_is_computed_once_per_key_and_a_failure_is_not_kept():

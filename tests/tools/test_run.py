@@ -2,6 +2,7 @@
 domain: ready, recording, clean stop on SIGINT; a killed node ends the run with an error naming
 it, or is restarted with --restart; bad scenarios and options are one-line errors."""
 
+import argparse
 import json
 import os
 import signal
@@ -13,7 +14,9 @@ from runutil import child_pid, run_script, wait_ready
 from toolutil import TIMEOUT, log_text, messages_by_topic, read_records
 import yaml
 
+from cosam_cli.graph import CliError
 from cosam_cli.main import main
+from cosam_cli.run import add_arguments, prepare
 from cosam_cli.scenario import (
     COMPOSED_PROCESS,
     CONTROLLER_NODES,
@@ -96,6 +99,21 @@ def test_composed_needs_all_four_graph_nodes(tmp_path, capsys):
                       + f'  {CONTROLLER_NODES[3]}:\n    module: my_controller\n')
     assert main(['run', '--scenario', str(custom), '--composed']) == 1
     assert 'cannot be composed' in capsys.readouterr().err
+    split = tmp_path / 'split_clock.yaml'
+    split.write_text('nodes:\n' + ''.join(f'  {n}:\n' for n in CONTROLLER_NODES[:3])
+                     + f'  {CONTROLLER_NODES[3]}: {{use_sim_time: false}}\n')
+    assert main(['run', '--scenario', str(split), '--composed']) == 1
+    assert 'must agree on use_sim_time' in capsys.readouterr().err
+
+
+def test_composed_restart_names_the_process_or_any_of_its_nodes():
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    for restart in (COMPOSED_PROCESS, 'grasp_force_optimizer'):
+        scenario = prepare(parser.parse_args(['--composed', '--restart', restart]))
+        assert scenario.process_of(restart) == COMPOSED_PROCESS
+    with pytest.raises(CliError, match=f'--restart {COMPOSED_PROCESS}: not a node'):
+        prepare(parser.parse_args(['--restart', COMPOSED_PROCESS]))
 
 
 def test_unknown_scenario_and_bad_options(tmp_path):

@@ -279,7 +279,9 @@ class MeasuredGrasp:
     q: joint positions [rad]; T_world_object: object pose (vision); contact_points, normals:
     (3, 3) world frame [m] / unit inward; forces: (3, 3) measured contact forces [N] in the
     contact frames; in_contact: (3,) bools; eta: (3, 5) contact coordinates [rad] from the
-    fingertip poses (forward kinematics of q) and the object pose; gaps: (3,) [m].
+    fingertip poses (forward kinematics of q) and the object pose; gaps: (3,) [m];
+    T_world_tips: the fingertip poses of q (pin.SE3, world frame). The arrays are read-only:
+    the nodes of one process share one grasp (cosam_controller.composed).
     """
 
     q: np.ndarray
@@ -311,9 +313,13 @@ class MeasuredGrasp:
             normals.append(normal)
             etas.append(contact_coordinates(T_world_object, T_world_tip, object_radius, r))
             gaps.append(contact_gap(T_world_object, T_world_tip, object_radius, r))
-        return cls(np.asarray(q, dtype=float), T_world_object, np.array(points),
-                   np.array(normals), np.asarray(forces, dtype=float),
-                   np.asarray(in_contact, dtype=bool), np.array(etas), np.array(gaps),
+        arrays = [np.array(q, dtype=float), np.array(points), np.array(normals),
+                  np.array(forces, dtype=float), np.array(in_contact, dtype=bool),
+                  np.array(etas), np.array(gaps)]
+        for array in arrays:
+            array.setflags(write=False)
+        q, points, normals, forces, in_contact, etas, gaps = arrays
+        return cls(q, T_world_object, points, normals, forces, in_contact, etas, gaps,
                    tuple(tips))
 
     def contact_rotations_world(self) -> np.ndarray:

@@ -53,6 +53,9 @@ COMMON_PARAMETERS = [
 ]
 
 
+INPUT_HISTORY = 200  # [samples] of inputs kept beyond the oldest camera frame still usable
+
+
 def _samples(value: float, period: float, name: str) -> int:
     ratio = value / period
     if abs(ratio - round(ratio)) > 1e-6:
@@ -82,7 +85,9 @@ class ControllerNode(Node):
         others = {'contacts': None,
                   'pose': lambda k: vision_sample(k, frame_period, latency)}
         others.update({n: None for n in self.UPSTREAM})
-        self.sync = SampleSynchronizer('joint_states', others, self._on_sample)
+        # Inputs are kept long enough for the oldest camera frame a sample can use.
+        self.sync = SampleSynchronizer('joint_states', others, self._on_sample,
+                                       history=latency + frame_period + INPUT_HISTORY)
         self._vision_filter = self.params['vision_filter_time_constant']
         self._filtered: Optional[tuple] = None   # (stamp [ns], filtered pose) of the newest
         self.subscribe_input(PoseStamped, topics.OBJECT_POSE, self._on_pose, topics.INPUT_QOS)
@@ -98,6 +103,7 @@ class ControllerNode(Node):
     # -- endpoints: DDS, or the process's intra-process bus ------------------------------
 
     def subscribe_input(self, msg_type: type, topic: str, callback, qos) -> None:
+        """Subscribe `callback` to `topic`: on DDS, or through the process's bus."""
         if self.bus is None:
             self.create_subscription(msg_type, topic, callback, qos,
                                      event_callbacks=subscription_events(self, topic))
@@ -105,6 +111,7 @@ class ControllerNode(Node):
             self.bus.subscribe(self, msg_type, topic, callback, qos)
 
     def output_publisher(self, msg_type: type, topic: str, qos):
+        """A publisher of `topic`: rclpy's, or the bus's (intra-process for its topics)."""
         if self.bus is None:
             return self.create_publisher(msg_type, topic, qos,
                                          event_callbacks=publisher_events(self, topic))
@@ -151,9 +158,14 @@ class ControllerNode(Node):
         try:
             if self.bus is None:
                 grasp = self.measured_grasp(inputs)
-            else:  # the nodes of one process got the same message objects: compute it once
-                refs = (inputs['joint_states'], inputs['pose'], inputs['contacts'])
-                key = ('measured_grasp', *map(id, refs), self.params['object_radius'])
+            else:  # the nodes of one process got the same inputs: compute it once
+                refs = (inputs['joint_states'], inputs['contacts'])
+                # The pose by value: with the vision filter each node makes its own message.
+                pose = inputs['pose'].pose
+                key = ('measured_grasp', *map(id, refs), pose.position.x, pose.position.y,
+                       pose.position.z, pose.orientation.x, pose.orientation.y,
+                       pose.orientation.z, pose.orientation.w, inputs['pose'].header.frame_id,
+                       self.params['object_radius'])
                 grasp = self.bus.shared(key, refs, lambda: self.measured_grasp(inputs))
         except (CosamError, ValueError) as error:
             self.get_logger().warn(f'sample {k}: bad measurement, holding: {error}',

@@ -177,7 +177,8 @@ def relative_pose_jacobian(
 
 
 def _relative_pose_jacobian(eta: np.ndarray, R_o_f: np.ndarray, distance: float) -> np.ndarray:
-    """relative_pose_jacobian for a checked η, given R_o_f of g_of(η) and R + r + gap [m]."""
+    """relative_pose_jacobian for a checked η [rad], given R_o_f of g_of(η) and the centre
+    distance R + r + gap [m]; 6×5 [m/rad; rad/rad]."""
     u_o, _, _, u_f, _ = eta
     east_o, north_o, n_o = sphere_gauss_frame(eta[0:2]).T
     east_f = sphere_gauss_frame(eta[3:5])[:, 0]
@@ -233,7 +234,8 @@ def contact_rates(
 
 def _contact_rates(eta: np.ndarray, V: np.ndarray, R_o_f: np.ndarray,
                    distance: float) -> np.ndarray:
-    """contact_rates for checked η and V, given R_o_f of g_of(η) and R + r + gap [m]."""
+    """contact_rates for checked η [rad] and V [m/s, rad/s], given R_o_f of g_of(η) and the
+    centre distance R + r + gap [m]; η̇ [rad/s]."""
     east_o, north_o, _ = sphere_gauss_frame(eta[0:2]).T
     east_f, north_f, n_f = sphere_gauss_frame(eta[3:5]).T
     p_dot = R_o_f @ V[0:3]

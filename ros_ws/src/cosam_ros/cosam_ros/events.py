@@ -4,8 +4,8 @@ rclpy gives every publisher and subscription two default event handlers (incompa
 incompatible type), and each is a waitable that the executor adds to its wait set on every
 wake-up, in Python. On the endpoints that carry a message every sample we keep the one that
 says why nothing arrives (a QoS mismatch; the same warning as rclpy's default) and drop the
-type check: within the graph a topic has one type (cosam_ros.topics), and the run script's
-graph check (scripts/cosam_cli/graphcheck.py) checks the whole graph at start.
+type check: within the graph a topic has one type (cosam_ros.topics names every topic once,
+and each node imports its type from cosam_msgs or the standard interfaces).
 """
 
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks

@@ -17,8 +17,11 @@ and deserialise every message. An `IntraProcessBus` shared by the nodes of one p
   (rclpy gives every node its own, so each /clock message cost a callback per node).
 
 QoS within the process is not applied: local delivery is immediate and lossless (reliable,
-unbounded); the QoS given is the one the DDS endpoints use. Callbacks run in the caller's
-thread: use one single-threaded executor for the process.
+unbounded); the QoS given is the one the DDS endpoints use. A local topic is delivered in the
+process before it goes on DDS (a recording shows compliant_motion_control's command of k
+before the grasp forces of k), and a message on it from another process is not received (the
+process is its one publisher). Callbacks run in the caller's thread: use one single-threaded
+executor for the process.
 """
 
 from collections.abc import Callable, Iterable
@@ -71,6 +74,7 @@ class IntraProcessBus:
         self._subscribers: dict = {}        # topic -> [callback]
         self._publishers: dict = {}         # topic -> IntraProcessPublisher
         self._subscriptions: dict = {}      # topic -> rclpy subscription of an outside topic
+        self._endpoints: dict = {}          # topic -> (message type, QoS) subscribed with
         self._shared_key: Optional[tuple] = None
         self._shared_refs: tuple = ()
         self._shared_value: Any = None
@@ -89,7 +93,12 @@ class IntraProcessBus:
 
     def subscribe(self, node: Node, msg_type: type, topic: str, callback: Callable,
                   qos: QoSProfile) -> None:
-        """Call `callback(msg)` for every message on `topic`, deserialised once per process."""
+        """Call `callback(msg)` for every message on `topic`, deserialised once per process;
+        IntraProcessError if another node subscribed to it with another type or QoS."""
+        previous = self._endpoints.setdefault(topic, (msg_type, qos))
+        if previous != (msg_type, qos):
+            raise IntraProcessError(f'{topic} is subscribed in this process as {previous[0]} '
+                                    f'with {previous[1]}; not as {msg_type} with {qos}')
         self._subscribers.setdefault(topic, []).append(callback)
         if topic in self.local_topics or topic in self._subscriptions:
             return

@@ -150,16 +150,16 @@ class SimulatorNode(Node):
         self.sample = 0
         self._last_command_wall = time.monotonic()
         self._vision_queue = deque()
-        per_sample = dict(qos_profile=topics.SENSOR_QOS)
+        sensor = topics.SENSOR_QOS
         self.clock_pub = self._sample_publisher(Clock, topics.CLOCK, topics.CLOCK_QOS)
-        self.joint_pub = self._sample_publisher(JointState, topics.JOINT_STATES, **per_sample)
-        self.contacts_pub = self._sample_publisher(ContactArray, topics.CONTACTS, **per_sample)
+        self.joint_pub = self._sample_publisher(JointState, topics.JOINT_STATES, sensor)
+        self.contacts_pub = self._sample_publisher(ContactArray, topics.CONTACTS, sensor)
         self._last_vision = None
-        self.pose_pub = self._sample_publisher(PoseStamped, topics.OBJECT_POSE, **per_sample)
+        self.pose_pub = self._sample_publisher(PoseStamped, topics.OBJECT_POSE, sensor)
         self.truth_pose_pub = self._sample_publisher(
-            PoseStamped, topics.GROUND_TRUTH_OBJECT_POSE, **per_sample)
+            PoseStamped, topics.GROUND_TRUTH_OBJECT_POSE, sensor)
         self.truth_contacts_pub = self._sample_publisher(
-            ContactArray, topics.GROUND_TRUTH_CONTACTS, **per_sample)
+            ContactArray, topics.GROUND_TRUTH_CONTACTS, sensor)
         self.create_subscription(JointState, topics.JOINT_COMMANDS, self._on_command,
                                  topics.INPUT_QOS,
                                  event_callbacks=subscription_events(self, topics.JOINT_COMMANDS))
@@ -274,7 +274,7 @@ class SimulatorNode(Node):
                 self.pose_pub.publish(self._last_vision)
         else:
             self._publish_vision(stamp)
-        # Ground truth is for recorders and tests: built only while someone subscribes.
+        # Ground-truth messages are for recorders and tests: made only while subscribed.
         if self.publish_ground_truth and self.truth_pose_pub.get_subscription_count() > 0:
             position, quat = self.sim.object_pose(noisy=False)
             self.truth_pose_pub.publish(pose_stamped(_se3(position, quat), stamp,
