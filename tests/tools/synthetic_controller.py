@@ -1,10 +1,11 @@
 """A stand-in for the controller, for the plot tests: drives the simulator in lockstep and
 publishes synthetic grasp forces and status, so a recording has every topic the figures need.
 
-For each new sample k of /hand/contacts it publishes, stamped t_k: a joint command that holds
-the simulator's targets (no joint names: nothing changes), GraspForces whose desired contact
-forces are the measured ones plus a slow wave (so desired and measured differ visibly), and a
-ManipulationStatus with a decaying position error and the contacts' grasp quality.
+Once the run's recorder subscribes to its outputs, for each new sample k of /hand/contacts it
+publishes, stamped t_k: a joint command that holds the simulator's targets (no joint names:
+nothing changes), GraspForces whose desired contact forces are the measured ones plus a slow
+wave (so desired and measured differ visibly), and a ManipulationStatus with a decaying
+position error and the contacts' grasp quality.
 """
 
 import math
@@ -37,9 +38,16 @@ class SyntheticController(Node):
         self.create_subscription(ContactArray, topics.CONTACTS, self._on_contacts,
                                  topics.SENSOR_QOS)
 
+    def recorded(self) -> bool:
+        """The run's recorder subscribes to all three outputs (the simulator to commands too):
+        until then the simulator waits in lockstep, so the recording has every sample."""
+        return (self.forces_pub.get_subscription_count() >= 1
+                and self.status_pub.get_subscription_count() >= 1
+                and self.command_pub.get_subscription_count() >= 2)
+
     def _on_contacts(self, msg: ContactArray) -> None:
-        if msg.sample <= self.last_sample:
-            return  # a re-publication of a sample already answered
+        if msg.sample <= self.last_sample or not self.recorded():
+            return  # a sample already answered, or nobody records yet
         self.last_sample = msg.sample
         t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         wave = WAVE * math.sin(2 * math.pi * t / PERIOD)
