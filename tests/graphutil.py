@@ -218,10 +218,26 @@ def running_graph(tmp_path: Path, sim: dict = None, controller: dict = None,
     sim = {'lockstep_timeout': 2.0, **(sim or {})}
     controllers = [composed_controller(**(controller or {}))] if composed \
         else controller_nodes(**(controller or {}))
-    nodes = [simulator_node(**sim)] + controllers
-    with running_nodes(tmp_path, nodes) as (ctx, procs):
+    domain_id = next_domain_id()
+    env = isolated_env(domain_id)
+    tmp_path.mkdir(parents=True, exist_ok=True)
+    with contextlib.ExitStack() as stack:
+        # The observer subscribes first and the loop starts with the simulator, last: once
+        # the controller's status publisher is in the observer's graph. So the observer hears
+        # the loop from its first samples, however slow discovery is.
+        ctx = TestContext(domain_id)
+        stack.callback(ctx.close)
         observer = GraphObserver(ctx)
+        procs = {}
+        for name, command in controllers:
+            procs[name] = stack.enter_context(
+                managed_process(command, env, tmp_path / f'{name}.log'))
         logs = lambda: {n: log_text(tmp_path, n)[-2000:] for n in procs}  # noqa: E731
+        assert ctx.spin_until(lambda: ctx.node.count_publishers(topics.STATUS) >= 1,
+                              ready_timeout), logs()
+        name, command = simulator_node(**sim)
+        procs[name] = stack.enter_context(
+            managed_process(command, env, tmp_path / f'{name}.log'))
         assert observer.wait_for_sample(10, timeout=ready_timeout), logs()
         yield observer, procs
         for name, proc in procs.items():
