@@ -84,6 +84,9 @@ def reset_grasp(ctx) -> ResetGrasp.Response:
 
 def run_hold(tmp_path, seconds: float, **overrides) -> LockstepDriver:
     samples = int(round(seconds / 0.002))
+    # No lockstep timeout: the simulator waits at sample 0 for the driver, however long the
+    # reset and discovery take (it advanced on its own after 5 s under CI load).
+    overrides = {'lockstep_timeout': 0.0, **overrides}
     with running_nodes(tmp_path, [simulator(**overrides)]) as (ctx, procs):
         response = reset_grasp(ctx)
         assert response.success, response.message

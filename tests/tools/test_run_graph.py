@@ -183,7 +183,9 @@ def check_recording(mcap: Path) -> None:
     assert list(path.joint_names) == JOINTS and path.sample_period == pytest.approx(0.002)
     first = position(path.configurations[0].object_pose)
     last = position(path.configurations[-1].object_pose)
-    np.testing.assert_allclose(last - first, [0.0, 0.0, LIFT], atol=1e-6)
+    # The goal is relative to the frame `cosam goal` read, the path starts at the planner's
+    # mean of 50 ms of frames: the settling ball may creep a few µm between the two.
+    np.testing.assert_allclose(last - first, [0.0, 0.0, LIFT], atol=5e-5)
     assert all(len(c.contact_coordinates) == 15 and len(c.joint_positions) == 12
                for c in path.configurations)
     # The controller followed it and reported success; the ground truth agrees.
