@@ -62,8 +62,8 @@ def missing_conditions(node: Node, scenario: Scenario, recording: bool) -> list:
                 continue  # nothing started provides it (e.g. a partial scenario)
             if scenario.process_of(provider) == process:
                 continue
-            subs = [s for name in same_process
-                    for s in _endpoints(node.get_subscriptions_info_by_topic(topic), name)]
+            infos = node.get_subscriptions_info_by_topic(topic)
+            subs = [s for name in same_process for s in _endpoints(infos, name)]
             if not subs:
                 missing.append(f'{spec.name} does not subscribe to {topic}')
                 continue
