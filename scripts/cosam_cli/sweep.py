@@ -29,12 +29,10 @@ import yaml
 
 from . import recording as rec
 from .graph import CliError
-from .scenario import REPO, finite_list, scenario_path
+from .scenario import CONTROLLER_NODES, REPO, finite_list, scenario_path
 
 SWEEP_DIR = REPO / 'scripts' / 'sweeps'
 DEFAULT_SWEEP = 'uncertainty'
-CONTROLLER_NODES = ('object_motion_generator', 'contact_motion_generator',
-                    'grasp_force_optimizer', 'compliant_motion_control')
 RUN_CAP_MARGIN = 20.0   # [s] simulated after the goal's duration before a run is cut off
 RUN_WALL_LIMIT = 1800.0  # [s] wall: a hang guard per run (the run script has its own)
 RUN_STOP_TIMEOUT = 30.0  # [s] wall for a stopped run script to stop its nodes
