@@ -16,7 +16,7 @@ one process on an intra-process bus ('composed', cosam_controller.composed).
 
 Run (it starts up to five processes at a time; nothing else should be running):
   source scripts/env.sh && python benchmarks/bench_graph.py [--seconds S] [--layouts ...]
-      [--periods T0 ...] [--executor single|events] [--write]
+      [--periods T0 ...] [--executor single|fast|events] [--write]
 """
 
 import argparse
@@ -85,7 +85,7 @@ def process_cpu_seconds(pid: int) -> float:
 
 
 @contextlib.contextmanager
-def graph(mode: str, period: float, domain: int, layout: str, executor: str = 'single'):
+def graph(mode: str, period: float, domain: int, layout: str, executor: str = 'fast'):
     """The graph running; yields a probe of each process's CPU seconds, by module.
 
     executor: COSAM_EXECUTOR of the controller processes (the simulator keeps the default)."""
@@ -247,7 +247,7 @@ def main() -> int:
                         help='controller process layouts measured (default: both)')
     parser.add_argument('--periods', nargs='*', type=float, default=[0.005, 0.002, 0.001],
                         help='real-time control periods T0 measured [s]')
-    parser.add_argument('--executor', choices=('single', 'events'), default='single',
+    parser.add_argument('--executor', choices=('single', 'fast', 'events'), default='fast',
                         help="the controller processes' executor (COSAM_EXECUTOR)")
     parser.add_argument('--write', action='store_true', help='write docs/benchmarks.md')
     args = parser.parse_args()

@@ -14,6 +14,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.signals import SignalHandlerOptions
 
+from cosam_ros.executors import FastSubscriptionExecutor
 from cosam_ros.main import until_shutdown
 from rosutil import isolated_env, next_domain_id, python_args, stop_process_group
 
@@ -82,14 +83,15 @@ def test_other_exceptions_propagate():
             raise ValueError('not a shutdown')
 
 
-def test_a_shutdown_from_another_thread_always_ends_the_spin_quietly():
+@pytest.mark.parametrize('executor_class', [SingleThreadedExecutor, FastSubscriptionExecutor])
+def test_a_shutdown_from_another_thread_always_ends_the_spin_quietly(executor_class):
     """What rclpy's signal handler does: the context shut down under a spinning executor
     (a timer keeps it busy), at moments spread over its loop."""
     for i in range(SHUTDOWNS):
         context = new_context()
         node = rclpy.create_node('until_shutdown_test', context=context)
         node.create_timer(0.0, lambda: None)
-        executor = SingleThreadedExecutor(context=context)
+        executor = executor_class(context=context)
         executor.add_node(node)
         shutdown = threading.Timer(0.001 + 0.0002 * i, context.try_shutdown)
         shutdown.start()
@@ -103,10 +105,11 @@ def test_a_shutdown_from_another_thread_always_ends_the_spin_quietly():
         assert not context.ok()
 
 
-def test_a_busy_node_stopped_by_sigint_or_sigterm_exits_0_silently():
+@pytest.mark.parametrize('executor', ['single', 'fast'])
+def test_a_busy_node_stopped_by_sigint_or_sigterm_exits_0_silently(executor):
     """The whole main(): whatever the node is doing when the signal comes, it exits 0 and
     prints nothing (no traceback, no unawaited coroutine)."""
-    env = isolated_env(next_domain_id())
+    env = isolated_env(next_domain_id(), COSAM_EXECUTOR=executor)
     rng = random.Random(7)
     for i in range(SIGNALLED_RUNS):
         proc = subprocess.Popen(python_args(BUSY_NODE), env=env, stdout=subprocess.PIPE,
@@ -145,3 +148,11 @@ def test_quiet_interrupt_leaves_rclpy_able_to_install_its_handler_again():
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 0, result.stderr
     assert result.stdout.split('\n')[:3] == [f'round {i}: shut down True' for i in range(3)]
+
+
+def test_an_unknown_executor_name_is_refused_with_exit_code_2():
+    result = subprocess.run(python_args(BUSY_NODE),
+                            env=isolated_env(next_domain_id(), COSAM_EXECUTOR='turbo'),
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert "COSAM_EXECUTOR='turbo' is not one of single, fast, events" in result.stdout

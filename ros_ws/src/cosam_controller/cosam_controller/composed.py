@@ -50,7 +50,7 @@ def composed_nodes() -> list:
 
 
 def main():
-    run(composed_nodes, 'controller')
+    run(composed_nodes, 'controller', executor='fast')
 
 
 if __name__ == '__main__':

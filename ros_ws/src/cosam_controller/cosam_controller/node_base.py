@@ -210,4 +210,4 @@ class ControllerNode(Node):
 
 def run_node(node_class) -> None:
     """main() of a controller node (cosam_ros.main.run)."""
-    run(node_class, node_class.__name__)
+    run(node_class, node_class.__name__, executor='fast')

@@ -3,9 +3,12 @@ shutdown end it quietly; finally destroy_node and try_shutdown), hardened agains
 shutdown races (see `until_shutdown` and `quiet_interrupt`), which the command-line tools use
 too.
 
-The default executor is the single-threaded one. COSAM_EXECUTOR=events selects rclpy's experimental
-EventsExecutor (less latency and CPU per hop), which is for benchmarks only: with it the
-simulator's lockstep timer and its service stopped being served here (rclpy 7.1.6).
+Executors, by name (`EXECUTORS`): 'single', rclpy's SingleThreadedExecutor, the default;
+'fast', `cosam_ros.executors.FastSubscriptionExecutor` (subscriptions on a fast path, the rest
+in a full scan every few ms), which the controller processes and the simulator use; 'events',
+rclpy's experimental EventsExecutor, for benchmarks only (with it the simulator's lockstep
+timer and its service stopped being served here, rclpy 7.1.6). COSAM_EXECUTOR=<name>
+overrides a process's default (not an executor a process makes itself, like the planner's).
 """
 
 from collections.abc import Callable, Iterator, Sequence
@@ -27,12 +30,17 @@ from rclpy.node import Node
 from rclpy.signals import uninstall_signal_handlers
 
 from cosam_core.exceptions import CosamError
+from cosam_ros.executors import FastSubscriptionExecutor
 from cosam_ros.parameters import ParameterError
 
 try:
     from rclpy.experimental import EventsExecutor
 except ImportError:  # an rclpy without it: the single-threaded executor does the same job
     EventsExecutor = SingleThreadedExecutor
+
+EXECUTORS = {'single': SingleThreadedExecutor, 'fast': FastSubscriptionExecutor,
+             'events': EventsExecutor}
+EXECUTOR_VARIABLE = 'COSAM_EXECUTOR'
 
 SIGNAL_SHUTDOWN_GRACE = 1.0  # [s] for rclpy's signal thread to shut the context down
 SIGNAL_SHUTDOWN_POLL = 0.005  # [s]
@@ -74,42 +82,44 @@ def _shut_down_soon(context: Context) -> bool:
 
 
 def run(node_factory: Callable[[], Union[Node, Sequence[Node]]], name: str, args=None,
-        executor_factory: Optional[Callable[[], Executor]] = None) -> None:
+        executor_factory: Optional[Callable[[], Executor]] = None,
+        executor: str = 'single') -> None:
     """Create the node (or the nodes of one process), spin until Ctrl-C or shutdown; a bad
-    parameter exits with code 2.
+    parameter or COSAM_EXECUTOR exits with code 2.
 
-    `executor_factory`: the executor to spin on (default: single-threaded, or the events
-    executor with COSAM_EXECUTOR=events); created after rclpy.init.
+    `executor_factory`: the executor to spin on, created after rclpy.init; without it the one
+    named `executor` (a key of EXECUTORS), or COSAM_EXECUTOR's when that is set.
     """
+    if executor_factory is None:
+        chosen = os.environ.get(EXECUTOR_VARIABLE) or executor
+        if chosen not in EXECUTORS:
+            print(f'[{name}] cannot start: {EXECUTOR_VARIABLE}={chosen!r} is not one of '
+                  f'{", ".join(EXECUTORS)}', flush=True)
+            raise SystemExit(2)
+        executor_factory = EXECUTORS[chosen]
     with quiet_interrupt():
         rclpy.init(args=args)
         nodes: list = []
-        executor = None
+        spinner = None
         try:
             # Inside the guard: a Ctrl-C while the node starts (model load, settling) shuts
             # the context down under node_factory too.
             with until_shutdown():
-                executor = (executor_factory or _default_executor)()
+                spinner = executor_factory()
                 made = node_factory()
                 nodes = [made] if isinstance(made, Node) else list(made)
                 for node in nodes:
-                    executor.add_node(node)
-                executor.spin()
+                    spinner.add_node(node)
+                spinner.spin()
         except (ParameterError, CosamError) as error:
             print(f'[{name}] cannot start: {error}', flush=True)
             raise SystemExit(2) from error
         finally:
-            if executor is not None:
-                executor.shutdown()
+            if spinner is not None:
+                spinner.shutdown()
             for node in reversed(nodes):
                 node.destroy_node()
             rclpy.try_shutdown()
-
-
-def _default_executor() -> Executor:
-    if os.environ.get('COSAM_EXECUTOR', 'single') == 'events':
-        return EventsExecutor()
-    return SingleThreadedExecutor()
 
 
 @contextlib.contextmanager

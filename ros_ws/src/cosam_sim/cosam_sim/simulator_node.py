@@ -365,7 +365,7 @@ def _se3(position: np.ndarray, quat_xyzw: np.ndarray) -> pin.SE3:
 
 
 def main(args=None):
-    run(SimulatorNode, 'simulator', args)
+    run(SimulatorNode, 'simulator', args, executor='fast')
 
 
 if __name__ == '__main__':

@@ -1,0 +1,216 @@
+"""A single-threaded executor with a fast path for subscriptions: the per-sample executor cost of
+the controller process.
+
+rclpy's SingleThreadedExecutor rebuilds its wait set in Python at every wake-up: it gathers
+every subscription, timer, service, client, guard condition and waitable of every node, checks
+each one's callback group, enters each handle through an ExitStack and wraps each callback in a
+task. With the four composed controller nodes that is about 30 services (six parameter services
+and a type-description service a node) and the QoS event waitables, scanned four times a sample
+to take four messages: measured here, about a quarter of the process's CPU.
+
+`FastSubscriptionExecutor` waits on the subscriptions and timers only, takes the ready messages
+and calls their callbacks directly. The rest (services, clients, waitables such as QoS events
+and action servers, guard conditions of the nodes) is served by rclpy's own executor in a full
+scan at least every `full_scan_period` [s, wall], and right away when a timer is due or the
+executor is woken (`wake()`: a node added or removed, an entity created, a task or a future
+done). rclpy's own wake-up guard is left out of the fast path: rclpy's executor triggers it
+after every callback it runs, which would make every full scan call for another one. A service
+request thus waits at most `full_scan_period` longer than with rclpy's executor; a message is
+handled as with it, in the order of the nodes and of their subscriptions, one message per
+subscription and wake-up.
+
+For one thread only: callbacks run in the thread that spins, and callback groups are not
+consulted on the fast path (in one thread no callback can run while another does).
+"""
+
+from collections.abc import Coroutine
+import inspect
+import time
+from typing import Optional
+
+from rclpy.context import Context
+from rclpy.executors import (
+    ConditionReachedException,
+    ExternalShutdownException,
+    ShutdownException,
+    SingleThreadedExecutor,
+    TimeoutException,
+)
+from rclpy.guard_condition import GuardCondition
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
+from rclpy.subscription import Subscription
+from rclpy.task import Task
+
+FULL_SCAN_PERIOD = 0.005  # [s, wall] longest a service request waits for the full scan
+
+
+class FastSubscriptionExecutor(SingleThreadedExecutor):
+    """See the module docstring. `full_scan_period`: [s, wall], > 0."""
+
+    def __init__(self, *, context: Optional[Context] = None,
+                 full_scan_period: float = FULL_SCAN_PERIOD):
+        super().__init__(context=context)
+        if not full_scan_period > 0.0:
+            self.shutdown()
+            raise ValueError(f'full_scan_period must be > 0 s, not {full_scan_period}')
+        self._full_scan_period_ns = int(full_scan_period * 1e9)
+        self._next_full_scan_ns = 0
+        self._wait_set = None
+        self._wait_set_size: tuple = ()
+        self._wake_guard = GuardCondition(callback=None, callback_group=None,
+                                          context=self._context)
+
+    # -- wake-ups that call for a full scan ----------------------------------------------
+
+    def wake(self) -> None:
+        super().wake()
+        self._wake_fast_path()
+
+    def create_task(self, callback, *args, **kwargs) -> Task:
+        task = super().create_task(callback, *args, **kwargs)
+        self._wake_fast_path()
+        return task
+
+    def add_node(self, node: Node) -> bool:
+        added = super().add_node(node)
+        self._wake_fast_path()
+        return added
+
+    def remove_node(self, node: Node) -> None:
+        super().remove_node(node)
+        self._wake_fast_path()
+
+    def shutdown(self, timeout_sec: Optional[float] = None) -> bool:
+        done = super().shutdown(timeout_sec)
+        with self._shutdown_lock:
+            if getattr(self, '_wake_guard', None) is not None:
+                self._wake_guard.destroy()
+                self._wake_guard = None
+        return done
+
+    def _wake_fast_path(self) -> None:
+        with self._shutdown_lock:
+            if getattr(self, '_wake_guard', None) is not None:
+                self._wake_guard.trigger()
+
+    # -- spinning ------------------------------------------------------------------------
+
+    def spin_once(self, timeout_sec: Optional[float] = None) -> None:
+        """Handle the ready messages, or the work of a due full scan; wait at most
+        `timeout_sec` [s, wall] for it (None or < 0: until there is some)."""
+        if self._is_shutdown:
+            return
+        now = time.monotonic_ns()
+        if now >= self._next_full_scan_ns:
+            self._next_full_scan_ns = now + self._full_scan_period_ns
+            if self._full_scan():
+                return
+        deadline = None if timeout_sec is None or timeout_sec < 0 else (
+            time.monotonic_ns() + int(timeout_sec * 1e9))
+        while not self._is_shutdown:
+            now = time.monotonic_ns()
+            wait_ns = self._next_full_scan_ns - now
+            if deadline is not None:
+                wait_ns = min(wait_ns, deadline - now)
+            if self._fast_path(max(wait_ns, 0)):
+                return
+            now = time.monotonic_ns()
+            if deadline is not None and now >= deadline:
+                return
+            if now >= self._next_full_scan_ns:   # the full scan is due: it is the next work
+                self._next_full_scan_ns = now + self._full_scan_period_ns
+                if self._full_scan():
+                    return
+
+    def _full_scan(self) -> bool:
+        """Run every callback rclpy's executor finds ready now; True if it ran one."""
+        ran = False
+        while True:
+            try:
+                handler, _, _ = self.wait_for_ready_callbacks(0.0)
+            except (TimeoutException, ShutdownException, ConditionReachedException):
+                return ran
+            handler()
+            if handler.exception() is not None:
+                raise handler.exception()
+            ran = True
+
+    def _fast_path(self, timeout_ns: int) -> bool:
+        """Wait up to `timeout_ns` [ns] on the subscriptions and timers; take and handle the
+        ready messages. True if it handled work (a due timer or a wake-up makes the next full
+        scan due now instead and counts as none)."""
+        subscriptions = []
+        timers = []
+        for node in self.get_nodes():
+            subscriptions += node.subscriptions
+            timers += node.timers
+        guards = [self._wake_guard, self._sigint_gc]
+        if None in guards:   # shut down meanwhile
+            return True
+        handles = [s.handle for s in subscriptions] + [t.handle for t in timers] + [
+            g.handle for g in guards]
+        entered = []
+        try:
+            for handle in handles:
+                handle.__enter__()
+                entered.append(handle)
+            context_handle = self._context.handle
+            context_handle.__enter__()
+            entered.append(context_handle)
+            wait_set = self._wait_set_for(len(subscriptions), len(guards), len(timers))
+            wait_set.clear_entities()
+            for subscription in subscriptions:
+                wait_set.add_subscription(subscription.handle)
+            for timer in timers:
+                wait_set.add_timer(timer.handle)
+            for guard in guards:
+                wait_set.add_guard_condition(guard.handle)
+            wait_set.wait(timeout_ns)
+            if self._is_shutdown:
+                return True
+            if not self._context.ok():
+                raise ExternalShutdownException()
+            ready = wait_set.get_ready_entities('subscription')
+            # A ROS-time timer also wakes the wait at each time jump (/clock) without being
+            # due; rclpy's executor checks is_timer_ready() for the same reason.
+            timers_ready = wait_set.get_ready_entities('timer')
+            if wait_set.get_ready_entities('guard_condition') or any(
+                    t.handle.pointer in timers_ready and t.handle.is_timer_ready()
+                    for t in timers):
+                self._next_full_scan_ns = 0
+        finally:
+            for handle in reversed(entered):
+                handle.__exit__(None, None, None)
+        if not ready:
+            return False
+        ready = set(ready)
+        for subscription in subscriptions:
+            if subscription.handle.pointer in ready:
+                pending = _take_and_call(subscription)
+                if pending is not None:   # an async callback: a task, as rclpy makes it
+                    self.create_task(pending)
+        return True
+
+    def _wait_set_for(self, subscriptions: int, guards: int, timers: int):
+        """The wait set, made anew only when the number of entities changes."""
+        size = (subscriptions, guards, timers)
+        if size != self._wait_set_size:
+            self._wait_set = _rclpy.WaitSet(subscriptions, guards, timers, 0, 0, 0,
+                                            self._context.handle)
+            self._wait_set_size = size
+        return self._wait_set
+
+
+def _take_and_call(subscription: Subscription) -> Optional[Coroutine]:
+    """Take one message of `subscription` and call its callback (as rclpy's executor does);
+    the coroutine of an async callback is returned, to run as a task."""
+    with subscription.handle:
+        taken = subscription.handle.take_message(subscription.msg_type, subscription.raw)
+    if taken is None:
+        return None
+    if subscription._callback_type is Subscription.CallbackType.MessageOnly:
+        result = subscription.callback(taken[0])
+    else:
+        result = subscription.callback(*taken)
+    return result if inspect.iscoroutine(result) else None

@@ -1,0 +1,208 @@
+"""cosam_ros.executors.FastSubscriptionExecutor (tier 2, private contexts): it serves what
+rclpy's single-threaded executor serves (messages in order, services, timers, futures, nodes
+added while spinning, shutdown), and the fast path is what takes the messages."""
+
+import threading
+
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
+from std_msgs.msg import Int32
+from std_srvs.srv import Trigger
+
+from cosam_ros import executors
+from cosam_ros.executors import FastSubscriptionExecutor
+from rosutil import next_domain_id, wait_for
+
+pytestmark = pytest.mark.ros
+
+HANG_GUARD = 20.0   # [s] wall, only against a hang
+MESSAGES = 50
+RELIABLE = QoSProfile(depth=MESSAGES, reliability=ReliabilityPolicy.RELIABLE)
+
+
+@pytest.fixture
+def context():
+    made = Context()
+    rclpy.init(context=made, domain_id=next_domain_id())
+    yield made
+    rclpy.try_shutdown(context=made)
+
+
+@pytest.fixture
+def spun(context):
+    """(executor, nodes list): a FastSubscriptionExecutor spinning in a thread; every node
+    appended to the list is destroyed at the end."""
+    executor = FastSubscriptionExecutor(context=context)
+    nodes = []
+    thread = threading.Thread(target=executor.spin, daemon=True)
+    yield executor, nodes, thread
+    executor.shutdown()
+    if thread.ident is not None:
+        thread.join(HANG_GUARD)
+        assert not thread.is_alive()
+    for node in nodes:
+        node.destroy_node()
+
+
+def spin_until(executor, predicate) -> bool:
+    return wait_for(lambda: (executor.spin_once(timeout_sec=0.01), predicate())[1], HANG_GUARD,
+                    step=0.0)
+
+
+def test_messages_come_in_order_through_the_fast_path(context, monkeypatch):
+    node = rclpy.create_node('fast_sub', context=context)
+    executor = FastSubscriptionExecutor(context=context)
+    taken = []
+    real_take = executors._take_and_call
+    monkeypatch.setattr(executors, '_take_and_call',
+                        lambda s: taken.append(s.topic_name) or real_take(s))
+    try:
+        received, with_info = [], []
+        node.create_subscription(Int32, 'numbers', lambda m: received.append(m.data), RELIABLE)
+        node.create_subscription(Int32, 'numbers', lambda m, info: with_info.append(
+            (m.data, info['source_timestamp'])), RELIABLE)
+        publisher = node.create_publisher(Int32, 'numbers', RELIABLE)
+        executor.add_node(node)
+        assert wait_for(lambda: publisher.get_subscription_count() == 2, HANG_GUARD)
+        for i in range(MESSAGES):
+            publisher.publish(Int32(data=i))
+        assert spin_until(executor, lambda: len(received) == len(with_info) == MESSAGES)
+        assert received == list(range(MESSAGES))
+        assert [d for d, _ in with_info] == list(range(MESSAGES))
+        assert all(stamp > 0 for _, stamp in with_info)    # the (msg, info) callback form
+        assert taken.count('/numbers') >= MESSAGES   # not rclpy's full scan
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+
+
+def test_a_service_is_answered(context, spun):
+    executor, nodes, thread = spun
+    server = rclpy.create_node('fast_server', context=context)
+    nodes.append(server)
+    server.create_service(Trigger, 'ping',
+                          lambda request, response: setattr(response, 'success', True) or
+                          setattr(response, 'message', 'pong') or response)
+    executor.add_node(server)
+    thread.start()
+    client_node = rclpy.create_node('fast_client', context=context)
+    nodes.append(client_node)
+    client = client_node.create_client(Trigger, 'ping')
+    client_executor = SingleThreadedExecutor(context=context)
+    client_executor.add_node(client_node)
+    try:
+        assert client.wait_for_service(timeout_sec=HANG_GUARD)
+        future = client.call_async(Trigger.Request())
+        client_executor.spin_until_future_complete(future, timeout_sec=HANG_GUARD)
+        assert future.done() and future.result().success and future.result().message == 'pong'
+    finally:
+        client_executor.shutdown()
+
+
+def test_a_timer_fires_and_a_future_completes(context):
+    node = rclpy.create_node('fast_timer', context=context)
+    executor = FastSubscriptionExecutor(context=context)
+    try:
+        ticks = []
+        future = Future(executor=executor)
+
+        def tick():
+            ticks.append(1)
+            if len(ticks) == 3:
+                future.set_result('three')
+        node.create_timer(0.01, tick)
+        executor.add_node(node)
+        executor.spin_until_future_complete(future, timeout_sec=HANG_GUARD)
+        assert future.result() == 'three' and len(ticks) >= 3
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+
+
+def test_a_node_added_while_spinning_is_served(context, spun):
+    executor, nodes, thread = spun
+    thread.start()
+    late = rclpy.create_node('fast_late', context=context)
+    nodes.append(late)
+    received = []
+    late.create_subscription(Int32, 'late', lambda m: received.append(m.data), RELIABLE)
+    executor.add_node(late)
+    publisher = late.create_publisher(Int32, 'late', RELIABLE)
+    assert wait_for(lambda: publisher.get_subscription_count() == 1, HANG_GUARD)
+    publisher.publish(Int32(data=7))
+    assert wait_for(lambda: received == [7], HANG_GUARD)
+
+
+def test_spin_ends_on_executor_or_context_shutdown(context):
+    node = rclpy.create_node('fast_shutdown', context=context)
+    try:
+        executor = FastSubscriptionExecutor(context=context)
+        executor.add_node(node)
+        thread = threading.Thread(target=executor.spin, daemon=True)
+        thread.start()
+        executor.shutdown()
+        thread.join(HANG_GUARD)
+        assert not thread.is_alive()
+        executor.spin_once(timeout_sec=0.01)      # after shutdown: returns, raises nothing
+
+        executor = FastSubscriptionExecutor(context=context)
+        executor.add_node(node)
+        ended = []
+
+        def spin():
+            try:
+                executor.spin()
+            except rclpy.executors.ExternalShutdownException:
+                ended.append('external shutdown')
+            else:
+                ended.append('returned')
+        thread = threading.Thread(target=spin, daemon=True)
+        thread.start()
+        context.try_shutdown()
+        thread.join(HANG_GUARD)
+        assert not thread.is_alive() and ended
+        executor.shutdown()
+    finally:
+        node.destroy_node()
+
+
+def test_spin_once_returns_at_its_timeout_without_work(context):
+    executor = FastSubscriptionExecutor(context=context)
+    node = rclpy.create_node('fast_idle', context=context)
+    try:
+        executor.add_node(node)
+        for _ in range(3):
+            executor.spin_once(timeout_sec=0.0)
+            executor.spin_once(timeout_sec=0.002)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+
+
+@pytest.mark.parametrize('period', [0.0, -1.0, float('nan')])
+def test_a_bad_full_scan_period_is_refused(context, period):
+    with pytest.raises(ValueError, match='full_scan_period'):
+        FastSubscriptionExecutor(context=context, full_scan_period=period)
+
+
+def test_an_async_callback_runs_to_its_end(context):
+    node = rclpy.create_node('fast_async', context=context)
+    executor = FastSubscriptionExecutor(context=context)
+    try:
+        done = []
+
+        async def callback(msg):
+            done.append(msg.data)
+        node.create_subscription(Int32, 'async', callback, RELIABLE)
+        publisher = node.create_publisher(Int32, 'async', RELIABLE)
+        executor.add_node(node)
+        assert wait_for(lambda: publisher.get_subscription_count() == 1, HANG_GUARD)
+        publisher.publish(Int32(data=3))
+        assert spin_until(executor, lambda: done == [3])
+    finally:
+        executor.shutdown()
+        node.destroy_node()
