@@ -1,7 +1,9 @@
 """Benchmark of the whole CoSAM² graph; prints a table (and writes it with --write).
 
-Each for both controller layouts: four processes ('separate') and the four nodes composed in
-one process on an intra-process bus ('composed', cosam_controller.composed).
+Each for the controller layouts: four processes ('separate'), the four nodes composed in one
+process on an intra-process bus ('composed', cosam_controller.composed), and a controller that
+computes nothing ('relay', benchmarks/relay_controller.py: the joint states of k answered with
+a command of k), the floor of what rclpy and the simulator cost.
 
 1. The closed loop in real time (simulator clock_mode realtime) at T0 = 5, 2 and 1 ms: the
    achieved control rate (joint commands per wall second), the share of samples that got no
@@ -53,7 +55,7 @@ from cosam_sim.simulation import HandSimulation, SimulationConfig
 REPO = Path(__file__).resolve().parents[1]
 SIM_CONFIG = REPO / 'ros_ws' / 'src' / 'cosam_sim' / 'config' / 'simulator.yaml'
 CONTROLLER_CONFIG = REPO / 'ros_ws' / 'src' / 'cosam_controller' / 'config' / 'controller.yaml'
-LAYOUTS = ('separate', 'composed')
+LAYOUTS = ('separate', 'composed', 'relay')
 DOCS_BEGIN = '<!-- bench_graph: begin (benchmarks/bench_graph.py --write replaces this) -->'
 DOCS_END = '<!-- bench_graph: end -->'
 CONTROLLERS = ('object_motion_generator', 'contact_motion_generator', 'grasp_force_optimizer',
@@ -66,8 +68,10 @@ def node_commands(mode: str, period: float, layout: str) -> list:
            str(SIM_CONFIG), '-p', f'simulator:clock_mode:={mode}', '-p',
            f'simulator:control_period:={period}', '-p', f'simulator:vision_rate:={1 / period}']
     overrides = [f'control_period:={period}', f'vision_period:={period}']
-    modules = CONTROLLERS if layout == 'separate' else ('composed',)
     commands = [sim]
+    if layout == 'relay':
+        return commands + [[sys.executable, str(REPO / 'benchmarks' / 'relay_controller.py')]]
+    modules = CONTROLLERS if layout == 'separate' else ('composed',)
     for module in modules:
         args = [sys.executable, '-m', f'cosam_controller.{module}', '--ros-args',
                 '--params-file', str(CONTROLLER_CONFIG)]
@@ -99,7 +103,8 @@ def graph(mode: str, period: float, domain: int, layout: str, executor: str = 'f
         out = {}
         for command, p in zip(commands, procs, strict=True):
             with contextlib.suppress(OSError):
-                out[command[2].rsplit('.', 1)[1]] = process_cpu_seconds(p.pid)
+                name = Path(command[1]).stem if command[1] != '-m' else command[2]
+                out[name.rsplit('.', 1)[-1]] = process_cpu_seconds(p.pid)
         return out
     try:
         yield cpu_probe
@@ -244,7 +249,7 @@ def main() -> int:
     parser.add_argument('--warmup', type=float, default=5.0, help='wall seconds skipped')
     parser.add_argument('--domain-id', type=int, default=78)
     parser.add_argument('--layouts', nargs='+', choices=LAYOUTS, default=list(LAYOUTS),
-                        help='controller process layouts measured (default: both)')
+                        help='controller process layouts measured (default: all)')
     parser.add_argument('--periods', nargs='*', type=float, default=[0.005, 0.002, 0.001],
                         help='real-time control periods T0 measured [s]')
     parser.add_argument('--executor', choices=('single', 'fast', 'events'), default='fast',

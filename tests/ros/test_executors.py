@@ -80,10 +80,11 @@ def test_messages_come_in_order_through_the_fast_path(context, monkeypatch):
         node.destroy_node()
 
 
-def test_a_service_is_answered(context, spun):
+def test_a_service_is_answered_while_the_fast_path_is_never_idle(context, spun):
     executor, nodes, thread = spun
     server = rclpy.create_node('fast_server', context=context)
     nodes.append(server)
+    server.create_timer(0.0, lambda: None)    # always due: the fast path always has work
     server.create_service(Trigger, 'ping',
                           lambda request, response: setattr(response, 'success', True) or
                           setattr(response, 'message', 'pong') or response)
@@ -103,9 +104,12 @@ def test_a_service_is_answered(context, spun):
         client_executor.shutdown()
 
 
-def test_a_timer_fires_and_a_future_completes(context):
+def test_a_timer_fires_and_a_future_completes(context, monkeypatch):
     node = rclpy.create_node('fast_timer', context=context)
     executor = FastSubscriptionExecutor(context=context)
+    called = []
+    real_call = executors._call_timer
+    monkeypatch.setattr(executors, '_call_timer', lambda t: called.append(t) or real_call(t))
     try:
         ticks = []
         future = Future(executor=executor)
@@ -118,6 +122,7 @@ def test_a_timer_fires_and_a_future_completes(context):
         executor.add_node(node)
         executor.spin_until_future_complete(future, timeout_sec=HANG_GUARD)
         assert future.result() == 'three' and len(ticks) >= 3
+        assert len(called) == len(ticks)     # on the fast path, not rclpy's full scan
     finally:
         executor.shutdown()
         node.destroy_node()
@@ -203,6 +208,22 @@ def test_an_async_callback_runs_to_its_end(context):
         assert wait_for(lambda: publisher.get_subscription_count() == 1, HANG_GUARD)
         publisher.publish(Int32(data=3))
         assert spin_until(executor, lambda: done == [3])
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+
+
+def test_an_async_timer_callback_runs_to_its_end(context):
+    node = rclpy.create_node('fast_async_timer', context=context)
+    executor = FastSubscriptionExecutor(context=context)
+    try:
+        done = []
+
+        async def callback():
+            done.append(1)
+        node.create_timer(0.001, callback)
+        executor.add_node(node)
+        assert spin_until(executor, lambda: len(done) >= 2)
     finally:
         executor.shutdown()
         node.destroy_node()

@@ -8,22 +8,22 @@ task. With the four composed controller nodes that is about 30 services (six par
 and a type-description service a node) and the QoS event waitables, scanned four times a sample
 to take four messages: measured here, about a quarter of the process's CPU.
 
-`FastSubscriptionExecutor` waits on the subscriptions and timers only, takes the ready messages
-and calls their callbacks directly. The rest (services, clients, waitables such as QoS events
-and action servers, guard conditions of the nodes) is served by rclpy's own executor in a full
-scan at least every `full_scan_period` [s, wall], and right away when a timer is due or the
-executor is woken (`wake()`: a node added or removed, an entity created, a task or a future
-done). rclpy's own wake-up guard is left out of the fast path: rclpy's executor triggers it
-after every callback it runs, which would make every full scan call for another one. A service
-request thus waits at most `full_scan_period` longer than with rclpy's executor; a message is
-handled as with it, in the order of the nodes and of their subscriptions, one message per
-subscription and wake-up.
+`FastSubscriptionExecutor` waits on the subscriptions and timers only, takes the ready messages,
+runs the due timers and calls their callbacks directly. The rest (services, clients, waitables such
+as QoS events and action servers, guard conditions of the nodes, tasks) is served by rclpy's own
+executor, with subscriptions and timers left out of its wait set, in a full scan at least every
+`full_scan_period` [s, wall], and right away when the executor is woken (`wake()`: a node added or
+removed, an entity created, a task or a future done). rclpy's own wake-up guard is left out of the
+fast path: rclpy's executor triggers it after every callback it runs, which would make every full
+scan call for another one. A service request thus waits at most `full_scan_period` longer than with
+rclpy's executor; messages and timers are handled as with it, in the order of the nodes and of
+their timers and subscriptions, one message per subscription and wake-up.
 
 For one thread only: callbacks run in the thread that spins, and callback groups are not
 consulted on the fast path (in one thread no callback can run while another does).
 """
 
-from collections.abc import Coroutine
+from collections.abc import Callable, Coroutine
 import inspect
 import time
 from typing import Optional
@@ -35,12 +35,14 @@ from rclpy.executors import (
     ShutdownException,
     SingleThreadedExecutor,
     TimeoutException,
+    TimeoutObject,
 )
 from rclpy.guard_condition import GuardCondition
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.subscription import Subscription
 from rclpy.task import Task
+from rclpy.timer import Timer
 
 FULL_SCAN_PERIOD = 0.005  # [s, wall] longest a service request waits for the full scan
 
@@ -96,39 +98,45 @@ class FastSubscriptionExecutor(SingleThreadedExecutor):
 
     # -- spinning ------------------------------------------------------------------------
 
+    def can_execute(self, entity) -> bool:
+        """rclpy's full scan leaves subscriptions and timers to the fast path."""
+        return not isinstance(entity, (Subscription, Timer)) and super().can_execute(entity)
+
     def spin_once(self, timeout_sec: Optional[float] = None) -> None:
         """Handle the ready messages, or the work of a due full scan; wait at most
         `timeout_sec` [s, wall] for it (None or < 0: until there is some)."""
-        if self._is_shutdown:
-            return
-        now = time.monotonic_ns()
-        if now >= self._next_full_scan_ns:
-            self._next_full_scan_ns = now + self._full_scan_period_ns
-            if self._full_scan():
-                return
+        self._spin_once_impl(timeout_sec)
+
+    def _spin_once_impl(self, timeout_sec=None, wait_condition: Callable[[], bool] = lambda: False
+                        ) -> None:
+        """spin_once, and spin_once_until_future_complete with `wait_condition` (the future is
+        done: return); timeout_sec: [s, wall] or rclpy's TimeoutObject."""
+        if isinstance(timeout_sec, TimeoutObject):
+            timeout_sec = timeout_sec.timeout
         deadline = None if timeout_sec is None or timeout_sec < 0 else (
             time.monotonic_ns() + int(timeout_sec * 1e9))
-        while not self._is_shutdown:
+        while not self._is_shutdown and not wait_condition():
             now = time.monotonic_ns()
+            if now >= self._next_full_scan_ns:
+                self._next_full_scan_ns = now + self._full_scan_period_ns
+                if self._full_scan(wait_condition):
+                    return
+                now = time.monotonic_ns()
             wait_ns = self._next_full_scan_ns - now
             if deadline is not None:
                 wait_ns = min(wait_ns, deadline - now)
             if self._fast_path(max(wait_ns, 0)):
                 return
-            now = time.monotonic_ns()
-            if deadline is not None and now >= deadline:
+            if deadline is not None and time.monotonic_ns() >= deadline:
                 return
-            if now >= self._next_full_scan_ns:   # the full scan is due: it is the next work
-                self._next_full_scan_ns = now + self._full_scan_period_ns
-                if self._full_scan():
-                    return
 
-    def _full_scan(self) -> bool:
-        """Run every callback rclpy's executor finds ready now; True if it ran one."""
+    def _full_scan(self, wait_condition: Callable[[], bool]) -> bool:
+        """Run every callback rclpy's executor finds ready now (subscriptions aside); True if
+        it ran one."""
         ran = False
         while True:
             try:
-                handler, _, _ = self.wait_for_ready_callbacks(0.0)
+                handler, _, _ = self.wait_for_ready_callbacks(0.0, None, wait_condition)
             except (TimeoutException, ShutdownException, ConditionReachedException):
                 return ran
             handler()
@@ -138,8 +146,8 @@ class FastSubscriptionExecutor(SingleThreadedExecutor):
 
     def _fast_path(self, timeout_ns: int) -> bool:
         """Wait up to `timeout_ns` [ns] on the subscriptions and timers; take and handle the
-        ready messages. True if it handled work (a due timer or a wake-up makes the next full
-        scan due now instead and counts as none)."""
+        ready messages and run the due timers. True if it handled work; a wake-up makes the
+        next full scan due now."""
         subscriptions = []
         timers = []
         for node in self.get_nodes():
@@ -171,26 +179,28 @@ class FastSubscriptionExecutor(SingleThreadedExecutor):
                 return True
             if not self._context.ok():
                 raise ExternalShutdownException()
-            ready = wait_set.get_ready_entities('subscription')
+            ready = set(wait_set.get_ready_entities('subscription'))
             # A ROS-time timer also wakes the wait at each time jump (/clock) without being
             # due; rclpy's executor checks is_timer_ready() for the same reason.
             timers_ready = wait_set.get_ready_entities('timer')
-            if wait_set.get_ready_entities('guard_condition') or any(
-                    t.handle.pointer in timers_ready and t.handle.is_timer_ready()
-                    for t in timers):
+            due = [t for t in timers
+                   if t.handle.pointer in timers_ready and t.handle.is_timer_ready()]
+            if wait_set.get_ready_entities('guard_condition'):
                 self._next_full_scan_ns = 0
         finally:
             for handle in reversed(entered):
                 handle.__exit__(None, None, None)
-        if not ready:
-            return False
-        ready = set(ready)
+        for timer in due:
+            self._run(_call_timer(timer))
         for subscription in subscriptions:
             if subscription.handle.pointer in ready:
-                pending = _take_and_call(subscription)
-                if pending is not None:   # an async callback: a task, as rclpy makes it
-                    self.create_task(pending)
-        return True
+                self._run(_take_and_call(subscription))
+        return bool(due or ready)
+
+    def _run(self, pending: Optional[Coroutine]) -> None:
+        """An async callback's coroutine runs on as a task, as rclpy makes it."""
+        if pending is not None:
+            self.create_task(pending)
 
     def _wait_set_for(self, subscriptions: int, guards: int, timers: int):
         """The wait set, made anew only when the number of entities changes."""
@@ -200,6 +210,15 @@ class FastSubscriptionExecutor(SingleThreadedExecutor):
                                             self._context.handle)
             self._wait_set_size = size
         return self._wait_set
+
+
+def _call_timer(timer: Timer) -> Optional[Coroutine]:
+    """Start the timer's next period and call its callback (as rclpy's executor does); the
+    coroutine of an async callback is returned."""
+    with timer.handle:
+        timer.handle.call_timer()
+    result = timer.callback()
+    return result if inspect.iscoroutine(result) else None
 
 
 def _take_and_call(subscription: Subscription) -> Optional[Coroutine]:
