@@ -88,7 +88,7 @@ class DesiredPath:
         if self.wrenches.shape != (n, 6) or self.contact_coordinates.shape[0] != n:
             raise InvalidInputError('path arrays must have one row per configuration')
         for name in ('contact_coordinates', 'joint_positions', 'wrenches'):
-            if not np.all(np.isfinite(getattr(self, name))):
+            if not np.isfinite(getattr(self, name)).all():
                 raise InvalidInputError(f'path {name} must be finite')
 
     def __len__(self) -> int:

@@ -46,7 +46,7 @@ def contact_forces(msg: ContactArray) -> tuple:
     ordered = sorted(msg.contacts, key=lambda c: c.finger)
     forces = np.array([array3(c.force_contact) for c in ordered])
     in_contact = np.array([bool(c.in_contact) for c in ordered])
-    if not np.all(np.isfinite(forces)):
+    if not np.isfinite(forces).all():
         raise InvalidInputError('contact forces are not finite')
     return forces, in_contact
 
@@ -66,7 +66,7 @@ def twist_from_message(msg: TwistStamped) -> np.ndarray:
     t = msg.twist
     twist = np.array([t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y,
                       t.angular.z])
-    if not np.all(np.isfinite(twist)):
+    if not np.isfinite(twist).all():
         raise InvalidInputError('object twist is not finite')
     return twist
 
@@ -86,6 +86,6 @@ def contact_rates_from_message(msg: ContactVelocities) -> np.ndarray:
     if len(ordered) != 3:
         raise InvalidInputError(f'expected 3 contact velocities, got {len(ordered)}')
     rates = np.array([np.asarray(c.contact_coordinate_rates, dtype=float) for c in ordered])
-    if not np.all(np.isfinite(rates)):
+    if not np.isfinite(rates).all():
         raise InvalidInputError('contact velocities are not finite')
     return rates

@@ -189,7 +189,7 @@ class ControllerNode(Node):
         if missing:
             raise InvalidInputError(f'joint states lack {missing}')
         q = np.array([joint_state.position[index[n]] for n in self.joint_names])
-        if not np.all(np.isfinite(q)):
+        if not np.isfinite(q).all():
             raise InvalidInputError('joint positions are not finite')
         pose = inputs['pose']
         if pose.header.frame_id != topics.WORLD_FRAME:

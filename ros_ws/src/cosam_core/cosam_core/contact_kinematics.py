@@ -76,7 +76,7 @@ def _psi_rotation(psi: float) -> np.ndarray:
 
 def _checked_eta(eta: np.ndarray) -> np.ndarray:
     eta = np.asarray(eta, dtype=float)
-    if eta.shape != (5,) or not np.all(np.isfinite(eta)):
+    if eta.shape != (5,) or not np.isfinite(eta).all():
         raise InvalidInputError(f'η must be 5 finite angles [rad], got {eta!r}', eta)
     if abs(eta[0]) > np.pi / 2 - POLE_MARGIN or abs(eta[3]) > np.pi / 2 - POLE_MARGIN:
         raise InvalidInputError('contact latitude at a chart pole (±90°)', eta)
@@ -226,7 +226,7 @@ def contact_rates(
     """
     eta = _checked_eta(eta)
     V = np.asarray(V_of_tip, dtype=float)
-    if V.shape != (6,) or not np.all(np.isfinite(V)):
+    if V.shape != (6,) or not np.isfinite(V).all():
         raise InvalidInputError('V_of_tip must be a finite twist (6,)', V)
     R_o_f = relative_pose(eta, object_radius, tip_radius, gap).rotation
     return _contact_rates(eta, V, R_o_f, object_radius + tip_radius + gap)
@@ -293,7 +293,7 @@ def rolling_contact_rates(
     """
     eta = _checked_eta(eta)
     rate = np.asarray(alpha_o_rate, dtype=float)
-    if rate.shape != (2,) or not np.all(np.isfinite(rate)) or not np.isfinite(normal_spin_rate):
+    if rate.shape != (2,) or not np.isfinite(rate).all() or not np.isfinite(normal_spin_rate):
         raise InvalidInputError('alpha_o_rate must be (2,) finite, normal_spin_rate finite')
     east_o, north_o, n_o = sphere_gauss_frame(eta[0:2]).T
     distance = object_radius + tip_radius
@@ -322,7 +322,7 @@ def fingertip_twist(
     eta_rate = np.asarray(eta_rate, dtype=float)
     if V_po.shape != (6,) or eta_rate.shape != (5,):
         raise InvalidInputError('V_po must be (6,), eta_rate (5,)')
-    if not (np.all(np.isfinite(V_po)) and np.all(np.isfinite(eta_rate))):
+    if not (np.isfinite(V_po).all() and np.isfinite(eta_rate).all()):
         raise InvalidInputError('V_po and eta_rate must be finite')
     eta = _checked_eta(eta)
     T_o_f = relative_pose(eta, object_radius, tip_radius, gap)

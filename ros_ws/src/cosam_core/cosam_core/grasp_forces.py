@@ -704,7 +704,7 @@ def _solve_qp(
                 initvals=initvals if solver == 'daqp' else None,
                 **options,
             )
-        if not solution.found or solution.x is None or not np.all(np.isfinite(solution.x)):
+        if not solution.found or solution.x is None or not np.isfinite(solution.x).all():
             return None, None, None, f'{solver} found no solution (infeasible or failed)'
         y = np.zeros(b.size) if solution.y is None or not b.size else solution.y
         lam = np.zeros(d.size) if solution.z is None or not d.size else solution.z
@@ -745,7 +745,7 @@ def _solve_daqp_rows(P, q, rows, upper, lower, sense, n_in, tolerances, initvals
         )
     except Exception as error:  # a solver must never take the caller down
         return None, None, None, f'daqp raised {type(error).__name__}: {error}'
-    if exitflag <= 0 or not np.all(np.isfinite(x)):
+    if exitflag <= 0 or not np.isfinite(x).all():
         return None, None, None, f'daqp exit flag {exitflag} (infeasible or failed)'
     lam = info['lam']
     return np.asarray(x, dtype=float), lam[n_in:], lam[:n_in], 'solved'

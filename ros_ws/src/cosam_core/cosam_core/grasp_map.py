@@ -22,7 +22,7 @@ def _as_finite_array(value: object, name: str, shape: tuple[int, ...]) -> np.nda
         raise InvalidInputError(f'{name} must be a numeric array: {error}', value) from None
     if array.shape != shape:
         raise InvalidInputError(f'{name} must have shape {shape}, got {array.shape}', value)
-    if not np.all(np.isfinite(array)):
+    if not np.isfinite(array).all():
         raise InvalidInputError(f'{name} contains NaN or infinity', value)
     return array
 

@@ -23,7 +23,7 @@ from cosam_core.linalg import cross
 
 def _points(points: np.ndarray) -> np.ndarray:
     p = np.asarray(points, dtype=float)
-    if p.shape != (3, 3) or not np.all(np.isfinite(p)):
+    if p.shape != (3, 3) or not np.isfinite(p).all():
         raise InvalidInputError('three finite contact points (3, 3) [m] are needed', points)
     return p
 
@@ -67,7 +67,7 @@ def triangle_area_gradient_in_coordinates(
     blocks = []
     for index, jacobian in enumerate(point_jacobians):
         jacobian = np.asarray(jacobian, dtype=float)
-        if jacobian.ndim != 2 or jacobian.shape[0] != 3 or not np.all(np.isfinite(jacobian)):
+        if jacobian.ndim != 2 or jacobian.shape[0] != 3 or not np.isfinite(jacobian).all():
             raise InvalidInputError(
                 f'point_jacobians[{index}] must be a finite 3 × d matrix', jacobian
             )
@@ -85,7 +85,7 @@ def optimal_triangle_area(object_radius: float) -> float:
 def smallest_singular_value(G: np.ndarray) -> float:
     """σ_min of the grasp map G (6 × m) [N/N or m, mixed]: 0 when a wrench is not reachable."""
     G = np.asarray(G, dtype=float)
-    if G.ndim != 2 or G.shape[0] != 6 or not np.all(np.isfinite(G)):
+    if G.ndim != 2 or G.shape[0] != 6 or not np.isfinite(G).all():
         raise InvalidInputError('G must be a finite 6 × m matrix', G)
     singular = np.linalg.svd(G, compute_uv=False)
     return float(singular[-1]) if G.shape[1] >= 6 else 0.0

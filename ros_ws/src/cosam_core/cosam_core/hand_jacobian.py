@@ -30,9 +30,9 @@ def _checked_contacts(
     k = hand.num_fingers
     points = np.asarray(contact_points_world, dtype=float)
     rotations = np.asarray(contact_rotations_world, dtype=float)
-    if points.shape != (k, 3) or not np.all(np.isfinite(points)):
+    if points.shape != (k, 3) or not np.isfinite(points).all():
         raise InvalidInputError(f'contact_points_world must be finite, shape ({k}, 3)', points)
-    if rotations.shape != (k, 3, 3) or not np.all(np.isfinite(rotations)):
+    if rotations.shape != (k, 3, 3) or not np.isfinite(rotations).all():
         raise InvalidInputError(f'contact_rotations_world must be ({k}, 3, 3)', rotations)
     for i, R in enumerate(rotations):
         if np.linalg.norm(R.T @ R - np.eye(3)) > rotation_tolerance or np.linalg.det(R) < 0:
@@ -41,7 +41,7 @@ def _checked_contacts(
         raise InvalidInputError(f'need {k} wrench bases, got {len(wrench_bases)}', wrench_bases)
     bases = [np.asarray(B, dtype=float) for B in wrench_bases]
     for i, B in enumerate(bases):
-        if B.ndim != 2 or B.shape[0] != 6 or not np.all(np.isfinite(B)):
+        if B.ndim != 2 or B.shape[0] != 6 or not np.isfinite(B).all():
             raise InvalidInputError(f'wrench_bases[{i}] must be finite 6×m_i', B)
     return points, rotations, bases
 

@@ -137,7 +137,7 @@ def load_hand_model(mjcf_path: Path | str | None = None) -> HandModel:
             raise InvalidInputError(f'{path}: {name} is not centred on site {finger}_tip', path)
         tip_radius.append(float(radii[name]))
     effort = np.array(model.effortLimit, dtype=float)
-    if not np.all(np.isfinite(effort)) or np.any(effort <= 0.0):
+    if not np.isfinite(effort).all() or np.any(effort <= 0.0):
         raise InvalidInputError(f'{path}: every joint needs actuatorfrcrange', effort)
     return HandModel(
         model=model,
@@ -161,7 +161,7 @@ def checked_configuration(hand: HandModel, q: np.ndarray) -> np.ndarray:
     q = np.asarray(q, dtype=float)
     if q.shape != (hand.nq,):
         raise InvalidInputError(f'q must have shape ({hand.nq},), got {q.shape}', q)
-    if not np.all(np.isfinite(q)):
+    if not np.isfinite(q).all():
         raise InvalidInputError('q has NaN or infinite entries', q)
     return q
 
@@ -223,7 +223,7 @@ def integrate_configuration(
     """
     q = checked_configuration(hand, q)
     v = np.asarray(v, dtype=float)
-    if v.shape != (hand.nv,) or not np.all(np.isfinite(v)):
+    if v.shape != (hand.nv,) or not np.isfinite(v).all():
         raise InvalidInputError(f'v must be finite with shape ({hand.nv},)', v)
     if not np.isfinite(dt) or dt < 0.0:
         raise InvalidInputError(f'dt must be a non-negative time [s], got {dt}', dt)

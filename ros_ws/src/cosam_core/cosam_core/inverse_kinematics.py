@@ -54,7 +54,7 @@ def grasp_tip_poses(
     if eta.shape != (hand.num_fingers, 5):
         raise InvalidInputError(f'contact_coords must be ({hand.num_fingers}, 5), got {eta.shape}')
     depth = np.broadcast_to(np.asarray(penetration, dtype=float), (hand.num_fingers,))
-    if not np.all(np.isfinite(depth)):
+    if not np.isfinite(depth).all():
         raise InvalidInputError('penetration must be finite [m]', penetration)
     return [
         tip_pose_from_contact(T_world_object, eta[i], object_radius, hand.tip_radius[i], -depth[i])
@@ -197,10 +197,10 @@ def joint_velocities_for_tip_twists(
     q = checked_configuration(hand, q)
     V = np.asarray(tip_twists, dtype=float)
     k = hand.num_fingers
-    if V.shape != (k, 6) or not np.all(np.isfinite(V)):
+    if V.shape != (k, 6) or not np.isfinite(V).all():
         raise InvalidInputError(f'tip_twists must be finite with shape ({k}, 6)', V)
     W = np.ones((k, 6)) if weights is None else np.asarray(weights, dtype=float)
-    if W.shape != (k, 6) or not np.all(np.isfinite(W)) or np.any(W < 0.0):
+    if W.shape != (k, 6) or not np.isfinite(W).all() or np.any(W < 0.0):
         raise InvalidInputError(f'weights must be non-negative with shape ({k}, 6)', W)
     lower, upper = velocity_bounds(hand, q, dt)
     pin.computeJointJacobians(hand.model, hand.data, q)
@@ -213,7 +213,7 @@ def joint_velocities_for_tip_twists(
         P = WJ.T @ WJ + damping**2 * np.eye(J.shape[1])
         c = -WJ.T @ (W[i] * V[i])
         x = qpsolvers.solve_qp(P, c, lb=lower[sl], ub=upper[sl], solver=solver)
-        if x is None or not np.all(np.isfinite(x)):
+        if x is None or not np.isfinite(x).all():
             raise SolverError(
                 f'{solver} failed on the velocity IK of {hand.finger_names[i]}',
                 (P, c, lower[sl], upper[sl]),

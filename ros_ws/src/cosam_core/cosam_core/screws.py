@@ -25,7 +25,7 @@ def checked_quaternion(xyzw: np.ndarray, tol: float = QUATERNION_TOLERANCE) -> n
     q = np.asarray(xyzw, dtype=float)
     if q.shape != (4,):
         raise InvalidInputError(f'a quaternion has 4 components (x, y, z, w), got {q.shape}', q)
-    if not np.all(np.isfinite(q)):
+    if not np.isfinite(q).all():
         raise InvalidInputError('quaternion has NaN or infinite components', q)
     norm = float(np.linalg.norm(q))
     if norm == 0.0 or abs(norm - 1.0) > tol:
@@ -38,7 +38,7 @@ def pose_from_position_quaternion(
 ) -> pin.SE3:
     """pin.SE3 from a position [m] (3,) and a checked quaternion (x, y, z, w)."""
     p = np.asarray(position, dtype=float)
-    if p.shape != (3,) or not np.all(np.isfinite(p)):
+    if p.shape != (3,) or not np.isfinite(p).all():
         raise InvalidInputError('position must be 3 finite coordinates [m]', p)
     x, y, z, w = checked_quaternion(xyzw, tol)
     return pin.SE3(pin.Quaternion(w, x, y, z).toRotationMatrix(), p)
@@ -56,7 +56,7 @@ def _checked_period(name: str, value: float) -> float:
 
 def _checked_twist(twist: np.ndarray) -> np.ndarray:
     V = np.asarray(twist, dtype=float)
-    if V.shape != (6,) or not np.all(np.isfinite(V)):
+    if V.shape != (6,) or not np.isfinite(V).all():
         raise InvalidInputError('a twist is 6 finite numbers [v; ω]', V)
     return V
 

@@ -60,7 +60,7 @@ def se3_from_pose(pose: Pose) -> pin.SE3:
     o = pose.orientation
     xyzw = checked_quaternion(np.array([o.x, o.y, o.z, o.w], dtype=float))
     p = array3(pose.position)
-    if not np.all(np.isfinite(p)):
+    if not np.isfinite(p).all():
         raise InvalidInputError('pose position is not finite', p)
     rotation = pin.Quaternion(xyzw[3], xyzw[0], xyzw[1], xyzw[2]).toRotationMatrix()
     return pin.SE3(rotation, p)

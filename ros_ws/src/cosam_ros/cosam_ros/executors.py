@@ -44,7 +44,7 @@ from rclpy.subscription import Subscription
 from rclpy.task import Task
 from rclpy.timer import Timer
 
-FULL_SCAN_PERIOD = 0.005  # [s, wall] longest a service request waits for the full scan
+FULL_SCAN_PERIOD = 0.02  # [s, wall] longest a service request waits for the full scan
 
 
 class FastSubscriptionExecutor(SingleThreadedExecutor):
