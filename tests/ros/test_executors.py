@@ -227,3 +227,81 @@ def test_an_async_timer_callback_runs_to_its_end(context):
     finally:
         executor.shutdown()
         node.destroy_node()
+
+
+@pytest.mark.parametrize('how', ['cancel', 'destroy'])
+def test_a_timer_stopped_by_an_earlier_callback_of_the_same_wake_up_is_skipped(context, how):
+    """Both timers due in one wake-up; the first one's callback cancels or destroys the
+    second (rclpy's executor skips it; this one once raised RCLError / InvalidHandle)."""
+    node = rclpy.create_node(f'fast_timer_{how}', context=context)
+    executor = FastSubscriptionExecutor(context=context)
+    try:
+        fired = []
+        second = None
+
+        def first():
+            fired.append('first')
+            if second is not None and second in node.timers:
+                second.cancel() if how == 'cancel' else node.destroy_timer(second)
+        node.create_timer(0.001, first)
+        second = node.create_timer(0.001, lambda: fired.append('second'))
+        executor.add_node(node)
+        assert spin_until(executor, lambda: fired.count('first') >= 3)
+        assert 'second' not in fired
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+
+
+def test_async_callbacks_run_in_the_order_of_their_subscriptions(context):
+    node = rclpy.create_node('fast_async_order', context=context)
+    executor = FastSubscriptionExecutor(context=context)
+    try:
+        order = []
+
+        def make(label):
+            async def callback(msg):
+                order.append(f'{label}{msg.data}')
+            return callback
+        for label in 'ABC':
+            node.create_subscription(Int32, 'ordered', make(label), RELIABLE)
+        publisher = node.create_publisher(Int32, 'ordered', RELIABLE)
+        executor.add_node(node)
+        assert wait_for(lambda: publisher.get_subscription_count() == 3, HANG_GUARD)
+        publisher.publish(Int32(data=0))
+        publisher.publish(Int32(data=1))
+        assert spin_until(executor, lambda: len(order) == 6)
+        assert order == ['A0', 'B0', 'C0', 'A1', 'B1', 'C1']
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+
+
+def test_a_shutdown_inside_a_callback_ends_the_wake_up_quietly(context):
+    """The first of three callbacks of one message shuts the executor down: no exception,
+    and the rest of the wake-up is not run (as with rclpy's executor)."""
+    node = rclpy.create_node('fast_shutdown_inside', context=context)
+    executor = FastSubscriptionExecutor(context=context)
+    try:
+        ran = []
+
+        def stop(msg):
+            ran.append('stop')
+            executor.shutdown()
+
+        async def later(msg):
+            ran.append('later')
+        node.create_subscription(Int32, 'stop', stop, RELIABLE)
+        node.create_subscription(Int32, 'stop', later, RELIABLE)
+        node.create_subscription(Int32, 'stop', lambda m: ran.append('last'), RELIABLE)
+        publisher = node.create_publisher(Int32, 'stop', RELIABLE)
+        executor.add_node(node)
+        assert wait_for(lambda: publisher.get_subscription_count() == 3, HANG_GUARD)
+        publisher.publish(Int32(data=1))
+        assert wait_for(lambda: (executor.spin_once(timeout_sec=0.01), bool(ran))[1],
+                        HANG_GUARD, step=0.0)
+        assert ran == ['stop']
+        executor.spin()           # shut down: returns at once
+    finally:
+        executor.shutdown()
+        node.destroy_node()

@@ -9,18 +9,23 @@ and a type-description service a node) and the QoS event waitables, scanned four
 to take four messages: measured here, about a quarter of the process's CPU.
 
 `FastSubscriptionExecutor` waits on the subscriptions and timers only, takes the ready messages,
-runs the due timers and calls their callbacks directly. The rest (services, clients, waitables such
-as QoS events and action servers, guard conditions of the nodes, tasks) is served by rclpy's own
-executor, with subscriptions and timers left out of its wait set, in a full scan at least every
-`full_scan_period` [s, wall], and right away when the executor is woken (`wake()`: a node added or
-removed, an entity created, a task or a future done). rclpy's own wake-up guard is left out of the
-fast path: rclpy's executor triggers it after every callback it runs, which would make every full
-scan call for another one. A service request thus waits at most `full_scan_period` longer than with
-rclpy's executor; messages and timers are handled as with it, in the order of the nodes and of
-their timers and subscriptions, one message per subscription and wake-up.
+runs the due timers and calls their callbacks directly, node by node, timers first (rclpy's order).
+The rest (services, clients, waitables such as QoS events and action servers, guard conditions of
+the nodes, tasks) is served by rclpy's own executor, with subscriptions and timers left out of its
+wait set, in a full scan every `full_scan_period` [s, wall], and right away when the executor is
+woken (`wake()`: a node added or removed, an entity created, a task or a future done). rclpy's own
+wake-up guard is left out of the fast path: rclpy's executor triggers it after every callback it
+runs, which would make every full scan call for another one. So a service request or a node's guard
+condition is served up to `full_scan_period` later than with rclpy's executor (more while a long
+callback runs); a message or a timer as with it.
 
-For one thread only: callbacks run in the thread that spins, and callback groups are not
-consulted on the fast path (in one thread no callback can run while another does).
+For one thread only: callbacks run in the thread that spins. Callback groups are not consulted on
+the fast path. For plain callbacks that changes nothing (in one thread no callback runs while
+another does), but an async callback (a coroutine) does not hold its group while it awaits: rclpy's
+executor would not start another callback of a mutually exclusive group meanwhile, this one does.
+An async callback runs to its first await at once and then on as a task of the full scan. Nodes
+that rely on groups with coroutines should spin on rclpy's executor (COSAM_EXECUTOR=single); none
+of this package's does.
 """
 
 from collections.abc import Callable, Coroutine
@@ -29,6 +34,7 @@ import time
 from typing import Optional
 
 from rclpy.context import Context
+from rclpy.exceptions import InvalidHandle
 from rclpy.executors import (
     ConditionReachedException,
     ExternalShutdownException,
@@ -70,6 +76,8 @@ class FastSubscriptionExecutor(SingleThreadedExecutor):
         self._wake_fast_path()
 
     def create_task(self, callback, *args, **kwargs) -> Task:
+        if self._is_shutdown:
+            raise ShutdownException('the executor is shut down')
         task = super().create_task(callback, *args, **kwargs)
         self._wake_fast_path()
         return task
@@ -87,7 +95,8 @@ class FastSubscriptionExecutor(SingleThreadedExecutor):
         done = super().shutdown(timeout_sec)
         with self._shutdown_lock:
             if getattr(self, '_wake_guard', None) is not None:
-                self._wake_guard.destroy()
+                self._wake_guard.trigger()   # a spin waiting on the fast path returns now
+                self._wake_guard.destroy()   # (deferred by rclpy while the wait holds it)
                 self._wake_guard = None
         return done
 
@@ -146,26 +155,29 @@ class FastSubscriptionExecutor(SingleThreadedExecutor):
 
     def _fast_path(self, timeout_ns: int) -> bool:
         """Wait up to `timeout_ns` [ns] on the subscriptions and timers; take and handle the
-        ready messages and run the due timers. True if it handled work; a wake-up makes the
-        next full scan due now."""
-        subscriptions = []
-        timers = []
-        for node in self.get_nodes():
-            subscriptions += node.subscriptions
-            timers += node.timers
+        ready messages and run the due timers, node by node, timers first (rclpy's order).
+        True if it handled work or the executor is shut down; a wake-up makes the next full
+        scan due now."""
         guards = [self._wake_guard, self._sigint_gc]
         if None in guards:   # shut down meanwhile
             return True
-        handles = [s.handle for s in subscriptions] + [t.handle for t in timers] + [
-            g.handle for g in guards]
         entered = []
+        subscriptions, timers, order = [], [], []
         try:
-            for handle in handles:
-                handle.__enter__()
-                entered.append(handle)
-            context_handle = self._context.handle
-            context_handle.__enter__()
-            entered.append(context_handle)
+            for guard in guards:
+                if not _enter(guard.handle, entered):
+                    return True      # destroyed by a shutdown from another thread
+            for node in self.get_nodes():
+                for timer in node.timers:
+                    if _enter(timer.handle, entered):    # else destroyed meanwhile: skip
+                        timers.append(timer)
+                        order.append(timer)
+                for subscription in node.subscriptions:
+                    if _enter(subscription.handle, entered):
+                        subscriptions.append(subscription)
+                        order.append(subscription)
+            if not _enter(self._context.handle, entered):
+                return True
             wait_set = self._wait_set_for(len(subscriptions), len(guards), len(timers))
             wait_set.clear_entities()
             for subscription in subscriptions:
@@ -180,27 +192,38 @@ class FastSubscriptionExecutor(SingleThreadedExecutor):
             if not self._context.ok():
                 raise ExternalShutdownException()
             ready = set(wait_set.get_ready_entities('subscription'))
-            # A ROS-time timer also wakes the wait at each time jump (/clock) without being
-            # due; rclpy's executor checks is_timer_ready() for the same reason.
-            timers_ready = wait_set.get_ready_entities('timer')
-            due = [t for t in timers
-                   if t.handle.pointer in timers_ready and t.handle.is_timer_ready()]
+            ready.update(wait_set.get_ready_entities('timer'))
             if wait_set.get_ready_entities('guard_condition'):
                 self._next_full_scan_ns = 0
         finally:
             for handle in reversed(entered):
                 handle.__exit__(None, None, None)
-        for timer in due:
-            self._run(_call_timer(timer))
-        for subscription in subscriptions:
-            if subscription.handle.pointer in ready:
-                self._run(_take_and_call(subscription))
-        return bool(due or ready)
+        handled = False
+        for entity in order:
+            if self._is_shutdown:    # shut down by a callback: the rest is not run
+                return True
+            if entity.handle.pointer not in ready:   # (0 once destroyed by a callback)
+                continue
+            if isinstance(entity, Timer):
+                ran, pending = _call_timer(entity)
+            else:
+                ran, pending = _take_and_call(entity)
+            handled = handled or ran
+            if pending is not None:
+                self._run_task(pending)
+        return handled
 
-    def _run(self, pending: Optional[Coroutine]) -> None:
-        """An async callback's coroutine runs on as a task, as rclpy makes it."""
-        if pending is not None:
-            self.create_task(pending)
+    def _run_task(self, coroutine: Coroutine) -> None:
+        """An async callback: run to its first wait now, as rclpy's executor does, then on as a
+        task of the full scan; its exception propagates like a plain callback's."""
+        task = Task(coroutine, executor=self)
+        task()
+        if task.exception() is not None:
+            raise task.exception()
+        if not task.done() and not self._is_shutdown:
+            with self._tasks_lock:
+                self._tasks.append((task, None, None))
+            self._wake_fast_path()
 
     def _wait_set_for(self, subscriptions: int, guards: int, timers: int):
         """The wait set, made anew only when the number of entities changes."""
@@ -212,24 +235,43 @@ class FastSubscriptionExecutor(SingleThreadedExecutor):
         return self._wait_set
 
 
-def _call_timer(timer: Timer) -> Optional[Coroutine]:
-    """Start the timer's next period and call its callback (as rclpy's executor does); the
-    coroutine of an async callback is returned."""
-    with timer.handle:
-        timer.handle.call_timer()
+def _enter(handle, entered: list) -> bool:
+    """Enter a Destroyable `handle` (rclpy then defers its destruction) and list it; False if
+    it is destroyed already."""
+    try:
+        handle.__enter__()
+    except InvalidHandle:
+        return False
+    entered.append(handle)
+    return True
+
+
+def _call_timer(timer: Timer) -> tuple:
+    """(ran, coroutine or None): start the timer's next period and call its callback, as
+    rclpy's executor does, unless an earlier callback cancelled or destroyed it."""
+    try:
+        with timer.handle:
+            if not timer.handle.is_timer_ready():   # a ROS-time jump woke it, or cancelled
+                return False, None
+            timer.handle.call_timer()
+    except InvalidHandle:
+        return False, None
     result = timer.callback()
-    return result if inspect.iscoroutine(result) else None
+    return True, (result if inspect.iscoroutine(result) else None)
 
 
-def _take_and_call(subscription: Subscription) -> Optional[Coroutine]:
-    """Take one message of `subscription` and call its callback (as rclpy's executor does);
-    the coroutine of an async callback is returned, to run as a task."""
-    with subscription.handle:
-        taken = subscription.handle.take_message(subscription.msg_type, subscription.raw)
+def _take_and_call(subscription: Subscription) -> tuple:
+    """(ran, coroutine or None): take one message of `subscription` and call its callback, as
+    rclpy's executor does."""
+    try:
+        with subscription.handle:
+            taken = subscription.handle.take_message(subscription.msg_type, subscription.raw)
+    except InvalidHandle:
+        return False, None
     if taken is None:
-        return None
+        return False, None
     if subscription._callback_type is Subscription.CallbackType.MessageOnly:
         result = subscription.callback(taken[0])
     else:
         result = subscription.callback(*taken)
-    return result if inspect.iscoroutine(result) else None
+    return True, (result if inspect.iscoroutine(result) else None)
