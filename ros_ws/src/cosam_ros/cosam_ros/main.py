@@ -5,7 +5,7 @@ too.
 
 Executors, by name (`EXECUTORS`): 'single', rclpy's SingleThreadedExecutor, the default;
 'fast', `cosam_ros.executors.FastSubscriptionExecutor` (subscriptions on a fast path, the rest
-in a full scan every few ms), which the controller processes and the simulator use; 'events',
+in a full scan every 20 ms), which the controller processes and the simulator use; 'events',
 rclpy's experimental EventsExecutor, for benchmarks only (with it the simulator's lockstep
 timer and its service stopped being served here, rclpy 7.1.6). COSAM_EXECUTOR=<name>
 overrides a process's default (not an executor a process makes itself, like the planner's).
