@@ -3,14 +3,13 @@ still warns of a peer with an incompatible QoS."""
 
 import pytest
 import rclpy
-from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
 from cosam_ros import topics
 from cosam_ros.events import publisher_events, subscription_events
-from rosutil import next_domain_id, wait_for
+from rosutil import wait_for
 
 pytestmark = pytest.mark.ros
 
@@ -18,13 +17,10 @@ BEST_EFFORT = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
 @pytest.fixture
-def node():
-    context = Context()
-    rclpy.init(context=context, domain_id=next_domain_id())
+def node(context):
     made = rclpy.create_node('events_test', context=context)
     yield made
     made.destroy_node()
-    rclpy.try_shutdown(context=context)
 
 
 def test_one_event_handler_per_endpoint(node):

@@ -6,7 +6,6 @@ import threading
 
 import pytest
 import rclpy
-from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
@@ -15,21 +14,13 @@ from std_srvs.srv import Trigger
 
 from cosam_ros import executors
 from cosam_ros.executors import FastSubscriptionExecutor
-from rosutil import next_domain_id, wait_for
+from rosutil import wait_for
 
 pytestmark = pytest.mark.ros
 
 HANG_GUARD = 20.0   # [s] wall, only against a hang
 MESSAGES = 50
 RELIABLE = QoSProfile(depth=MESSAGES, reliability=ReliabilityPolicy.RELIABLE)
-
-
-@pytest.fixture
-def context():
-    made = Context()
-    rclpy.init(context=made, domain_id=next_domain_id())
-    yield made
-    rclpy.try_shutdown(context=made)
 
 
 @pytest.fixture
@@ -48,36 +39,42 @@ def spun(context):
         node.destroy_node()
 
 
+@pytest.fixture
+def fast(context, request):
+    """(executor, node): a FastSubscriptionExecutor and a node named after the test, not yet
+    added to it; both shut down at the end."""
+    executor = FastSubscriptionExecutor(context=context)
+    node = rclpy.create_node(request.node.originalname, context=context)
+    yield executor, node
+    executor.shutdown()
+    node.destroy_node()
+
+
 def spin_until(executor, predicate) -> bool:
     return wait_for(lambda: (executor.spin_once(timeout_sec=0.01), predicate())[1], HANG_GUARD,
                     step=0.0)
 
 
-def test_messages_come_in_order_through_the_fast_path(context, monkeypatch):
-    node = rclpy.create_node('fast_sub', context=context)
-    executor = FastSubscriptionExecutor(context=context)
+def test_messages_come_in_order_through_the_fast_path(fast, monkeypatch):
+    executor, node = fast
     taken = []
     real_take = executors._take_and_call
     monkeypatch.setattr(executors, '_take_and_call',
                         lambda s: taken.append(s.topic_name) or real_take(s))
-    try:
-        received, with_info = [], []
-        node.create_subscription(Int32, 'numbers', lambda m: received.append(m.data), RELIABLE)
-        node.create_subscription(Int32, 'numbers', lambda m, info: with_info.append(
-            (m.data, info['source_timestamp'])), RELIABLE)
-        publisher = node.create_publisher(Int32, 'numbers', RELIABLE)
-        executor.add_node(node)
-        assert wait_for(lambda: publisher.get_subscription_count() == 2, HANG_GUARD)
-        for i in range(MESSAGES):
-            publisher.publish(Int32(data=i))
-        assert spin_until(executor, lambda: len(received) == len(with_info) == MESSAGES)
-        assert received == list(range(MESSAGES))
-        assert [d for d, _ in with_info] == list(range(MESSAGES))
-        assert all(stamp > 0 for _, stamp in with_info)    # the (msg, info) callback form
-        assert taken.count('/numbers') >= MESSAGES   # not rclpy's full scan
-    finally:
-        executor.shutdown()
-        node.destroy_node()
+    received, with_info = [], []
+    node.create_subscription(Int32, 'numbers', lambda m: received.append(m.data), RELIABLE)
+    node.create_subscription(Int32, 'numbers', lambda m, info: with_info.append(
+        (m.data, info['source_timestamp'])), RELIABLE)
+    publisher = node.create_publisher(Int32, 'numbers', RELIABLE)
+    executor.add_node(node)
+    assert wait_for(lambda: publisher.get_subscription_count() == 2, HANG_GUARD)
+    for i in range(MESSAGES):
+        publisher.publish(Int32(data=i))
+    assert spin_until(executor, lambda: len(received) == len(with_info) == MESSAGES)
+    assert received == list(range(MESSAGES))
+    assert [d for d, _ in with_info] == list(range(MESSAGES))
+    assert all(stamp > 0 for _, stamp in with_info)    # the (msg, info) callback form
+    assert taken.count('/numbers') >= MESSAGES   # not rclpy's full scan
 
 
 def test_a_service_is_answered_while_the_fast_path_is_never_idle(context, spun):
@@ -104,28 +101,23 @@ def test_a_service_is_answered_while_the_fast_path_is_never_idle(context, spun):
         client_executor.shutdown()
 
 
-def test_a_timer_fires_and_a_future_completes(context, monkeypatch):
-    node = rclpy.create_node('fast_timer', context=context)
-    executor = FastSubscriptionExecutor(context=context)
+def test_a_timer_fires_and_a_future_completes(fast, monkeypatch):
+    executor, node = fast
     called = []
     real_call = executors._call_timer
     monkeypatch.setattr(executors, '_call_timer', lambda t: called.append(t) or real_call(t))
-    try:
-        ticks = []
-        future = Future(executor=executor)
+    ticks = []
+    future = Future(executor=executor)
 
-        def tick():
-            ticks.append(1)
-            if len(ticks) == 3:
-                future.set_result('three')
-        node.create_timer(0.01, tick)
-        executor.add_node(node)
-        executor.spin_until_future_complete(future, timeout_sec=HANG_GUARD)
-        assert future.result() == 'three' and len(ticks) >= 3
-        assert len(called) == len(ticks)     # on the fast path, not rclpy's full scan
-    finally:
-        executor.shutdown()
-        node.destroy_node()
+    def tick():
+        ticks.append(1)
+        if len(ticks) == 3:
+            future.set_result('three')
+    node.create_timer(0.01, tick)
+    executor.add_node(node)
+    executor.spin_until_future_complete(future, timeout_sec=HANG_GUARD)
+    assert future.result() == 'three' and len(ticks) >= 3
+    assert len(called) == len(ticks)     # on the fast path, not rclpy's full scan
 
 
 def test_a_node_added_while_spinning_is_served(context, spun):
@@ -175,17 +167,12 @@ def test_spin_ends_on_executor_or_context_shutdown(context):
         node.destroy_node()
 
 
-def test_spin_once_returns_at_its_timeout_without_work(context):
-    executor = FastSubscriptionExecutor(context=context)
-    node = rclpy.create_node('fast_idle', context=context)
-    try:
-        executor.add_node(node)
-        for _ in range(3):
-            executor.spin_once(timeout_sec=0.0)
-            executor.spin_once(timeout_sec=0.002)
-    finally:
-        executor.shutdown()
-        node.destroy_node()
+def test_spin_once_returns_at_its_timeout_without_work(fast):
+    executor, node = fast
+    executor.add_node(node)
+    for _ in range(3):
+        executor.spin_once(timeout_sec=0.0)
+        executor.spin_once(timeout_sec=0.002)
 
 
 @pytest.mark.parametrize('period', [0.0, -1.0, float('nan')])
@@ -194,114 +181,89 @@ def test_a_bad_full_scan_period_is_refused(context, period):
         FastSubscriptionExecutor(context=context, full_scan_period=period)
 
 
-def test_an_async_callback_runs_to_its_end(context):
-    node = rclpy.create_node('fast_async', context=context)
-    executor = FastSubscriptionExecutor(context=context)
-    try:
-        done = []
+def test_an_async_callback_runs_to_its_end(fast):
+    executor, node = fast
+    done = []
 
-        async def callback(msg):
-            done.append(msg.data)
-        node.create_subscription(Int32, 'async', callback, RELIABLE)
-        publisher = node.create_publisher(Int32, 'async', RELIABLE)
-        executor.add_node(node)
-        assert wait_for(lambda: publisher.get_subscription_count() == 1, HANG_GUARD)
-        publisher.publish(Int32(data=3))
-        assert spin_until(executor, lambda: done == [3])
-    finally:
-        executor.shutdown()
-        node.destroy_node()
+    async def callback(msg):
+        done.append(msg.data)
+    node.create_subscription(Int32, 'async', callback, RELIABLE)
+    publisher = node.create_publisher(Int32, 'async', RELIABLE)
+    executor.add_node(node)
+    assert wait_for(lambda: publisher.get_subscription_count() == 1, HANG_GUARD)
+    publisher.publish(Int32(data=3))
+    assert spin_until(executor, lambda: done == [3])
 
 
-def test_an_async_timer_callback_runs_to_its_end(context):
-    node = rclpy.create_node('fast_async_timer', context=context)
-    executor = FastSubscriptionExecutor(context=context)
-    try:
-        done = []
+def test_an_async_timer_callback_runs_to_its_end(fast):
+    executor, node = fast
+    done = []
 
-        async def callback():
-            done.append(1)
-        node.create_timer(0.001, callback)
-        executor.add_node(node)
-        assert spin_until(executor, lambda: len(done) >= 2)
-    finally:
-        executor.shutdown()
-        node.destroy_node()
+    async def callback():
+        done.append(1)
+    node.create_timer(0.001, callback)
+    executor.add_node(node)
+    assert spin_until(executor, lambda: len(done) >= 2)
 
 
 @pytest.mark.parametrize('how', ['cancel', 'destroy'])
-def test_a_timer_stopped_by_an_earlier_callback_of_the_same_wake_up_is_skipped(context, how):
+def test_a_timer_stopped_by_an_earlier_callback_of_the_same_wake_up_is_skipped(fast, how):
     """Both timers due in one wake-up; the first one's callback cancels or destroys the
     second (rclpy's executor skips it; this one once raised RCLError / InvalidHandle)."""
-    node = rclpy.create_node(f'fast_timer_{how}', context=context)
-    executor = FastSubscriptionExecutor(context=context)
-    try:
-        fired = []
-        second = None
+    executor, node = fast
+    fired = []
+    second = None
 
-        def first():
-            fired.append('first')
-            if second is not None and second in node.timers:
-                second.cancel() if how == 'cancel' else node.destroy_timer(second)
-        node.create_timer(0.001, first)
-        second = node.create_timer(0.001, lambda: fired.append('second'))
-        executor.add_node(node)
-        assert spin_until(executor, lambda: fired.count('first') >= 3)
-        assert 'second' not in fired
-    finally:
-        executor.shutdown()
-        node.destroy_node()
+    def first():
+        fired.append('first')
+        if second is not None and second in node.timers:
+            second.cancel() if how == 'cancel' else node.destroy_timer(second)
+    node.create_timer(0.001, first)
+    second = node.create_timer(0.001, lambda: fired.append('second'))
+    executor.add_node(node)
+    assert spin_until(executor, lambda: fired.count('first') >= 3)
+    assert 'second' not in fired
 
 
-def test_async_callbacks_run_in_the_order_of_their_subscriptions(context):
-    node = rclpy.create_node('fast_async_order', context=context)
-    executor = FastSubscriptionExecutor(context=context)
-    try:
-        order = []
+def test_async_callbacks_run_in_the_order_of_their_subscriptions(fast):
+    executor, node = fast
+    order = []
 
-        def make(label):
-            async def callback(msg):
-                order.append(f'{label}{msg.data}')
-            return callback
-        for label in 'ABC':
-            node.create_subscription(Int32, 'ordered', make(label), RELIABLE)
-        publisher = node.create_publisher(Int32, 'ordered', RELIABLE)
-        executor.add_node(node)
-        assert wait_for(lambda: publisher.get_subscription_count() == 3, HANG_GUARD)
-        publisher.publish(Int32(data=0))
-        publisher.publish(Int32(data=1))
-        assert spin_until(executor, lambda: len(order) == 6)
-        assert order == ['A0', 'B0', 'C0', 'A1', 'B1', 'C1']
-    finally:
-        executor.shutdown()
-        node.destroy_node()
+    def make(label):
+        async def callback(msg):
+            order.append(f'{label}{msg.data}')
+        return callback
+    for label in 'ABC':
+        node.create_subscription(Int32, 'ordered', make(label), RELIABLE)
+    publisher = node.create_publisher(Int32, 'ordered', RELIABLE)
+    executor.add_node(node)
+    assert wait_for(lambda: publisher.get_subscription_count() == 3, HANG_GUARD)
+    publisher.publish(Int32(data=0))
+    publisher.publish(Int32(data=1))
+    assert spin_until(executor, lambda: len(order) == 6)
+    assert order == ['A0', 'B0', 'C0', 'A1', 'B1', 'C1']
 
 
-def test_a_shutdown_inside_a_callback_ends_the_wake_up_quietly(context):
+def test_a_shutdown_inside_a_callback_ends_the_wake_up_quietly(fast):
     """The first of three callbacks of one message shuts the executor down: no exception,
     and the rest of the wake-up is not run (as with rclpy's executor)."""
-    node = rclpy.create_node('fast_shutdown_inside', context=context)
-    executor = FastSubscriptionExecutor(context=context)
-    try:
-        ran = []
+    executor, node = fast
+    ran = []
 
-        def stop(msg):
-            ran.append('stop')
-            executor.shutdown()
-
-        async def later(msg):
-            ran.append('later')
-        node.create_subscription(Int32, 'stop', stop, RELIABLE)
-        node.create_subscription(Int32, 'stop', later, RELIABLE)
-        node.create_subscription(Int32, 'stop', lambda m: ran.append('last'), RELIABLE)
-        publisher = node.create_publisher(Int32, 'stop', RELIABLE)
-        executor.add_node(node)
-        assert wait_for(lambda: publisher.get_subscription_count() == 3, HANG_GUARD)
-        publisher.publish(Int32(data=1))
-        assert wait_for(lambda: (executor.spin_once(timeout_sec=0.01), bool(ran))[1],
-                        HANG_GUARD, step=0.0)
-        assert ran == ['stop']
-        executor.spin()           # shut down: returns at once
-    finally:
+    def stop(msg):
+        ran.append('stop')
         executor.shutdown()
-        node.destroy_node()
+
+    async def later(msg):
+        ran.append('later')
+    node.create_subscription(Int32, 'stop', stop, RELIABLE)
+    node.create_subscription(Int32, 'stop', later, RELIABLE)
+    node.create_subscription(Int32, 'stop', lambda m: ran.append('last'), RELIABLE)
+    publisher = node.create_publisher(Int32, 'stop', RELIABLE)
+    executor.add_node(node)
+    assert wait_for(lambda: publisher.get_subscription_count() == 3, HANG_GUARD)
+    publisher.publish(Int32(data=1))
+    assert wait_for(lambda: (executor.spin_once(timeout_sec=0.01), bool(ran))[1],
+                    HANG_GUARD, step=0.0)
+    assert ran == ['stop']
+    executor.spin()           # shut down: returns at once

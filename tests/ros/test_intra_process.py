@@ -5,7 +5,6 @@ and fanned out in order; misuse is refused; shared values are computed once per 
 
 import pytest
 import rclpy
-from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.time import Time
@@ -14,20 +13,12 @@ from std_msgs.msg import String
 
 from cosam_ros import topics
 from cosam_ros.intra_process import IntraProcessBus, IntraProcessError, share_time_source
-from rosutil import next_domain_id, wait_for
+from rosutil import wait_for
 
 pytestmark = pytest.mark.ros
 
 LOCAL = '/test/local'
 OUTSIDE = '/test/outside'
-
-
-@pytest.fixture
-def context():
-    context = Context()
-    rclpy.init(context=context, domain_id=next_domain_id())
-    yield context
-    rclpy.try_shutdown(context=context)
 
 
 @pytest.fixture
