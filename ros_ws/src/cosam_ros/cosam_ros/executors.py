@@ -111,15 +111,12 @@ class FastSubscriptionExecutor(SingleThreadedExecutor):
         """rclpy's full scan leaves subscriptions and timers to the fast path."""
         return not isinstance(entity, (Subscription, Timer)) and super().can_execute(entity)
 
-    def spin_once(self, timeout_sec: Optional[float] = None) -> None:
-        """Handle the ready messages, or the work of a due full scan; wait at most
-        `timeout_sec` [s, wall] for it (None or < 0: until there is some)."""
-        self._spin_once_impl(timeout_sec)
-
     def _spin_once_impl(self, timeout_sec=None, wait_condition: Callable[[], bool] = lambda: False
                         ) -> None:
-        """spin_once, and spin_once_until_future_complete with `wait_condition` (the future is
-        done: return); timeout_sec: [s, wall] or rclpy's TimeoutObject."""
+        """What spin_once and spin_once_until_future_complete (SingleThreadedExecutor's) call:
+        handle the ready messages, or the work of a due full scan, waiting at most
+        `timeout_sec` [s, wall, or rclpy's TimeoutObject; None or < 0: until there is some];
+        return early once `wait_condition()` (the future is done)."""
         if isinstance(timeout_sec, TimeoutObject):
             timeout_sec = timeout_sec.timeout
         deadline = None if timeout_sec is None or timeout_sec < 0 else (
@@ -140,8 +137,8 @@ class FastSubscriptionExecutor(SingleThreadedExecutor):
                 return
 
     def _full_scan(self, wait_condition: Callable[[], bool]) -> bool:
-        """Run every callback rclpy's executor finds ready now (subscriptions aside); True if
-        it ran one."""
+        """Run every callback rclpy's executor finds ready now (subscriptions and timers aside);
+        True if it ran one."""
         ran = False
         while True:
             try:
