@@ -37,8 +37,10 @@ Result = Manipulate.Result
 
 
 class FakeWorld:
-    """Sensors of a hand holding the ball still (equilateral §5 final grasp at 90 mm), a
-    fixed /clock, the paths the planner publishes, and a status publisher."""
+    """Sensors of a hand holding the ball still (equilateral §5 final grasp at 90 mm), each
+    publication stamped as the next sample (so camera frames span the planner's
+    pose_average_window), a /clock that stands still unless a test moves it, the paths the
+    planner publishes, and a status publisher."""
 
     def __init__(self, ctx):
         hand = models.hand()
@@ -47,6 +49,8 @@ class FakeWorld:
         self.q = grasp_configuration(hand, self.pose, RADIUS, models.SECTION5_FINAL_ETA)
         self.joint_names = list(hand.joint_names)
         self.clock_ns = CLOCK_NS
+        self.sensor_ns = CLOCK_NS
+        self.stalled = False  # True: every publication re-sends the same sample
         node = ctx.node
         self.clock_pub = node.create_publisher(Clock, topics.CLOCK, topics.CLOCK_QOS)
         self.pose_pub = node.create_publisher(PoseStamped, topics.OBJECT_POSE, topics.SENSOR_QOS)
@@ -67,8 +71,10 @@ class FakeWorld:
         return Time(sec=self.clock_ns // 10**9, nanosec=self.clock_ns % 10**9)
 
     def publish(self) -> None:
-        stamp = self.stamp()
-        self.clock_pub.publish(Clock(clock=stamp))
+        self.clock_pub.publish(Clock(clock=self.stamp()))
+        if not self.stalled:
+            self.sensor_ns += round(T0 * 1e9)
+        stamp = Time(sec=self.sensor_ns // 10**9, nanosec=self.sensor_ns % 10**9)
         pose = PoseStamped(pose=pose_from_se3(self.pose))
         pose.header.stamp, pose.header.frame_id = stamp, 'world'
         self.pose_pub.publish(pose)
@@ -251,6 +257,83 @@ def test_cancel_publishes_a_hold_path(graph):
     np.testing.assert_allclose(hold.configurations[0].joint_positions, world.q, atol=1e-12)
 
 
+SENSORS = (topics.OBJECT_POSE, topics.JOINT_STATES, topics.CONTACTS)
+
+
+def test_sensors_are_subscribed_only_to_measure_and_a_cancel_measures_afresh(graph):
+    """While a path runs and nothing needs a measurement, the planner subscribes to no sensor
+    (so it takes no sensor message) and to /cosam/status only while a goal runs; a cancel
+    subscribes again and holds where the hand is then, not where the path started."""
+    world, node = graph.world, graph.ctx.node
+
+    def subscribed() -> list:
+        return [node.count_subscribers(t) for t in (*SENSORS, topics.STATUS)]
+
+    assert graph.ctx.spin_until(lambda: subscribed() == [0, 0, 0, 0], 30.0), subscribed()
+    count = len(world.paths)
+    handle, result_future, feedback = send(graph, goal_at(LIFT))
+    path = world.wait_for_paths(count + 1)
+    np.testing.assert_allclose(path.configurations[0].joint_positions, world.q, atol=1e-12)
+    assert graph.ctx.spin_until(lambda: subscribed() == [0, 0, 0, 1], 30.0), subscribed()
+    # The path runs, its statuses are relayed: the graph shows no sensor subscription at any
+    # look (one every spin of the test, ≤ 50 ms apart) meanwhile.
+    looks = []
+    for progress in (0.2, 0.4, 0.6):
+        world.status(path.path_id, ManipulationStatus.EXECUTING, progress=progress)
+        assert graph.ctx.spin_until(
+            lambda p=progress: (
+                looks.append(subscribed())
+                or (feedback and feedback[-1].progress == pytest.approx(p))
+            ),
+            30.0,
+        )
+        graph.ctx.spin_until(lambda: looks.append(subscribed()) and False, 0.5)
+    assert len(looks) > 10 and all(look == [0, 0, 0, 1] for look in looks), looks
+    assert not result_future.done()
+    # The hand has moved (the ball 2 mm up, the same contacts) when the goal is cancelled.
+    start_pose, start_q = world.pose, world.q
+    moved = models.ball_pose(models.SECTION5_BALL_START + np.array([0.0, 0.0, 0.002]))
+    world.pose = moved
+    world.q = grasp_configuration(models.hand(), moved, RADIUS, models.SECTION5_FINAL_ETA)
+    try:
+        cancel = handle.cancel_goal_async()
+        assert graph.ctx.spin_until(cancel.done, 30.0)
+        assert result_of(graph, result_future).code == Result.CANCELED
+        hold = world.wait_for_paths(count + 2)
+        np.testing.assert_allclose(hold.configurations[0].joint_positions, world.q, atol=1e-12)
+        np.testing.assert_allclose(
+            se3_from_pose(hold.configurations[0].object_pose).homogeneous,
+            moved.homogeneous,
+            atol=1e-9,
+        )
+        assert np.abs(world.q - start_q).max() > 1e-3
+    finally:
+        world.pose, world.q = start_pose, start_q
+    # The goal over, the planner subscribes to nothing of the 1/T0 streams.
+    assert graph.ctx.spin_until(lambda: subscribed() == [0, 0, 0, 0], 30.0), subscribed()
+
+
+def test_a_stalled_simulator_still_gets_a_plan_and_a_hold_path(graph):
+    """Stamps that do not advance (a lockstep simulator waiting for a hung node re-sends its
+    sample) never span pose_average_window: a measurement averages what came within
+    pose_window_timeout (1 s) instead of waiting on."""
+    world = graph.world
+    count = len(world.paths)
+    world.stalled = True
+    try:
+        handle, result_future, _ = send(graph, goal_at(LIFT))
+        path = world.wait_for_paths(count + 1)
+        np.testing.assert_allclose(path.configurations[0].joint_positions, world.q, atol=1e-12)
+        cancel = handle.cancel_goal_async()
+        assert graph.ctx.spin_until(cancel.done, 30.0)
+        assert result_of(graph, result_future).code == Result.CANCELED
+        hold = world.wait_for_paths(count + 2)
+    finally:
+        world.stalled = False
+    np.testing.assert_allclose(hold.configurations[0].joint_positions, world.q, atol=1e-12)
+    assert 'did not come within pose_window_timeout' in log_text(graph.tmp, 'planner')
+
+
 def test_controller_abort_and_missing_status_abort_the_goal(graph):
     world = graph.world
     count = len(world.paths)
@@ -314,13 +397,23 @@ def test_an_obstacle_across_the_path_makes_the_planner_hold_and_replan(graph):
     goal = models.SECTION5_BALL_START + np.array([0.0, 0.0, 0.1])
     _, result_future, _ = send(graph, goal_at(goal))
     first = world.wait_for_paths(count + 1)
+    # The tips have turned a little since the plan: the hold and the new path start there (a
+    # fresh measurement), not where the first path started.
+    start_q = world.q
+    world.q = start_q + 0.01 * np.array(['spin' in n for n in world.joint_names])
     center = [0.037671107, -0.010093943, 0.14]
-    world.obstacle_pub.publish(MarkerArray(markers=[obstacle_marker(center)]))
-    hold = world.wait_for_paths(count + 2)
-    assert len(hold.configurations) == 1
-    replanned = world.wait_for_paths(count + 3)
+    try:
+        world.obstacle_pub.publish(MarkerArray(markers=[obstacle_marker(center)]))
+        hold = world.wait_for_paths(count + 2)
+        assert len(hold.configurations) == 1
+        replanned = world.wait_for_paths(count + 3)
+        turned = world.q
+    finally:
+        world.q = start_q
     assert replanned.path_id > hold.path_id > first.path_id
-    np.testing.assert_allclose(replanned.configurations[0].joint_positions, world.q, atol=1e-12)
+    np.testing.assert_allclose(first.configurations[0].joint_positions, start_q, atol=1e-12)
+    np.testing.assert_allclose(hold.configurations[0].joint_positions, turned, atol=1e-12)
+    np.testing.assert_allclose(replanned.configurations[0].joint_positions, turned, atol=1e-12)
     # The new path keeps clear of the obstacle (checked here with MuJoCo's distances).
     obstacle = obstacle_from_marker(obstacle_marker(center))
     checker = FeasibilityChecker(models.hand(), CollisionScene('scene', RADIUS, [obstacle]))

@@ -192,11 +192,32 @@ def assert_never_dropped(graph: PlannerGraph, k0: int, k_end: int) -> None:
     assert not lost, f'contact lost at samples {lost[:5]}...'
 
 
+def planner_subscriptions(graph: PlannerGraph) -> set:
+    """The 1/T0 topics the planner subscribes to now (as the graph shows it)."""
+    return {
+        t
+        for t in (topics.OBJECT_POSE, topics.JOINT_STATES, topics.CONTACTS, topics.STATUS)
+        if any(i.node_name == 'planner' for i in graph.ctx.node.get_subscriptions_info_by_topic(t))
+    }
+
+
 def test_action_goal_20mm_up_is_executed_to_within_1mm_and_1deg(tmp_path):
     with running_planner_graph(tmp_path, planner=FAST_CONTACTS) as graph:
         k0, start = start_pose(graph)
         goal = pin.SE3(start.rotation, start.translation + np.array([0.0, 0.0, 0.02]))
         future, feedback = send_goal(graph, goal, 3.0)
+        # While the path runs (from its first feedback to the result, by which the goal's
+        # status reader may be gone already), the planner subscribes to no sensor.
+        looks = []
+        assert graph.ctx.spin_until(
+            lambda: (
+                (feedback and not future.done() and looks.append(planner_subscriptions(graph)))
+                or future.done()
+            ),
+            HANG_GUARD,
+        )
+        assert len(looks) > 10 and looks[0] == {topics.STATUS}, looks[:3]
+        assert all(look <= {topics.STATUS} for look in looks), [k for k in looks if k]
         result = wait_result(graph, future)
         assert result.code == Result.SUCCEEDED, f'{result.code}: {result.reason}\n' + graph.logs(
             'planner'

@@ -32,5 +32,7 @@ planner:
     controller_silence_timeout: 10.0  # [s, wall]
     pose_average_window: 0.05      # [s] of camera frames averaged for a plan's start pose
     measurement_timeout: 10.0      # [s, wall]
+    pose_window_timeout: 1.0       # [s, wall] for camera frames spanning the window
+    feedback_period: 0.1           # [s, wall] statuses read, newest relayed as feedback
     replan_check_stride: 10
     contacts_free: false

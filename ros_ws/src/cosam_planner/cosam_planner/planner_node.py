@@ -10,12 +10,17 @@
   keeps holding.
 * Current state: /object/pose (vision: the mean of the frames of pose_average_window, so
   camera noise does not enter the plan), /hand/joint_states, /hand/contacts (all fingers
-  must touch); η is read off the fingertip poses so that closure (8) holds exactly. A goal
-  that comes before the first measurements waits measurement_timeout for them.
+  must touch); η is read off the fingertip poses so that closure (8) holds exactly. The
+  three are subscribed only while a plan, a replan or a hold path needs them: subscribed,
+  a measurement waits for a joint state, contacts and camera frames spanning
+  pose_average_window (at most pose_window_timeout, then it averages the frames that came:
+  a stalled simulator), and up to measurement_timeout for inputs that do not come at all.
 * Paths: a GraspPath, latched on topics.PATH, path_id increasing; start_time = now (sim time)
   + start_lead rounded up to a sample; its first configuration is the measured one.
 * Execution: /cosam/status (ManipulationStatus from the controller) of the path is relayed as
-  action feedback; SUCCEEDED ends the goal with success, ABORTED or SAFE_HOLD with ABORTED;
+  action feedback, the newest every feedback_period; every status since the last look is
+  examined, so a final one is never missed (the first final one of the path ends the goal);
+  SUCCEEDED ends the goal with success, ABORTED or SAFE_HOLD with ABORTED;
   no final status status_timeout after the path's end (sim time) also aborts, and so does no
   status at all for controller_silence_timeout (wall time: a hung node stalls a lockstep
   simulation's clock too), after publishing a hold path.
@@ -27,6 +32,22 @@
 * Model: the object and the grasp limits of Definition 1 are the shared model (`model_file`,
   cosam_ros.model), the controller's own; a node heard with another model makes every goal
   end ABORTED with the mismatch as the reason.
+* Load: nothing of the 1/T0 streams reaches the executor. A message the executor takes costs
+  far more than its use here (measured with a bare node, 500 Hz of /clock alone: 85 % of a
+  core on this multi-threaded executor, 32 % single-threaded, 14 % on
+  FastSubscriptionExecutor), and the planner needs the sensors only to measure and the status
+  only a few times a second. So the sensors are subscribed only while measuring (above: no
+  DDS delivery at all in between); /cosam/status (subscribed while a goal runs) and rclpy's
+  /clock subscription (use_sim_time) sit in a callback group the executor never runs
+  (`OnDemandGroup`) and are read where used: the statuses by the goal every feedback_period
+  from a deep history (`_STATUS_HISTORY`), the clock before every reading of sim time (and
+  before a goal's acceptance is stamped). These readers carry no QoS event handler: one in
+  the executor's wait set wakes it at every message (rmw_fastrtps). A goal pose goes through
+  an action client made for it (a client kept would take every feedback of every goal). The
+  executor stays multi-threaded: a goal runs in the action's execute callback (planning, then
+  relaying its status until the end) while cancel requests, newer goals, obstacles and
+  parameter services are served; FastSubscriptionExecutor, which ignores callback groups,
+  would take the on-demand readers.
 """
 
 from collections import deque
@@ -41,8 +62,15 @@ from geometry_msgs.msg import PoseStamped, Wrench
 import numpy as np
 import rclpy
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.callback_groups import (
+    CallbackGroup,
+    MutuallyExclusiveCallbackGroup,
+    ReentrantCallbackGroup,
+)
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
@@ -213,6 +241,24 @@ PARAMETERS = [
         3600.0,
     ),
     ParameterSpec(
+        'pose_window_timeout',
+        1.0,
+        'a measurement waits at most this long for camera '
+        'frames spanning pose_average_window (the sensors are subscribed only to '
+        'measure), then averages the frames that came [s, wall]',
+        0.0,
+        60.0,
+    ),
+    ParameterSpec(
+        'feedback_period',
+        0.1,
+        "while a goal runs, it reads the controller's statuses "
+        'this often (all of them: a final one is never missed) and relays the newest '
+        'as feedback [s, wall]',
+        0.005,
+        10.0,
+    ),
+    ParameterSpec(
         'controller_silence_timeout',
         10.0,
         'while a path runs, no status at all from '
@@ -236,14 +282,69 @@ FINAL_STATES = (
     ManipulationStatus.ABORTED,
     ManipulationStatus.SAFE_HOLD,
 )
-# How often an executing goal looks at its events [s, wall].
+# How often a measurement looks for its sensor messages [s, wall].
 _POLL = 0.02
 # How long shutdown waits for callbacks already running [s, wall].
 _SHUTDOWN_DRAIN = 1.0
 # Camera frames kept for the start pose's mean (pose_average_window) at most.
 _MAX_AVERAGED_FRAMES = 1000
-# Executor threads: goal execution, the sample callbacks and the action's services at once.
+# Statuses a running goal's reader keeps between two reads: 2 s at T0 = 2 ms, so that not even
+# a read delayed by a replan's check of the path ahead loses the final one.
+_STATUS_HISTORY = 1000
+# How long a goal pose's action client waits to see this node's action server [s, wall].
+_SELF_CLIENT_WAIT = 5.0
+# Executor threads: a running goal, a newer one waiting for it, the action's services and the
+# obstacles at once.
 _THREADS = 4
+
+
+def _deeper(profile: QoSProfile, depth: int) -> QoSProfile:
+    """`profile` keeping the last `depth` messages."""
+    return QoSProfile(
+        history=profile.history,
+        depth=depth,
+        reliability=profile.reliability,
+        durability=profile.durability,
+    )
+
+
+# The readers taken on demand (OnDemandGroup) keep what came since the last read: the camera
+# frames of a measurement (best effort, as the other sensors), the statuses of a goal
+# (reliable, as the controller publishes them).
+_FRAMES_QOS = _deeper(topics.SENSOR_DATA_QOS, _MAX_AVERAGED_FRAMES)
+_STATUS_QOS = _deeper(topics.SENSOR_QOS, _STATUS_HISTORY)
+# No QoS event handler on them: in the executor's wait set it would wake it at every message.
+_NO_EVENTS = SubscriptionEventCallbacks(use_default_callbacks=False)
+
+
+def _unused(_message) -> None:
+    """The callback of a reader in OnDemandGroup, which the executor never calls."""
+
+
+class OnDemandGroup(CallbackGroup):
+    """A callback group the executor never waits on nor runs: its subscriptions are read where
+    their messages are used (`take_all`), so a message costs its DDS delivery only."""
+
+    def can_execute(self, entity) -> bool:
+        return False
+
+    def beginning_execution(self, entity) -> bool:
+        return False
+
+    def ending_execution(self, entity) -> None:
+        pass
+
+
+def take_all(subscription) -> list:
+    """The messages waiting in `subscription`'s history (serialised if it is raw), oldest first;
+    none once it is destroyed (the node shutting down)."""
+    messages = []
+    with contextlib.suppress(InvalidHandle), subscription.handle:
+        while (
+            taken := subscription.handle.take_message(subscription.msg_type, subscription.raw)
+        ) is not None:
+            messages.append(taken[0])
+    return messages
 
 
 @dataclass
@@ -309,49 +410,25 @@ class PlannerNode(Node):
         self.model_agreement = ModelAgreement(self, self.model)
         self._lock = threading.Lock()  # node state below
         self._last_status_wall = -math.inf  # [s, monotonic] of the newest status
-        self._planning_lock = threading.Lock()  # the planner (one plan or check at a time)
+        # The planner, and the sensor and status readers (one plan, check or goal at a time).
+        self._planning_lock = threading.Lock()
         self._active: Optional[_Execution] = None
-        # Sensor messages as received (serialised): deserialised only when a plan needs them,
-        # which keeps the planner's load per sample low.
+        # Read on demand (module docstring, Load): the sensors while a measurement needs them,
+        # the statuses while a goal runs, rclpy's /clock subscription at each sim-time reading.
+        self._on_demand = OnDemandGroup()
+        self._sensor_readers: list = []  # (frames, joints, contacts) while measuring
+        self._status_reader = None
+        self._clock_lock = threading.Lock()
+        self._clock_readers()
+        # The measurement's sensor messages as taken (serialised): deserialised only when the
+        # measured configuration is computed.
         self._poses = deque(maxlen=_MAX_AVERAGED_FRAMES)  # newest camera frames, last newest
         self._joints: Optional[bytes] = None
         self._contacts: Optional[bytes] = None
 
-        sensors = MutuallyExclusiveCallbackGroup()
         obstacles = MutuallyExclusiveCallbackGroup()
-        goals = ReentrantCallbackGroup()
+        goals = self._goals = ReentrantCallbackGroup()
         self.path_pub = self.create_publisher(GraspPath, topics.PATH, topics.LATCHED_QOS)
-        self.create_subscription(
-            PoseStamped,
-            topics.OBJECT_POSE,
-            self._on_pose,
-            topics.SENSOR_DATA_QOS,
-            callback_group=sensors,
-            raw=True,
-        )
-        self.create_subscription(
-            JointState,
-            topics.JOINT_STATES,
-            self._on_joints,
-            topics.SENSOR_DATA_QOS,
-            callback_group=sensors,
-            raw=True,
-        )
-        self.create_subscription(
-            ContactArray,
-            topics.CONTACTS,
-            self._on_contacts,
-            topics.SENSOR_DATA_QOS,
-            callback_group=sensors,
-            raw=True,
-        )
-        self.create_subscription(
-            ManipulationStatus,
-            topics.STATUS,
-            self._on_status,
-            topics.SENSOR_QOS,
-            callback_group=sensors,
-        )
         self.create_subscription(
             MarkerArray,
             topics.OBSTACLES,
@@ -372,11 +449,8 @@ class PlannerNode(Node):
             topics.MANIPULATE_ACTION,
             self._execute,
             callback_group=goals,
-            goal_callback=lambda _: GoalResponse.ACCEPT,
+            goal_callback=self._on_goal_request,
             cancel_callback=lambda _: CancelResponse.ACCEPT,
-        )
-        self._self_client = ActionClient(
-            self, Manipulate, topics.MANIPULATE_ACTION, callback_group=goals
         )
         self.get_logger().info(
             f'planning on {p["scene"]}, T0 = {p["control_period"]} s, budget '
@@ -386,41 +460,112 @@ class PlannerNode(Node):
 
     # -- inputs ------------------------------------------------------------------------------
 
-    def _on_pose(self, data: bytes) -> None:
-        self._poses.append(data)
+    @contextlib.contextmanager
+    def _sensors(self):
+        """Subscribe to the sensors for the block (a measurement, or a hold and a replan in
+        one); a nested block shares them. Call with the planning lock held."""
+        if self._sensor_readers:
+            yield
+            return
+        self._poses.clear()
+        self._joints = self._contacts = None
+        self._sensor_readers = [
+            self.create_subscription(
+                message_type,
+                topic,
+                _unused,
+                qos,
+                callback_group=self._on_demand,
+                raw=True,
+                event_callbacks=_NO_EVENTS,
+            )
+            for message_type, topic, qos in (
+                (PoseStamped, topics.OBJECT_POSE, _FRAMES_QOS),
+                (JointState, topics.JOINT_STATES, topics.SENSOR_DATA_QOS),
+                (ContactArray, topics.CONTACTS, topics.SENSOR_DATA_QOS),
+            )
+        ]
+        try:
+            yield
+        finally:
+            for reader in self._sensor_readers:
+                self.destroy_subscription(reader)
+            self._sensor_readers = []
 
-    def _on_joints(self, data: bytes) -> None:
-        self._joints = data
+    def _take_sensors(self) -> None:
+        """Take what the sensor readers got since the last take (inside `_sensors`)."""
+        frames, joints, contacts = (take_all(reader) for reader in self._sensor_readers)
+        self._poses.extend(frames)
+        if joints:
+            self._joints = joints[-1]
+        if contacts:
+            self._contacts = contacts[-1]
 
-    def _on_contacts(self, data: bytes) -> None:
-        self._contacts = data
-
-    def _on_status(self, msg: ManipulationStatus) -> None:
+    def _take_statuses(self, execution: _Execution) -> None:
+        """Take the statuses that came since the last take: any one is a sign of life (for
+        controller_silence_timeout); of the goal's path, the first final one, else the newest,
+        becomes `execution.status`."""
+        statuses = take_all(self._status_reader)
+        if not statuses:
+            return
         with self._lock:
             self._last_status_wall = time.monotonic()
-            execution = self._active
-            if execution is None or execution.path_id == 0 or msg.path_id != execution.path_id:
+            pending = execution.status
+            if execution.path_id == 0 or (pending is not None and pending.state in FINAL_STATES):
                 return
-            execution.status = msg
-            if msg.state in FINAL_STATES:
-                execution.event.set()
+            ours = [s for s in statuses if s.path_id == execution.path_id]
+            final = [s for s in ours if s.state in FINAL_STATES]
+            if ours:
+                execution.status = final[0] if final else ours[-1]
+
+    def _clock_readers(self) -> list:
+        """rclpy's /clock subscription (use_sim_time), moved with its event handlers into the
+        on-demand group (also one that rclpy makes anew when use_sim_time is set again)."""
+        readers = [s for s in self.subscriptions if s.topic_name == topics.CLOCK]
+        for reader in readers:
+            if reader.callback_group is not self._on_demand:
+                for entity in (reader, *reader.event_handlers):
+                    entity.callback_group = self._on_demand
+                    self._on_demand.add_entity(entity)
+        return readers
+
+    def _refresh_clock(self) -> None:
+        """Give the node's clock the newest /clock message (use_sim_time; else a no-op)."""
+        with self._clock_lock:
+            for reader in self._clock_readers():
+                messages = take_all(reader)
+                if messages:
+                    reader.callback(messages[-1])
+
+    def _on_goal_request(self, _goal) -> GoalResponse:
+        self._refresh_clock()  # the action server stamps the goal's acceptance with it
+        return GoalResponse.ACCEPT
 
     def _on_goal_pose(self, msg: PoseStamped) -> None:
-        goal = Manipulate.Goal(target_pose=msg)
-        if not self._self_client.server_is_ready():
+        """Send the pose to this node's action server, through a client made for the goal and
+        destroyed with its result: one kept would take every feedback of every goal."""
+        client = ActionClient(
+            self, Manipulate, topics.MANIPULATE_ACTION, callback_group=self._goals
+        )
+        if not client.wait_for_server(timeout_sec=_SELF_CLIENT_WAIT):
             self.get_logger().warn('goal pose dropped: the action server is not ready yet')
+            client.destroy()
             return
-        future = self._self_client.send_goal_async(goal)
-        future.add_done_callback(self._on_self_goal_sent)
+        future = client.send_goal_async(Manipulate.Goal(target_pose=msg))
+        future.add_done_callback(lambda f: self._on_self_goal_sent(client, f))
 
-    def _on_self_goal_sent(self, future) -> None:
+    def _on_self_goal_sent(self, client: ActionClient, future) -> None:
         handle = future.result()
-        if handle is not None and handle.accepted:
-            handle.get_result_async().add_done_callback(
-                lambda f: self.get_logger().info(
-                    f'goal pose done: code {f.result().result.code}, {f.result().result.reason}'
-                )
-            )
+        if handle is None or not handle.accepted:
+            client.destroy()
+            return
+
+        def done(result_future) -> None:
+            result = result_future.result().result
+            self.get_logger().info(f'goal pose done: code {result.code}, {result.reason}')
+            client.destroy()
+
+        handle.get_result_async().add_done_callback(done)
 
     def _on_obstacles(self, msg: MarkerArray) -> None:
         obstacles = dict(self.obstacles)
@@ -505,25 +650,45 @@ class PlannerNode(Node):
         return poses
 
     def _wait_measured(self) -> tuple[Optional[GraspState], str]:
-        """_measured(), waiting up to measurement_timeout [s, wall] while an input has not
-        arrived yet (a goal may come before the first sensor messages do); any other reason
-        is final at once."""
-        deadline = time.monotonic() + self.params['measurement_timeout']
-        state, why = self._measured()
-        while (
-            state is None
-            and self._inputs_missing()
-            and time.monotonic() < deadline
-            and rclpy.ok(context=self.context)
-        ):
-            time.sleep(_POLL)
-            state, why = self._measured()
-        return state, why
+        """_measured() from the sensors subscribed for it (`_sensors`): it waits up to
+        pose_window_timeout [s, wall] for camera frames spanning pose_average_window, and up
+        to measurement_timeout [s, wall] while an input has not arrived at all (a goal may come
+        before the first sensor messages do); any other reason is final then."""
+        with self._sensors():
+            start = time.monotonic()
+            while rclpy.ok(context=self.context):
+                self._take_sensors()
+                waited = time.monotonic() - start
+                if self._inputs_missing():
+                    if waited >= self.params['measurement_timeout']:
+                        break
+                elif self._window_filled() or waited >= self.params['pose_window_timeout']:
+                    break
+                time.sleep(_POLL)
+            if not self._inputs_missing() and not self._window_filled():
+                self.get_logger().warn(
+                    f'camera frames spanning pose_average_window did not come within '
+                    f'pose_window_timeout: the measured pose is the mean of the '
+                    f'{len(self._poses)} that came (one per stamp)'
+                )
+            return self._measured()
 
     def _inputs_missing(self) -> bool:
         return not self._poses or self._joints is None or self._contacts is None
 
+    def _window_filled(self) -> bool:
+        """True once the camera frames taken span pose_average_window (stamps), or fill the
+        buffer: the frames before the first one taken are not seen."""
+        if len(self._poses) == self._poses.maxlen:
+            return True
+        first, newest = (
+            nanoseconds(deserialize_message(self._poses[i], PoseStamped).header.stamp)
+            for i in (0, -1)
+        )
+        return newest - first >= int(self.params['pose_average_window'] * NANOSECONDS)
+
     def _now_ns(self) -> int:
+        self._refresh_clock()
         return self.get_clock().now().nanoseconds
 
     # -- paths -------------------------------------------------------------------------------
@@ -560,7 +725,7 @@ class PlannerNode(Node):
 
     def _hold(self) -> None:
         """Publish a hold path at the measured configuration (the hand keeps its grasp)."""
-        state, _ = self._measured()
+        state, _ = self._wait_measured()
         if state is None:
             return
         self._publish(self.planner.hold_path(state, self.params['control_period']))
@@ -582,9 +747,20 @@ class PlannerNode(Node):
                 previous.event.set()
             self._active = execution
         with self._planning_lock:
+            # Subscribed before planning, so that it is matched when the path goes out.
+            self._status_reader = self.create_subscription(
+                ManipulationStatus,
+                topics.STATUS,
+                _unused,
+                _STATUS_QOS,
+                callback_group=self._on_demand,
+                event_callbacks=_NO_EVENTS,
+            )
             try:
                 return self._run(execution)
             finally:
+                self.destroy_subscription(self._status_reader)
+                self._status_reader = None
                 with self._lock:
                     if self._active is execution:
                         self._active = None
@@ -672,7 +848,7 @@ class PlannerNode(Node):
         silence_timeout = self.params['controller_silence_timeout']
         monitor_start = time.monotonic()
         while rclpy.ok(context=self.context):
-            execution.event.wait(_POLL)
+            execution.event.wait(self.params['feedback_period'])
             execution.event.clear()
             if handle.is_cancel_requested:
                 self._hold()
@@ -680,6 +856,7 @@ class PlannerNode(Node):
             if execution.preempted:
                 self._hold()
                 return self._end(execution, Result.ABORTED, 'preempted by a newer goal')
+            self._take_statuses(execution)
             with self._lock:
                 status = execution.status
                 changed = self.scene_version != execution.scene_version
@@ -707,6 +884,7 @@ class PlannerNode(Node):
                 ended = self._replan_if_blocked(execution, goal_pose, request)
                 if ended is not None:
                     return ended
+                self._take_statuses(execution)  # those of the check and replan, for the silence
             with self._lock:
                 silence = time.monotonic() - max(self._last_status_wall, monitor_start)
             if silence > silence_timeout:
@@ -747,8 +925,9 @@ class PlannerNode(Node):
         )
         with self._lock:
             execution.path_id = 0  # statuses of the old path and the hold path do not count
-        self._hold()
-        plan, reason = self._plan(execution, goal_pose, request)
+        with self._sensors():  # one subscription for both measurements
+            self._hold()
+            plan, reason = self._plan(execution, goal_pose, request)
         if plan is None or not plan.success:
             reason = reason or plan.reason
             return self._end(
