@@ -287,6 +287,18 @@ class Run:
                 if self.scenario.node('simulator') is not None and monitor.sim_time() is None:
                     # Data must flow too: the summary's simulated time starts here.
                     missing.append('no /clock heard from the simulator yet')
+                controlled = any(
+                    self.scenario.node(name) is not None
+                    for name in ('compliant_motion_control', 'controller')
+                )
+                if (
+                    controlled
+                    and self.scenario.node('simulator') is not None
+                    and monitor.latest('status') is None
+                ):
+                    # The loop is closed only once the controller answered a sample: before,
+                    # a lockstep simulator may still advance sample 0 on its timeout.
+                    missing.append('no /cosam/status heard from the controller yet')
                 if missing:
                     if now - started > self.args.ready_timeout:
                         self.failure = (
