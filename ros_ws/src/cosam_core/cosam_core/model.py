@@ -4,7 +4,7 @@ One YAML file describes it (`cosam_description/config/model.yaml` by default); t
 the planner, the four controller blocks and the tools all read it through `load_model`, so a
 change of the object is one change. The hand itself is the MJCF (`cosam_core.hand_model`).
 
-    object:   shape, radius [m], mass [kg], friction μ [-]
+    object:   shape and its sizes [m] (`OBJECT_SHAPES`), mass [kg], friction μ [-]
     grasp:    min_normal_force [N], max_normal_force [N], effort_margin [-],
               friction_margin [-], friction_use_limit [-]
 
@@ -15,17 +15,33 @@ grasp monitor's safe-hold threshold friction_use_limit · μ, so that friction u
 friction_margin lower than modelled does not make a planned force slip.
 """
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, field, fields
 import hashlib
 import json
 from pathlib import Path
-from typing import Any, Optional
+from typing import TYPE_CHECKING, Any, Optional
 
 import yaml
 
 from cosam_core.exceptions import InvalidInputError
 
-OBJECT_SHAPES = ('sphere',)
+if TYPE_CHECKING:
+    from cosam_core.surfaces import Surface
+
+# Each shape and the size fields it takes (every other size field must be absent):
+#   sphere:      radius R [m]
+#   ellipsoid:   semi_axes (a₁, a₂, a₃) along the body x, y, z [m]
+#   capsule:     radius ρ [m] and half_length h [m] of its cylinder, axis z (length 2(h + ρ))
+#   rounded_box: half_extents (a₁, a₂, a₃) [m] and edge_radius ρ [m] < every aᵢ
+OBJECT_SHAPES = {
+    'sphere': ('radius',),
+    'ellipsoid': ('semi_axes',),
+    'capsule': ('radius', 'half_length'),
+    'rounded_box': ('half_extents', 'edge_radius'),
+}
+SIZE_FIELDS = ('radius', 'semi_axes', 'half_length', 'half_extents', 'edge_radius')
+_TRIPLES = ('semi_axes', 'half_extents')
+MAX_SIZE = 1.0  # largest object size field [m]
 
 
 def _default_model_file() -> Path:
@@ -51,25 +67,92 @@ def _positive(
     return value
 
 
+def _positive_triple(owner: str, name: str, value: Any, upper: float) -> tuple:
+    if isinstance(value, (str, bytes, dict)) or not hasattr(value, '__len__') or len(value) != 3:
+        raise InvalidInputError(f'{owner}.{name} must be three numbers, got {value!r}', value)
+    return tuple(_positive(owner, f'{name}[{i}]', v, upper) for i, v in enumerate(value))
+
+
 @dataclass(frozen=True)
 class ObjectModel:
-    """The grasped object: shape ('sphere'), radius [m], mass [kg], friction μ [-] (Coulomb,
-    the same at every contact; eq. (3))."""
+    """The grasped object: shape (a key of `OBJECT_SHAPES`) with its size fields [m] (the
+    others None), mass [kg] (a homogeneous solid), friction μ [-] (Coulomb, the same at every
+    contact; eq. (3)). Its surface is `surface()`, its inertia `inertia()`."""
 
     shape: str
-    radius: float
     mass: float
     friction: float
+    radius: Optional[float] = None
+    semi_axes: Optional[tuple] = None
+    half_length: Optional[float] = None
+    half_extents: Optional[tuple] = None
+    edge_radius: Optional[float] = None
+    _surface: Any = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        if self.shape not in OBJECT_SHAPES:
+        if not isinstance(self.shape, str) or self.shape not in OBJECT_SHAPES:
             raise InvalidInputError(
                 f'object.shape {self.shape!r} is unknown (known: {", ".join(OBJECT_SHAPES)})',
                 self.shape,
             )
-        object.__setattr__(self, 'radius', _positive('object', 'radius', self.radius, 1.0))
+        sizes = OBJECT_SHAPES[self.shape]
+        for name in SIZE_FIELDS:
+            value = getattr(self, name)
+            if name not in sizes:
+                if value is not None:
+                    raise InvalidInputError(
+                        f'object.{name} does not apply to shape {self.shape} '
+                        f'(its sizes: {", ".join(sizes)})',
+                        value,
+                    )
+                continue
+            if value is None:
+                raise InvalidInputError(f'object.{name} is missing (shape {self.shape})', name)
+            checked = (
+                _positive_triple('object', name, value, MAX_SIZE)
+                if name in _TRIPLES
+                else _positive('object', name, value, MAX_SIZE)
+            )
+            object.__setattr__(self, name, checked)
+        if self.shape == 'rounded_box' and self.edge_radius >= min(self.half_extents):
+            raise InvalidInputError(
+                f'object.edge_radius {self.edge_radius!r} must be below every '
+                f'object.half_extents {list(self.half_extents)!r}',
+                self.edge_radius,
+            )
         object.__setattr__(self, 'mass', _positive('object', 'mass', self.mass, 100.0))
         object.__setattr__(self, 'friction', _positive('object', 'friction', self.friction, 10.0))
+
+    @property
+    def sizes(self) -> dict:
+        """The shape's size fields {name: value} (triples as lists)."""
+        return {
+            name: list(getattr(self, name)) if name in _TRIPLES else getattr(self, name)
+            for name in OBJECT_SHAPES[self.shape]
+        }
+
+    def as_dict(self) -> dict:
+        """{shape, its sizes, mass, friction}: what the model file holds (the ball's keys are
+        shape, radius, mass, friction)."""
+        return {'shape': self.shape, **self.sizes, 'mass': self.mass, 'friction': self.friction}
+
+    def surface(self) -> 'Surface':
+        """The object's `cosam_core.surfaces.Surface` in its body frame (centred at the body
+        origin, the axes of its sizes along the body axes): the one place a model's shape
+        becomes a surface; every user calls this (built once per model)."""
+        if self._surface is None:
+            from cosam_core import surfaces
+
+            if self.shape == 'sphere':
+                surface = surfaces.Sphere(self.radius)
+            elif self.shape == 'ellipsoid':
+                surface = surfaces.Ellipsoid(self.semi_axes)
+            elif self.shape == 'capsule':
+                surface = surfaces.Capsule(self.radius, self.half_length)
+            else:
+                surface = surfaces.RoundedBox(self.half_extents, self.edge_radius)
+            object.__setattr__(self, '_surface', surface)
+        return self._surface
 
 
 @dataclass(frozen=True)
@@ -134,7 +217,7 @@ class Model:
     grasp: GraspLimits
 
     def as_dict(self) -> dict:
-        return {'object': asdict(self.object), 'grasp': asdict(self.grasp)}
+        return {'object': self.object.as_dict(), 'grasp': asdict(self.grasp)}
 
     @property
     def fingerprint(self) -> str:
@@ -150,12 +233,14 @@ class Model:
     def differences(self, other: 'Model') -> list:
         """'section.field a vs b' for every value that differs from `other`'s."""
         mine, theirs = self.as_dict(), other.as_dict()
-        return [
-            f'{section}.{name} {value!r} vs {theirs[section][name]!r}'
-            for section, values in mine.items()
-            for name, value in values.items()
-            if theirs[section][name] != value
-        ]
+        out = []
+        for section, values in mine.items():
+            names = list(values) + [n for n in theirs[section] if n not in values]
+            for name in names:
+                here, there = values.get(name), theirs[section].get(name)
+                if here != there:
+                    out.append(f'{section}.{name} {here!r} vs {there!r}')
+        return out
 
     def with_overrides(self, overrides: dict) -> 'Model':
         """A copy with {'object': {...}, 'grasp': {...}} values replaced (checked)."""
@@ -176,7 +261,12 @@ def _merge(base: dict, overrides: dict) -> dict:
             )
         if not isinstance(values, dict):
             raise InvalidInputError(f'model section {section!r} must be a mapping', values)
-        merged.setdefault(section, {}).update(values)
+        target = merged.setdefault(section, {})
+        if section == 'object' and values.get('shape', target.get('shape')) != target.get('shape'):
+            # A new shape brings its own sizes: the old shape's do not carry over.
+            for name in SIZE_FIELDS:
+                target.pop(name, None)
+        target.update(values)
     return merged
 
 
@@ -194,14 +284,17 @@ def model_from_dict(data: Any, source: str = 'model') -> Model:
         values = data.get(section) or {}
         if not isinstance(values, dict):
             raise InvalidInputError(f'{source}: {section} must be a mapping', values)
-        known = [f.name for f in fields(cls)]
+        known = [f.name for f in fields(cls) if f.init]
         unknown = sorted(set(values) - set(known))
         if unknown:
             raise InvalidInputError(
                 f'{source}: unknown field {section}.{unknown[0]} (known: {", ".join(known)})',
                 unknown,
             )
-        missing = [name for name in known if name not in values]
+        required = [f.name for f in fields(cls) if f.init and f.name not in SIZE_FIELDS]
+        if cls is ObjectModel and isinstance(values.get('shape'), str):
+            required += OBJECT_SHAPES.get(values['shape'], ())
+        missing = [name for name in required if name not in values]
         if missing:
             raise InvalidInputError(f'{source}: {section}.{missing[0]} is missing', missing)
         try:

@@ -2,6 +2,9 @@
 # the grasp's forces. SI units. A scenario's `model:` section overrides single values; the run
 # script hands every node the same merged file (`model_file`), and nodes given different
 # models refuse to work together.
+# object.shape and its sizes [m] (cosam_core.model.OBJECT_SHAPES; each shape takes only its own):
+#   sphere: radius;  ellipsoid: semi_axes [a1, a2, a3];  capsule: radius, half_length (axis z);
+#   rounded_box: half_extents [a1, a2, a3], edge_radius (below every half-extent).
 object:
   shape: sphere           # the paper's ball (§5, Example 1)
   radius: 0.035           # R [m]
