@@ -2,6 +2,7 @@
 field, carried through the fingerprint, the differences and a file round trip, and turned into
 its `Surface` in one place (`ObjectModel.surface`)."""
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -132,3 +133,102 @@ def test_a_bad_shape_is_refused_naming_the_field(values: dict, message: str) -> 
     with pytest.raises(InvalidInputError, match=message) as error:
         model_from_dict(_object(**values), 'model file m.yaml')
     assert str(error.value).startswith('model file m.yaml: ') and '\n' not in str(error.value)
+
+
+# -- mass and inertia: a homogeneous solid of the shape, against MuJoCo's --------------------
+
+MASS = 0.08  # [kg]
+# Directions of the rounded box's mesh vertices (Fibonacci sphere); the hull's facets sit at
+# most ρ (1 − cos θ) ≈ 0.02 mm inside the surface, so its inertia agrees to a few 1e-4.
+MESH_DIRECTIONS = 4000
+MESH_RTOL = 1e-3
+
+
+def _fibonacci_sphere(n: int) -> np.ndarray:
+    i = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * i / n
+    turn = np.pi * (1.0 + 5.0**0.5) * i
+    r = np.sqrt(1.0 - z * z)
+    return np.column_stack([r * np.cos(turn), r * np.sin(turn), z])
+
+
+def _mujoco_inertia(add_geom) -> tuple[float, np.ndarray, np.ndarray]:
+    """(mass, centre, inertia tensor about it in the body frame) MuJoCo computes for a body
+    with the one geom `add_geom(spec, body)` adds."""
+    spec = mujoco.MjSpec()
+    body = spec.worldbody.add_body(name='object')
+    add_geom(spec, body)
+    model = spec.compile()
+    rotation = np.zeros(9)
+    mujoco.mju_quat2Mat(rotation, model.body_iquat[1])
+    rotation = rotation.reshape(3, 3)
+    tensor = rotation @ np.diag(model.body_inertia[1]) @ rotation.T
+    return float(model.body_mass[1]), model.body_ipos[1].copy(), tensor
+
+
+def _native(shape: str, size: list):
+    def add(spec, body):
+        body.add_geom(type=shape, size=size + [0.0] * (3 - len(size)), mass=MASS)
+
+    return add
+
+
+def _rounded_box_mesh(half_extents: np.ndarray, rho: float):
+    directions = _fibonacci_sphere(MESH_DIRECTIONS)
+    vertices = (half_extents - rho) * np.sign(directions) + rho * directions
+
+    def add(spec, body):
+        mesh = spec.add_mesh(name='rounded_box', uservert=vertices.ravel().tolist())
+        mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_CONVEX
+        body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname='rounded_box', mass=MASS)
+
+    return add
+
+
+@pytest.mark.parametrize(
+    'name, geom',
+    [
+        ('sphere', _native(mujoco.mjtGeom.mjGEOM_SPHERE, [0.035])),
+        ('ellipsoid', _native(mujoco.mjtGeom.mjGEOM_ELLIPSOID, [0.03, 0.03, 0.042])),
+        ('capsule', _native(mujoco.mjtGeom.mjGEOM_CAPSULE, [0.025, 0.03])),
+    ],
+)
+def test_the_inertia_is_mujocos_for_its_native_geom(name: str, geom) -> None:
+    obj = shaped(name).with_overrides({'object': {'mass': MASS}}).object
+    mass, centre, tensor = _mujoco_inertia(geom)
+    assert mass == pytest.approx(MASS)
+    np.testing.assert_allclose(centre, 0.0, atol=1e-12)
+    np.testing.assert_allclose(tensor, np.diag(obj.inertia()), rtol=1e-9, atol=1e-15)
+
+
+def test_the_rounded_box_inertia_is_mujocos_for_a_fine_mesh_of_it() -> None:
+    obj = shaped('rounded_box').with_overrides({'object': {'mass': MASS}}).object
+    mass, centre, tensor = _mujoco_inertia(
+        _rounded_box_mesh(np.array(obj.half_extents), obj.edge_radius)
+    )
+    assert mass == pytest.approx(MASS)
+    np.testing.assert_allclose(centre, 0.0, atol=1e-6)
+    expected = np.diag(obj.inertia())
+    np.testing.assert_allclose(tensor, expected, rtol=MESH_RTOL, atol=MESH_RTOL * expected.max())
+    # Without the rounding the edges add: MuJoCo's box of the same half-extents is heavier out.
+    _, _, box = _mujoco_inertia(_native(mujoco.mjtGeom.mjGEOM_BOX, list(obj.half_extents)))
+    assert (np.diag(box) > np.diag(expected) * (1.0 + 10.0 * MESH_RTOL)).all()
+
+
+def test_the_rounded_box_tends_to_mujocos_box_and_to_the_sphere() -> None:
+    extents = [0.03, 0.025, 0.035]
+    sharp = BALL.with_overrides(
+        {'object': {'shape': 'rounded_box', 'half_extents': extents, 'edge_radius': 1e-7}}
+    ).object
+    _, _, box = _mujoco_inertia(_native(mujoco.mjtGeom.mjGEOM_BOX, extents))
+    np.testing.assert_allclose(np.diag(sharp.inertia()) * MASS / sharp.mass, box, rtol=1e-5)
+    round_ = BALL.with_overrides(
+        {
+            'object': {
+                'shape': 'rounded_box',
+                'half_extents': [0.02 + 1e-9] * 3,
+                'edge_radius': 0.02,
+            }
+        }
+    ).object
+    np.testing.assert_allclose(round_.inertia(), 0.4 * round_.mass * 0.02**2, rtol=1e-6)

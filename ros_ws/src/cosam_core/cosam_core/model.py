@@ -21,9 +21,11 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Optional
 
+import numpy as np
 import yaml
 
 from cosam_core.exceptions import InvalidInputError
+from cosam_core.solid_inertia import solid_inertia
 
 if TYPE_CHECKING:
     from cosam_core.surfaces import Surface
@@ -135,6 +137,11 @@ class ObjectModel:
         """{shape, its sizes, mass, friction}: what the model file holds (the ball's keys are
         shape, radius, mass, friction)."""
         return {'shape': self.shape, **self.sizes, 'mass': self.mass, 'friction': self.friction}
+
+    def inertia(self) -> np.ndarray:
+        """Principal moments (I_xx, I_yy, I_zz) [kg m²] about the centre (the body origin) of
+        the homogeneous solid of this shape and mass (`cosam_core.solid_inertia`)."""
+        return solid_inertia(self.shape, self.sizes, self.mass)
 
     def surface(self) -> 'Surface':
         """The object's `cosam_core.surfaces.Surface` in its body frame (centred at the body
