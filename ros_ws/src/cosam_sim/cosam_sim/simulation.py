@@ -13,15 +13,16 @@ states, bit for bit.
 
 from dataclasses import dataclass, field, replace
 import hashlib
+import math
 from typing import Optional
 
 import mujoco
 import numpy as np
 import pinocchio as pin
 
-from cosam_core.contact_kinematics import contact_coordinates
+from cosam_core.contact_kinematics import contact_coordinates_of_tips
 from cosam_core.exceptions import InvalidInputError, KinematicsError
-from cosam_core.grasp_map import contact_frame
+from cosam_core.grasp_map import contact_frame_rotations
 from cosam_core.hand_model import HandModel, load_hand_model
 from cosam_core.inverse_kinematics import grasp_configuration
 from cosam_core.model import load_model
@@ -129,6 +130,7 @@ class HandSimulation:
         self._finger_bodies = [self._bodies_of_finger(i) for i in FINGERS]
         self._spin_locks = [self.model.equality(f'finger{i}_spin_lock').id for i in FINGERS]
         self.tip_radius = float(self.model.geom_size[self._tip_geoms[0], 0])
+        self._jacp = np.zeros((2, 3, self.model.nv))  # mj_jac's output, tip and ball
         self.targets = self.joint_positions().copy()
         self._apply_spin_locks()
         mujoco.mj_forward(self.model, self.data)
@@ -339,41 +341,44 @@ class HandSimulation:
         return [self._read(c, f) for c, f in zip(truth, frames, strict=True)], truth
 
     def _true_contacts(self) -> tuple[list, list]:
-        """Noise-free contacts, and each fingertip's (R_world_tip, tip centre [m])."""
+        """Noise-free contacts, and each fingertip's (R_world_tip, tip centre [m]); the
+        geometry of the three tips in one array evaluation."""
         forces = self.ball_contact_forces_world()
         R = self.config.ball_radius
         r = self.tip_radius
         ball_center = self.data.xpos[self._ball_body].copy()
         T_world_object = pin.SE3(self.data.xmat[self._ball_body].reshape(3, 3).copy(), ball_center)
+        tip_centers = self.data.site_xpos[self._tip_sites]  # (3, 3), copies
+        R_world_tips = self.data.site_xmat[self._tip_sites].reshape(len(FINGERS), 3, 3)
+        normals = ball_center - tip_centers
+        normals /= np.sqrt(np.vecdot(normals, normals))[:, None]
+        # Where the two spheres touch: on the line of centres, r from the tip centre.
+        points = tip_centers + r * normals
+        R_world_contacts = contact_frame_rotations(normals)
+        f_contacts = np.matvec(R_world_contacts.mT, np.array(forces))
+        normals_tip = np.matvec(R_world_tips.mT, normals)
+        etas = contact_coordinates_of_tips(T_world_object, R_world_tips, tip_centers, R, r)
+        slip = self._slip_speeds(points, normals)
+        threshold = self.config.contact_force_threshold
         result, frames = [], []
         for i, finger in enumerate(FINGERS):
-            site = self._tip_sites[i]
-            tip_center = self.data.site_xpos[site].copy()
-            R_world_tip = self.data.site_xmat[site].reshape(3, 3).copy()
-            T_world_tip = pin.SE3(R_world_tip, tip_center)
-            normal = ball_center - tip_center
-            normal /= np.linalg.norm(normal)
-            # Where the two spheres touch: on the line of centres, r from the tip centre.
-            point = tip_center + r * normal
-            _, R_world_contact = contact_frame(point, normal)
-            f_contact = R_world_contact.T @ forces[i]
-            in_contact = bool(f_contact[2] > self.config.contact_force_threshold)
-            eta = contact_coordinates(T_world_object, T_world_tip, R, r)
+            f_contact = f_contacts[i]
+            in_contact = bool(f_contact[2] > threshold)
             result.append(
                 TactileContact(
                     finger=finger,
                     in_contact=in_contact,
-                    point_world=point,
-                    normal_world=normal,
-                    point_fingertip=R_world_tip.T @ (point - tip_center),
-                    normal_fingertip=R_world_tip.T @ normal,
+                    point_world=points[i],
+                    normal_world=normals[i],
+                    point_fingertip=r * normals_tip[i],  # R_world_tip^T (point - tip centre)
+                    normal_fingertip=normals_tip[i],
                     force_contact=f_contact if in_contact else np.zeros(3),
-                    contact_coordinates=np.asarray(eta, dtype=float),
+                    contact_coordinates=etas[i],
                     friction_use=self._friction_use(f_contact) if in_contact else 0.0,
-                    slip_speed=self._slip_speed(point, normal, self._tip_bodies[i]),
+                    slip_speed=slip[i],
                 )
             )
-            frames.append((R_world_tip, tip_center))
+            frames.append((R_world_tips[i], tip_centers[i]))
         return result, frames
 
     def _friction_use(self, f_contact: np.ndarray) -> float:
@@ -403,16 +408,18 @@ class HandSimulation:
             reading.point_fingertip = R_world_tip.T @ (reading.point_world - tip_center)
         return reading
 
-    def _slip_speed(self, point: np.ndarray, normal: np.ndarray, tip_body: int) -> float:
-        """Tangential speed [m/s] of the tip's material point at `point` over the ball's."""
-        velocities = []
-        for body in (tip_body, self._ball_body):
-            jacp = np.zeros((3, self.model.nv))
-            mujoco.mj_jac(self.model, self.data, jacp, None, point, body)
-            velocities.append(jacp @ self.data.qvel)
-        relative = velocities[0] - velocities[1]
-        tangential = relative - (relative @ normal) * normal
-        return float(np.linalg.norm(tangential))
+    def _slip_speeds(self, points: np.ndarray, normals: np.ndarray) -> list:
+        """Per finger, the tangential speed [m/s] of the tip's material point at `points[i]`
+        over the ball's (normals[i] the contact normal)."""
+        jacp = self._jacp
+        speeds = []
+        for point, normal, tip_body in zip(points, normals, self._tip_bodies, strict=True):
+            mujoco.mj_jac(self.model, self.data, jacp[0], None, point, tip_body)
+            mujoco.mj_jac(self.model, self.data, jacp[1], None, point, self._ball_body)
+            relative = (jacp[0] - jacp[1]) @ self.data.qvel
+            tangential = relative - (relative @ normal) * normal
+            speeds.append(math.sqrt(tangential @ tangential))
+        return speeds
 
     # -- checks --------------------------------------------------------------------------
 
