@@ -278,3 +278,97 @@ def _same_readings(a: TactileReadings, b: TactileReadings) -> bool:
             or (np.array_equal(a.forces, b.forces) and np.array_equal(a.in_contact, b.in_contact))
         )
     )
+
+
+# -- tactile contacts straight to their CDR bytes --------------------------------------------
+
+# The Contact fields after finger and in_contact, all float64, in message order: the layout the
+# writer packs (checked against the message definition and, once, against rclpy's bytes).
+_CONTACT_FLOATS = (
+    ('point_world', 3),
+    ('normal_world', 3),
+    ('point_fingertip', 3),
+    ('normal_fingertip', 3),
+    ('force_contact', 3),
+    ('contact_coordinates', 5),
+    ('friction_use', 1),
+    ('slip_speed', 1),
+)
+_CDR_LITTLE_ENDIAN = b'\x00\x01\x00\x00'
+
+
+class ContactArrayWriter:
+    """The CDR bytes of a ContactArray straight from tactile contacts (cosam_sim's
+    TactileContact or anything with its fields), for `Publisher.publish(bytes)`: rclpy would
+    build some thirty Python objects a message (five nested messages a finger) and convert them
+    back to C for serialisation.
+
+    The layout is the message definitions' (std_msgs/Header, uint64 sample, a sequence of
+    Contact: uint8 finger, bool in_contact, 22 float64); the first message's bytes are also
+    deserialised by rclpy and compared with the message rclpy would have sent. If the
+    definitions differ or the messages do, every message is built as a ContactArray instead
+    (`exact` False).
+    """
+
+    def __init__(self, frame_id: str):
+        contact_fields = Contact.get_fields_and_field_types()
+        expected = {'finger': 'uint8', 'in_contact': 'boolean'}
+        for name, count in _CONTACT_FLOATS:
+            expected[name] = 'double' if count == 1 else f'double[{count}]'
+        expected.update(
+            (name, 'geometry_msgs/Point' if name.startswith('point') else 'geometry_msgs/Vector3')
+            for name, count in _CONTACT_FLOATS[:5]
+        )
+        self.exact = contact_fields == expected and list(
+            ContactArray.get_fields_and_field_types()
+        ) == ['header', 'sample', 'contacts']
+        self.frame_id = frame_id
+        frame = frame_id.encode() + b'\x00'
+        self._frame = struct.pack('<I', len(frame)) + frame
+        after_frame = 8 + len(self._frame)  # payload offset after the header
+        self._pad_sample = b'\x00' * (-after_frame % 8)
+        self._first_element = after_frame + len(self._pad_sample) + 12  # after sample, count
+        self._checked = False
+
+    def message(self, contacts: list, sample: int, stamp: Time) -> ContactArray:
+        """The same as a ContactArray message (rclpy's way)."""
+        msg = ContactArray(sample=int(sample), contacts=[contact_message(c) for c in contacts])
+        msg.header.stamp = stamp
+        msg.header.frame_id = self.frame_id
+        return msg
+
+    def serialize(self, contacts: list, sample: int, stamp: Time):
+        """The bytes of the ContactArray of `contacts` (in the order given) at `sample`
+        stamped `stamp`; a ContactArray message when not `exact`."""
+        if not self.exact:
+            return self.message(contacts, sample, stamp)
+        parts = [
+            _CDR_LITTLE_ENDIAN,
+            struct.pack('<iI', stamp.sec, stamp.nanosec),
+            self._frame,
+            self._pad_sample,
+            struct.pack('<QI', sample, len(contacts)),
+        ]
+        pos = self._first_element
+        for c in contacts:
+            values = np.empty(22)
+            values[0:3] = c.point_world
+            values[3:6] = c.normal_world
+            values[6:9] = c.point_fingertip
+            values[9:12] = c.normal_fingertip
+            values[12:15] = c.force_contact
+            values[15:20] = c.contact_coordinates
+            values[20] = c.friction_use
+            values[21] = c.slip_speed
+            pad = -(pos + 2) % 8
+            parts.append(struct.pack('<B?', c.finger, bool(c.in_contact)) + b'\x00' * pad)
+            parts.append(values.tobytes())
+            pos += 2 + pad + 176
+        data = b''.join(parts)
+        if not self._checked:
+            self._checked = True
+            # (CDR padding is not compared: rclpy's serialiser leaves it uninitialised.)
+            if deserialize_message(data, ContactArray) != self.message(contacts, sample, stamp):
+                self.exact = False
+                return self.message(contacts, sample, stamp)
+        return data
