@@ -444,14 +444,13 @@ class FailingSphere(Surface):
 
 
 def test_a_step_that_fails_leaves_the_estimator_as_it_was():
-    """A step with a late frame to insert at sample 1, whose surface queries fail while it
-    recomputes sample 2, raises; the estimator then goes on exactly as if it had never been
-    called (the frame is not kept, samples 1 and 2 keep their estimates), late frames for the
-    same samples included."""
+    """A step with a late frame for sample 1, whose surface queries fail, raises; the
+    estimator then goes on exactly as if it had never been called (the frame not kept, every
+    kept sample's estimate as before), late frames for the same samples included."""
     path = spinning_lift(6, NOISY.sample_period)
     prior = PoseEstimate(path[0].T_world_object, np.diag(PRIOR_SIGMA**2))
     surface = FailingSphere()
-    clean = ObjectStateEstimator(BALL, NOISY, prior)
+    clean = ObjectStateEstimator(surface, NOISY, prior)
     failing = ObjectStateEstimator(surface, NOISY, prior)
     frames = [
         CameraFrame(
@@ -461,7 +460,7 @@ def test_a_step_that_fails_leaves_the_estimator_as_it_was():
     ]
     for k, truth in enumerate(path):
         if k == 3:
-            surface.successes = 3 * 3  # sample 1 (up to three linearisations), then fail
+            surface.successes = 2  # the third contact's query fails
             with pytest.raises(KinematicsError, match='failed'):
                 failing.step(k, truth.tips, truth.contacts(), frames[1])
             assert surface.successes == 0
@@ -609,17 +608,25 @@ def test_fewer_than_two_contacts_hold_the_estimate_on_odometry():
 # The camera ---------------------------------------------------------------------------------
 
 
-def test_a_late_frame_applied_at_its_capture_sample_gives_the_on_time_estimate():
-    """Frames arriving 3 samples after their capture give, once arrived, the estimates of
-    every sample that the same frames gave when they came on time (to rounding)."""
+# A late frame is fused at its capture sample to first order (the later samples' contact
+# linearisations are not recomputed): its estimates equal the on-time ones within these.
+LATE_POSITION_TOLERANCE = 1e-5  # [m] (the contacts σ is 5e-4)
+LATE_ORIENTATION_TOLERANCE = 1e-4  # [rad] (the camera σ is 1.7e-2)
+LATE_COVARIANCE_TOLERANCE = 1e-2  # relative, in the on-time covariance's metric
+
+
+@pytest.mark.parametrize('latency', [3, 25])
+def test_a_late_frame_applied_at_its_capture_sample_gives_the_on_time_estimate(latency):
+    """Frames arriving `latency` samples after their capture give, once all arrived, the
+    estimate (and covariance) the same frames gave on time, at the newest sample and at every
+    kept one (within the stated first-order tolerances, far below the noise)."""
     rng = np.random.default_rng(13)
-    path = spinning_lift(24, NOISY.sample_period)
+    path = spinning_lift(60, NOISY.sample_period)
     contacts = [noisy_contacts(rng, truth, NOISY) for truth in path]
     frames = [
         CameraFrame(k, noisy_pose(rng, truth.T_world_object, camera_sigma(NOISY)))
-        for k, truth in enumerate(path[:20])
+        for k, truth in enumerate(path[:30])
     ]
-    latency = 3
     on_time = ObjectStateEstimator(BALL, NOISY)
     late = ObjectStateEstimator(BALL, NOISY)
     for k, truth in enumerate(path):
@@ -632,14 +639,19 @@ def test_a_late_frame_applied_at_its_capture_sample_gives_the_on_time_estimate()
                 late.step(k, truth.tips, contacts[k], arriving)
             continue
         T_late, P_late = late.step(k, truth.tips, contacts[k], arriving)
-        assert late.report.replayed == (latency if arriving else 0)
-        if k >= len(frames) - 1 + latency:
-            assert np.abs(error(T_late, T_on_time)).max() < 1e-12
-            np.testing.assert_allclose(P_late, P_on_time, rtol=1e-9, atol=0.0)
-        # Every sample up to the newest applied frame equals its on-time estimate.
-        for j in range(max(0, k - NOISY.history_length + 1), k - latency + 1):
-            late_j, on_time_j = late.estimate_at(j), on_time.estimate_at(j)
-            assert np.abs(error(late_j.T_world_object, on_time_j.T_world_object)).max() < 1e-12
+        assert late.report.late_samples == (latency if arriving else 0)
+        assert late.report.camera_frames == (1 if arriving else 0)
+    assert late.report.dropped_frames == 0
+    for j in range(len(path) - NOISY.history_length, len(path)):
+        late_j, on_time_j = late.estimate_at(j), on_time.estimate_at(j)
+        e = error(late_j.T_world_object, on_time_j.T_world_object)
+        assert np.abs(e[0:3]).max() < LATE_POSITION_TOLERANCE, (j, e)
+        assert np.abs(e[3:6]).max() < LATE_ORIENTATION_TOLERANCE, (j, e)
+        # The late covariance in the on-time one's metric: I within the tolerance.
+        L = np.linalg.cholesky(on_time_j.covariance)
+        whitened = np.linalg.solve(L, np.linalg.solve(L, late_j.covariance).T)
+        assert np.abs(np.linalg.eigvalsh(whitened) - 1.0).max() < LATE_COVARIANCE_TOLERANCE
+    assert late_j.T_world_object == T_late and on_time_j.T_world_object == T_on_time
 
 
 def test_a_frame_older_than_the_history_is_dropped():

@@ -20,6 +20,7 @@ from cosam_core.object_estimation._algebra import determinant_3x3
 NORMAL_TOLERANCE = 1e-3
 # Accepted ‖RᵀR − I‖ (largest entry) of a camera frame's rotation.
 ROTATION_TOLERANCE = 1e-6
+_IDENTITY = np.eye(3)
 
 
 def _positive(owner: str, name: str, value: object) -> float:
@@ -89,7 +90,7 @@ class EstimatorConfig:
     unobserved_speed: float = 0.2
     unobserved_angular_speed: float = 2.0
     min_contacts: int = 2
-    history_length: int = 50
+    history_length: int = 30
     max_iterations: int = 8
     step_tolerance: float = 0.5
 
@@ -136,6 +137,31 @@ class EstimatorConfig:
         )
 
 
+def checked_poses(poses: object, name: str) -> tuple[pin.SE3, ...]:
+    """Copies of a sequence of finite pin.SE3 with rotation matrices, checked at once, else
+    InvalidInputError naming the first bad one (name[i])."""
+    poses = list(poses)
+    for i, T in enumerate(poses):
+        if not isinstance(T, pin.SE3):
+            raise InvalidInputError(
+                f'{name}[{i}] must be a pinocchio.SE3, got {type(T).__name__}', T
+            )
+    if not poses:
+        return ()
+    H = np.array([T.homogeneous for T in poses])
+    R = H[:, 0:3, 0:3]
+    finite = np.isfinite(H).all(axis=(1, 2))
+    orthonormal = np.abs(R.mT @ R - _IDENTITY).max(axis=(1, 2)) <= ROTATION_TOLERANCE
+    proper = np.linalg.det(R) >= 0.0
+    if not (finite.all() and orthonormal.all() and proper.all()):
+        i = int(np.flatnonzero(~(finite & orthonormal & proper))[0])
+        what = (
+            'has NaN or infinite entries' if not finite[i] else 'rotation is not a rotation matrix'
+        )
+        raise InvalidInputError(f'{name}[{i}] {what}', poses[i])
+    return tuple(pin.SE3(T) for T in poses)
+
+
 def checked_pose(T: object, name: str) -> pin.SE3:
     """A copy of T if it is a finite pin.SE3 with a rotation matrix, else InvalidInputError."""
     if not isinstance(T, pin.SE3):
@@ -143,7 +169,7 @@ def checked_pose(T: object, name: str) -> pin.SE3:
     R, p = T.rotation, T.translation
     if not (np.isfinite(R).all() and np.isfinite(p).all()):
         raise InvalidInputError(f'{name} has NaN or infinite entries', T)
-    if np.abs(R.T @ R - np.eye(3)).max() > ROTATION_TOLERANCE or determinant_3x3(R) < 0.0:
+    if np.abs(R.T @ R - _IDENTITY).max() > ROTATION_TOLERANCE or determinant_3x3(R) < 0.0:
         raise InvalidInputError(f'{name} rotation is not a rotation matrix', T)
     return pin.SE3(T)
 
@@ -254,7 +280,8 @@ class StepReport:
     status: `EstimatorStatus`; contacts: contacts fused in the update; odometry_contacts:
     contacts that carried the prediction (in contact at both samples); camera_frames: camera
     frames fused at this sample (late ones included); iterations: Gauss–Newton steps taken;
-    replayed: samples recomputed by this call because late frames were inserted before them;
+    late_samples: how late [samples] the latest of this call's late frames was (how far back
+    its update reached);
     dropped_frames: camera frames dropped so far (captured before the kept history, or at a
     sample that had no step).
     """
@@ -265,7 +292,7 @@ class StepReport:
     odometry_contacts: int = 0
     camera_frames: int = 0
     iterations: int = 0
-    replayed: int = 0
+    late_samples: int = 0
     dropped_frames: int = 0
 
 

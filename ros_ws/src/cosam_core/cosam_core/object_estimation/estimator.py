@@ -1,18 +1,27 @@
 """`ObjectStateEstimator`: the object pose g_po and its covariance, sample by sample, from grasp
 odometry, tactile contacts and camera frames, late frames included (see the package docstring).
 
-Out-of-sequence camera frames: every sample's inputs (tip poses, contacts, the camera frames
-captured at it) and its estimate before and after are kept for `history_length` samples. A
-frame that arrives late is inserted into the sample it was captured at, and that sample and
-all later ones are recomputed from the kept estimate before it with their own inputs, so the
-result is the one the frame would have given on time. Frames captured before the oldest kept
-sample, or at a sample that had no step, are dropped (counted in `StepReport.dropped_frames`).
+Out-of-sequence camera frames (stochastic cloning): the estimator keeps the estimates of the
+last `history_length` samples with their joint covariance Σ (6n × 6n, each sample's error in
+its own body frame), a fixed-lag smoother run forward. A new sample's error is the previous
+one's plus the odometry's (the error carries over unchanged in the body frame, `odometry`),
+so its cross-covariances are the previous sample's; the measurement update of the new sample
+changes its estimate by δ = T̂⁻¹ T (Gauss–Newton) and, through the cross-covariances U = Σ[:, k],
+every kept sample: mean by U P̂⁻¹ δ, Σ by − U P̂⁻¹ (P̂ − P) P̂⁻¹ Uᵀ (the Kalman update of the
+stacked state for a measurement of sample k alone). A frame captured at kept sample s that
+arrives later is one Kalman update of the stacked state with the residual log6(T_c⁻¹ T_s) at
+s's current (smoothed) estimate: every kept sample, the newest included, gets what the frame
+would have given on time, to first order in the correction (no sample is recomputed: the
+later samples' contact linearisations stay where they were). The cost of a sample is one
+rank-6 update of Σ, whatever the latency. Frames captured before the oldest kept sample, or
+at a sample that had no step, are dropped (counted in `StepReport.dropped_frames`). Until the
+estimator has an estimate (no prior, no frame yet) it keeps the samples' inputs; the first
+frame initialises it at its capture sample and the kept samples after it are stepped through.
 """
 
 from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass, field
-import itertools
+from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
@@ -28,27 +37,46 @@ from cosam_core.object_estimation.config import (
     TactileContacts,
     checked_covariance,
     checked_pose,
+    checked_poses,
 )
-from cosam_core.object_estimation.measurements import fuse_measurements
+from cosam_core.object_estimation.measurements import fuse_measurements, pose_linearisation
 from cosam_core.object_estimation.odometry import grasp_odometry, predict
 from cosam_core.surfaces import Surface
 
+# Largest m·n·k of a matrix product that OpenBLAS computes on one thread (its
+# GEMM_MULTITHREAD_THRESHOLD 4 × 65536).
+GEMM_SINGLE_THREAD_SIZE = 262144
+
 
 @dataclass(eq=False)
-class _Sample:
-    """One kept sample: its inputs, the inputs of the sample before it (for the odometry), and
-    its estimate before (the previous sample's posterior) and after."""
+class _Inputs:
+    """A sample's inputs, kept while the estimator has no estimate yet."""
 
     sample: int
     tips: tuple[pin.SE3, ...]
     contacts: TactileContacts
     frames: list[CameraFrame]
-    previous_sample: int | None
-    previous_tips: tuple[pin.SE3, ...] | None
-    previous_contacts: TactileContacts | None
-    before: PoseEstimate | None = None
-    after: PoseEstimate | None = None
-    report: StepReport | None = field(default=None)
+
+
+@dataclass(eq=False)
+class _Clones:
+    """The kept samples: slot of each sample (oldest first), each slot's reference pose T_ref
+    and mean offset o (estimate T_ref · exp6(o)), and the joint covariance Σ (6n, 6n) of the
+    slots' errors (slots not in use have zero rows); the newest sample's inputs."""
+
+    order: deque
+    slots: dict
+    references: list
+    offsets: np.ndarray
+    covariance: np.ndarray
+    tips: tuple
+    contacts: TactileContacts
+    rotation_rate: np.ndarray | None = None  # the last odometry's [rad/s], body frame
+
+    def estimate(self, slot: int) -> PoseEstimate:
+        block = slice(6 * slot, 6 * slot + 6)
+        P = self.covariance[block, block]
+        return PoseEstimate(self.references[slot] * pin.exp6(self.offsets[slot]), 0.5 * (P + P.T))
 
 
 class ObjectStateEstimator:
@@ -56,10 +84,10 @@ class ObjectStateEstimator:
     frame, [v; ω]) from the fingertips' forward kinematics, the tactile contacts and the
     camera (docs/estimation.md).
 
-    surface: the object's surface in its body frame (`cosam_core.surfaces`, e.g.
-    Sphere(model.object.radius)); config: `EstimatorConfig`; prior: an optional
-    `PoseEstimate` of the object at the first sample (T_world_object, covariance [m², rad²]),
-    from which the contacts initialise the estimate; without it the first camera frame does.
+    surface: the object's surface in its body frame (`cosam_core.surfaces`, e.g. the model's
+    `ObjectModel.surface()`); config: `EstimatorConfig`; prior: an optional `PoseEstimate` of
+    the object at the first sample (T_world_object, covariance [m², rad²]), from which the
+    contacts initialise the estimate; without it the first camera frame does.
     """
 
     def __init__(
@@ -82,31 +110,38 @@ class ObjectStateEstimator:
                 checked_covariance(prior[1], 'prior.covariance'),
             )
         )
-        self._samples: deque[_Sample] = deque()
+        self._camera_information = np.diag(1.0 / np.diag(config.camera_covariance()))
+        self._clones: _Clones | None = None
+        self._pending: deque[_Inputs] = deque()
+        self._last_sample: int | None = None
+        self._report: StepReport | None = None
         self._dropped = 0
         self._fingers: int | None = None
 
     @property
     def report(self) -> StepReport | None:
         """What the last `step` did (None before the first)."""
-        return self._samples[-1].report if self._samples else None
+        return self._report
 
     @property
     def status(self) -> EstimatorStatus:
         """The status of the last sample (`EstimatorStatus`)."""
-        report = self.report
-        return EstimatorStatus.UNINITIALISED if report is None else report.status
+        return EstimatorStatus.UNINITIALISED if self._report is None else self._report.status
 
     @property
     def estimate(self) -> PoseEstimate | None:
         """The estimate of the last sample (None if there is none yet)."""
-        return self._samples[-1].after if self._samples else None
+        clones = self._clones
+        return None if clones is None else clones.estimate(clones.slots[clones.order[-1]])
 
     def estimate_at(self, k: int) -> PoseEstimate | None:
-        """The estimate of kept sample k as it stands now (late frames included), or None if
-        k is not kept or had no estimate."""
-        index = self._index_of(k) if self._samples else None
-        return None if index is None else self._samples[index].after
+        """The estimate of kept sample k given everything fused so far (the later samples'
+        contacts and late frames included: smoothed), or None if k is not kept or had no
+        estimate."""
+        clones = self._clones
+        if clones is None or k not in clones.slots:
+            return None
+        return clones.estimate(clones.slots[k])
 
     def step(
         self,
@@ -117,161 +152,300 @@ class ObjectStateEstimator:
     ) -> tuple[pin.SE3, np.ndarray]:
         """Fuse control sample k: the tip frames g_pf_i(θ(k)) (`hand_model.fingertip_poses`),
         the tactile contacts at k, and the camera frames that arrived at k (captured at k or
-        earlier: late ones are applied at their capture sample and the samples after it
-        recomputed). Samples must increase; they may skip (the odometry then spans the gap).
+        earlier: late ones are fused at their capture sample, module docstring). Samples must
+        increase; they may skip (the odometry then spans the gap).
 
         Returns (T_world_object, covariance (6, 6)) of sample k; `report` says what it rests
         on. Raises EstimatorNotReadyError while there is no estimate (no prior and no camera
-        frame yet), InvalidInputError for malformed input.
+        frame yet), InvalidInputError for malformed input. A step that raises leaves the
+        estimator as it was.
         """
         k = self._checked_sample(k)
         tips = self._checked_tips(T_world_tips, contacts)
         frames = _checked_frames(camera, k)
-        previous = self._samples[-1] if self._samples else None
-        record = _Sample(
-            k,
-            tips,
-            contacts,
-            [f for f in frames if f.capture_sample == k],
-            None if previous is None else previous.sample,
-            None if previous is None else previous.tips,
-            None if previous is None else previous.contacts,
-        )
-        self._samples.append(record)
-        start = len(self._samples) - 1
-        inserted = []
-        for frame in frames:
-            if frame.capture_sample == k:
-                continue
-            index = self._index_of(frame.capture_sample)
-            if index is None:
-                self._dropped += 1
-                continue
-            inserted.append((index, frame))
-            start = min(start, index)
-        replayed = len(self._samples) - 1 - start
-        kept = [
-            (s.frames, s.before, s.after, s.report)
-            for s in itertools.islice(self._samples, start, len(self._samples) - 1)
-        ]
-        try:
-            for index, frame in inserted:
-                self._samples[index].frames = self._samples[index].frames + [frame]
-            for index in range(start, len(self._samples)):
-                before = self._samples[index - 1].after if index > 0 else self._samples[0].before
-                self._process(self._samples[index], before)
-        except Exception:
-            # A step that fails leaves the estimator as it was.
-            self._samples.pop()
-            self._dropped -= len(frames) - len(record.frames) - len(inserted)
-            for sample, state in zip(
-                itertools.islice(self._samples, start, None), kept, strict=True
-            ):
-                sample.frames, sample.before, sample.after, sample.report = state
-            raise
-        while len(self._samples) > self.config.history_length:
-            self._samples.popleft()
-        report = record.report
-        record.report = StepReport(
+        on_time = [f for f in frames if f.capture_sample == k]
+        late = [f for f in frames if f.capture_sample != k]
+        if self._clones is None:
+            report, clones = self._initialise(k, tips, contacts, on_time, late)
+        else:
+            report, clones = self._advance(self._clones, k, tips, contacts, on_time, late)
+        # Nothing below raises: the step is committed.
+        self._last_sample = k
+        self._dropped += report.dropped_frames
+        self._report = StepReport(
             report.sample,
             report.status,
             report.contacts,
             report.odometry_contacts,
             report.camera_frames,
             report.iterations,
-            replayed,
+            report.late_samples,
             self._dropped,
         )
-        if record.after is None:
+        if clones is None:
             raise EstimatorNotReadyError(
                 f'no estimate at sample {k}: no prior and no camera frame yet', k
             )
-        return pin.SE3(record.after.T_world_object), record.after.covariance.copy()
+        self._clones = clones
+        self._pending.clear()
+        return self.estimate
 
-    def _process(self, record: _Sample, before: PoseEstimate | None) -> None:
-        """Compute record.after from `before` and the record's inputs."""
-        config = self.config
-        record.before = before
-        frames = list(record.frames)
-        odometry_contacts = 0
-        if before is None:
-            if record.previous_sample is None and self.prior is not None:
-                prediction = self.prior
-            elif frames:
-                prediction = PoseEstimate(frames[0].T_world_object, config.camera_covariance())
-                frames = frames[1:]
-            else:
-                record.after = None
-                record.report = StepReport(
-                    record.sample, EstimatorStatus.UNINITIALISED, dropped_frames=self._dropped
-                )
-                return
+    def _initialise(
+        self,
+        k: int,
+        tips: tuple[pin.SE3, ...],
+        contacts: TactileContacts,
+        on_time: list[CameraFrame],
+        late: list[CameraFrame],
+    ) -> tuple[StepReport, _Clones | None]:
+        """The step of a sample while there is no estimate: keep the inputs; the prior (at
+        the first sample) or the earliest kept sample with a frame starts the estimate, and
+        the kept samples after it are stepped through. The kept inputs change only when the
+        step is committed."""
+        pending = list(self._pending)
+        by_sample = {inputs.sample: index for index, inputs in enumerate(pending)}
+        frames_at = {index: list(inputs.frames) for index, inputs in enumerate(pending)}
+        dropped = 0
+        latest = 0
+        for frame in late:
+            index = by_sample.get(frame.capture_sample)
+            if index is None:
+                dropped += 1
+                continue
+            frames_at[index].append(frame)
+            latest = max(latest, k - frame.capture_sample)
+        pending.append(_Inputs(k, tips, contacts, list(on_time)))
+        frames_at[len(pending) - 1] = list(on_time)
+        if self._last_sample is None and self.prior is not None:
+            start = len(pending) - 1
         else:
-            dt = (record.sample - record.previous_sample) * config.sample_period
-            both = record.contacts.in_contact & record.previous_contacts.in_contact
-            fingers = np.flatnonzero(both)
-            odometry = grasp_odometry(
-                before.T_world_object,
-                [record.previous_tips[i] for i in fingers],
-                [record.tips[i] for i in fingers],
-                record.previous_contacts.points[fingers],
-                record.contacts.points[fingers],
-                dt,
-                config,
+            start = next((i for i in range(len(pending)) if frames_at[i]), None)
+        if start is None:
+            self._pending = deque(
+                [
+                    _Inputs(inputs.sample, inputs.tips, inputs.contacts, frames_at[i])
+                    for i, inputs in enumerate(pending)
+                ][-self.config.history_length :]
             )
-            prediction = predict(before, odometry, dt, config)
-            odometry_contacts = odometry.contacts
-        used = record.contacts.in_contact
-        count = record.contacts.count
+            return StepReport(k, EstimatorStatus.UNINITIALISED, dropped_frames=dropped), None
+        first = pending[start]
+        report, clones = self._first(first, frames_at[start])
+        for index in range(start + 1, len(pending)):
+            inputs = pending[index]
+            report, clones = self._advance(
+                clones, inputs.sample, inputs.tips, inputs.contacts, frames_at[index], []
+            )
+        return (
+            StepReport(
+                report.sample,
+                report.status,
+                report.contacts,
+                report.odometry_contacts,
+                sum(len(frames_at[i]) for i in range(start, len(pending)))
+                if start < len(pending) - 1
+                else report.camera_frames,
+                report.iterations,
+                latest,
+                dropped,
+            ),
+            clones,
+        )
+
+    def _first(self, inputs: _Inputs, frames: list[CameraFrame]) -> tuple[StepReport, _Clones]:
+        """The first estimate, at inputs.sample: from the prior, else the first frame."""
+        config = self.config
+        from_prior = self._last_sample is None and self.prior is not None
+        if from_prior:
+            prediction = self.prior
+        else:
+            prediction = PoseEstimate(frames[0].T_world_object, config.camera_covariance())
+        n = config.history_length
+        clones = _Clones(
+            deque([inputs.sample]),
+            {inputs.sample: 0},
+            [prediction.T_world_object] + [None] * (n - 1),
+            np.zeros((n, 6)),
+            np.zeros((6 * n, 6 * n)),
+            inputs.tips,
+            inputs.contacts,
+        )
+        clones.covariance[0:6, 0:6] = prediction.covariance
+        count, posterior, iterations = self._update(
+            inputs, prediction, frames if from_prior else frames[1:]
+        )
+        self._commit_update(clones, 0, prediction, posterior)
+        status = EstimatorStatus.TRACKING if frames or count else EstimatorStatus.ODOMETRY
+        return StepReport(inputs.sample, status, count, 0, len(frames), iterations), clones
+
+    def _advance(
+        self,
+        clones: _Clones,
+        k: int,
+        tips: tuple[pin.SE3, ...],
+        contacts: TactileContacts,
+        on_time: list[CameraFrame],
+        late: list[CameraFrame],
+    ) -> tuple[StepReport, _Clones]:
+        """One sample on top of `clones`: late frames, the odometry's prediction, the
+        measurement update; returns the report and the clones (changed only once nothing can
+        raise any more)."""
+        config = self.config
+        offsets, covariance = clones.offsets, clones.covariance
+        dropped, fused, latest = 0, 0, 0
+        for frame in late:
+            slot = clones.slots.get(frame.capture_sample)
+            if slot is None:
+                dropped += 1
+                continue
+            offsets, covariance = self._late_frame(clones, offsets, covariance, slot, frame)
+            fused += 1
+            latest = max(latest, k - frame.capture_sample)
+        previous_sample = clones.order[-1]
+        previous_slot = clones.slots[previous_sample]
+        block = slice(6 * previous_slot, 6 * previous_slot + 6)
+        P_previous = covariance[block, block]
+        before = PoseEstimate(
+            clones.references[previous_slot] * pin.exp6(offsets[previous_slot]),
+            0.5 * (P_previous + P_previous.T),
+        )
+        dt = (k - previous_sample) * config.sample_period
+        fingers = np.flatnonzero(contacts.in_contact & clones.contacts.in_contact)
+        odometry = grasp_odometry(
+            before.T_world_object,
+            [clones.tips[i] for i in fingers],
+            [tips[i] for i in fingers],
+            clones.contacts.points[fingers],
+            contacts.points[fingers],
+            dt,
+            config,
+            None if clones.rotation_rate is None else clones.rotation_rate * dt,
+        )
+        prediction = predict(before, odometry, dt, config)
+        count, posterior, iterations = self._update(
+            _Inputs(k, tips, contacts, on_time), prediction, on_time
+        )
+        # Commit (nothing below raises, so `clones` is changed in place): a new clone of the
+        # previous sample's errors, then the update spread to every kept sample.
+        order, slots = clones.order, clones.slots
+        if len(order) < config.history_length:
+            slot = len(order)
+        else:
+            slot = slots.pop(order.popleft())
+        column = covariance[:, block].copy()
+        new = slice(6 * slot, 6 * slot + 6)
+        covariance[:, new] = column
+        covariance[new, :] = column.T
+        covariance[new, new] = prediction.covariance
+        offsets[slot] = 0.0
+        clones.references[slot] = prediction.T_world_object
+        order.append(k)
+        slots[k] = slot
+        clones.offsets, clones.covariance = offsets, covariance
+        clones.tips, clones.contacts = tips, contacts
+        clones.rotation_rate = odometry.displacement[3:6] / dt if len(fingers) else None
+        self._commit_update(clones, slot, prediction, posterior)
+        result = clones
+        status = (
+            EstimatorStatus.TRACKING if count or on_time or fused else EstimatorStatus.ODOMETRY
+        )
+        return (
+            StepReport(
+                k,
+                status,
+                count,
+                odometry.contacts,
+                len(on_time) + fused,
+                iterations,
+                latest,
+                dropped,
+            ),
+            result,
+        )
+
+    def _update(
+        self, inputs: _Inputs, prediction: PoseEstimate, frames: list[CameraFrame]
+    ) -> tuple[int, PoseEstimate | None, int]:
+        """The measurement update of a sample (Gauss–Newton over its contacts and on-time
+        frames): (contacts fused, posterior or None if there was nothing to fuse, steps)."""
+        config = self.config
+        contacts = inputs.contacts
+        used = contacts.in_contact
+        count = contacts.count
         if count < config.min_contacts:
             used = np.zeros_like(used)
             count = 0
         if count == 0 and not frames:
-            # Nothing to fuse: the prediction (or the camera frame that initialised it).
-            record.after = prediction
-            status = EstimatorStatus.TRACKING if record.frames else EstimatorStatus.ODOMETRY
-            record.report = StepReport(
-                record.sample, status, 0, odometry_contacts, len(record.frames), 0
-            )
-            return
+            return 0, None, 0
         fused = fuse_measurements(
             prediction,
             self.surface,
-            record.contacts.points[used],
-            record.contacts.normals[used],
+            contacts.points[used],
+            contacts.normals[used],
             frames,
             config,
         )
-        record.after = fused.estimate
-        record.report = StepReport(
-            record.sample,
-            EstimatorStatus.TRACKING,
-            count,
-            odometry_contacts,
-            len(record.frames),
-            fused.iterations,
-        )
+        return count, fused.estimate, fused.iterations
 
-    def _index_of(self, sample: int) -> int | None:
-        """Index of the kept sample `sample`, or None."""
-        first = self._samples[0].sample
-        if sample < first:
-            return None
-        # Samples increase but may skip: search back from the newest.
-        for index in range(len(self._samples) - 1, -1, -1):
-            if self._samples[index].sample == sample:
-                return index
-            if self._samples[index].sample < sample:
-                return None
-        return None
+    @staticmethod
+    def _commit_update(
+        clones: _Clones, slot: int, prediction: PoseEstimate, posterior: PoseEstimate | None
+    ) -> None:
+        """The measurement update of `slot` spread to every kept sample (module docstring),
+        in place on `clones` (its arrays are this step's own)."""
+        if posterior is None:
+            return
+        block = slice(6 * slot, 6 * slot + 6)
+        used = 6 * len(clones.order)  # slots are filled in order: the first ones are in use
+        U = clones.covariance[:used, block].copy()
+        P_hat_inverse = np.linalg.inv(prediction.covariance)
+        delta = pin.log6(prediction.T_world_object.actInv(posterior.T_world_object)).vector
+        M = P_hat_inverse - P_hat_inverse @ posterior.covariance @ P_hat_inverse
+        UM = U @ M
+        # In row chunks of a single-threaded BLAS product: OpenBLAS threads larger ones, and
+        # its threads cost far more than they save at these sizes on a busy machine.
+        chunk = max(6, GEMM_SINGLE_THREAD_SIZE // (6 * used))
+        for start in range(0, used, chunk):
+            rows = slice(start, min(start + chunk, used))
+            clones.covariance[rows, :used] -= UM[rows] @ U.T
+        clones.offsets[: used // 6] += (U @ (P_hat_inverse @ delta)).reshape(-1, 6)
+        clones.covariance[block, block] = posterior.covariance
+        clones.offsets[slot] = 0.0
+        clones.references[slot] = posterior.T_world_object
+
+    def _late_frame(
+        self,
+        clones: _Clones,
+        offsets: np.ndarray,
+        covariance: np.ndarray,
+        slot: int,
+        frame: CameraFrame,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """A late frame of kept `slot`: one Kalman update of every kept sample with the
+        residual log6(T_c⁻¹ T_s) at the slot's current estimate (new arrays)."""
+        block = slice(6 * slot, 6 * slot + 6)
+        offset = offsets[slot]
+        T_s = clones.references[slot] * pin.exp6(offset)
+        r, J_log, _ = pose_linearisation(T_s, frame.T_world_object, self._camera_information)
+        J = J_log @ pin.Jexp6(offset)
+        used = 6 * len(clones.order)
+        column = covariance[:used, block]
+        S = J @ covariance[block, block] @ J.T + self.config.camera_covariance()
+        gain = np.linalg.solve(S, J @ column.T).T  # Σ[:, s] Jᵀ S⁻¹ (6n, 6)
+        offsets = offsets.copy()
+        offsets[: used // 6] -= (gain @ r).reshape(-1, 6)
+        covariance = covariance.copy()
+        JC = J @ column.T
+        chunk = max(6, GEMM_SINGLE_THREAD_SIZE // (6 * used))
+        for start in range(0, used, chunk):
+            rows = slice(start, min(start + chunk, used))
+            covariance[rows, :used] -= gain[rows] @ JC
+        return offsets, covariance
 
     def _checked_sample(self, k: int) -> int:
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 0:
             raise InvalidInputError(f'the sample k must be an integer >= 0, got {k!r}', k)
-        if self._samples and k <= self._samples[-1].sample:
-            raise InvalidInputError(
-                f'sample {k} does not follow sample {self._samples[-1].sample}', k
-            )
+        if self._last_sample is not None and k <= self._last_sample:
+            raise InvalidInputError(f'sample {k} does not follow sample {self._last_sample}', k)
         return int(k)
 
     def _checked_tips(
@@ -279,7 +453,7 @@ class ObjectStateEstimator:
     ) -> tuple[pin.SE3, ...]:
         if not isinstance(contacts, TactileContacts):
             raise InvalidInputError('contacts must be TactileContacts', contacts)
-        tips = tuple(checked_pose(T, f'T_world_tips[{i}]') for i, T in enumerate(T_world_tips))
+        tips = checked_poses(T_world_tips, 'T_world_tips')
         if len(tips) != len(contacts.in_contact):
             raise InvalidInputError(
                 f'{len(tips)} tip frames for {len(contacts.in_contact)} contacts', T_world_tips

@@ -42,7 +42,7 @@ from cosam_core.exceptions import InvalidInputError
 from cosam_core.grasp_map import contact_frame_rotations
 from cosam_core.object_estimation._algebra import inverse_2x2, skew_matrices
 from cosam_core.object_estimation.config import CameraFrame, EstimatorConfig, PoseEstimate
-from cosam_core.surfaces import Surface
+from cosam_core.surfaces import Sphere, Surface
 
 # Most halvings of a Gauss–Newton step that raised the cost.
 MAX_STEP_HALVINGS = 10
@@ -85,33 +85,35 @@ def normal_tangents(normals: np.ndarray) -> np.ndarray:
     return contact_frame_rotations(normals)[:, :, 0:2]
 
 
-def contact_linearisation(
-    surface: Surface,
-    T_world_object: pin.SE3,
-    points: np.ndarray,
-    normals: np.ndarray,
-    config: EstimatorConfig,
-    tangents: np.ndarray | None = None,
-) -> Linearisation:
-    """Residuals (signed distance, normal misalignment) of k measured contacts at the object
-    pose T_world_object, with their Jacobian and noise information (module docstring).
+class ContactTerms(NamedTuple):
+    """Per-contact residuals (k, 3) = [r_d [m], r_n (2) [-]], Jacobians (k, 3, 6) and noise
+    information blocks (k, 3, 3) of k contacts (`contact_terms`)."""
 
-    surface: the object's surface in its body frame; points (k, 3) [m] and inward unit normals
-    (k, 3), world frame; config: σ_point [m], σ_normal [rad], contact_offset [m]; tangents:
-    B (k, 3, 2), the tangent axes of the measured normals (`normal_tangents`; computed when
-    None). Returns r (3k,) = per contact [r_d [m], r_n (2) [-]], J (3k, 6), Σ⁻¹ (3k, 3k).
-    """
-    points = np.asarray(points, dtype=float).reshape(-1, 3)
-    normals = np.asarray(normals, dtype=float).reshape(-1, 3)
-    k = len(points)
-    if tangents is None:
-        tangents = normal_tangents(normals)
-    R = T_world_object.rotation
-    local = (points - T_world_object.translation) @ R  # p = T⁻¹ c, (k, 3)
+    residual: np.ndarray
+    jacobian: np.ndarray
+    information: np.ndarray
+
+
+def _surface_derivatives(
+    surface: Surface, local: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Outward normals ν (k, 3), signed distances d (k,) [m] and normal derivatives
+    S = ∂ν/∂p (k, 3, 3) [1/m] at the closest surface points of the body-frame points (k, 3).
+
+    A `Sphere` in closed form (q = p − centre: ν = q/‖q‖, d = ‖q‖ − ρ, S = (I − ννᵀ)/‖q‖,
+    which is E₂ K (I + d K)⁻¹ E₂ᵀ with K = I/ρ, chart-free); any other surface through its
+    closest points and patch geometry."""
+    k = len(local)
+    if type(surface) is Sphere:
+        offset = local - surface.centre
+        length = np.sqrt(np.vecdot(offset, offset))
+        if not length.all():
+            raise InvalidInputError('a contact point at the sphere centre has no normal', local)
+        nu = offset / length[:, None]
+        S = (np.eye(3) - nu[:, :, None] * nu[:, None, :]) / length[:, None, None]
+        return nu, length - surface.radius, S
     nu = np.empty((k, 3))
     distance = np.empty(k)
-    E2 = np.empty((k, 3, 2))
-    K = np.empty((k, 2, 2))
     S = np.empty((k, 3, 3))
     for i in range(k):
         closest = surface.closest_point(local[i])
@@ -121,12 +123,39 @@ def contact_linearisation(
         except InvalidInputError:
             # A chart singularity (a sphere's pole): the chart-free derivative instead.
             S[i] = _normal_derivative(surface, local[i])
-            E2[i], K[i] = np.zeros((3, 2)), np.zeros((2, 2))
             continue
-        E2[i], K[i] = geometry.frame[:, 0:2], geometry.curvature
+        E2, K = geometry.frame[:, 0:2], geometry.curvature
         # S = E₂ K (I + d K)⁻¹ E₂ᵀ: ∂ν/∂p.
-        S[i] = E2[i] @ K[i] @ inverse_2x2(np.eye(2) + distance[i] * K[i]) @ E2[i].T
-    dp = np.zeros((k, 3, 6))  # ∂p/∂δ = [−I, [p]×]
+        S[i] = E2 @ K @ inverse_2x2(np.eye(2) + distance[i] * K) @ E2.T
+    return nu, distance, S
+
+
+def contact_terms(
+    surface: Surface,
+    T_world_object: pin.SE3,
+    points: np.ndarray,
+    normals: np.ndarray,
+    config: EstimatorConfig,
+    tangents: np.ndarray | None = None,
+) -> ContactTerms:
+    """Residuals (signed distance, normal misalignment) of k measured contacts at the object
+    pose T_world_object, with their Jacobians and noise information, per contact (module
+    docstring).
+
+    surface: the object's surface in its body frame; points (k, 3) [m] and inward unit normals
+    (k, 3), world frame; config: σ_point [m], σ_normal [rad], contact_offset [m]; tangents:
+    B (k, 3, 2), the tangent axes of the measured normals (`normal_tangents`; computed when
+    None).
+    """
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
+    normals = np.asarray(normals, dtype=float).reshape(-1, 3)
+    k = len(points)
+    if tangents is None:
+        tangents = normal_tangents(normals)
+    R = T_world_object.rotation
+    local = (points - T_world_object.translation) @ R  # p = T⁻¹ c, (k, 3)
+    nu, distance, S = _surface_derivatives(surface, local)
+    dp = np.empty((k, 3, 6))  # ∂p/∂δ = [−I, [p]×]
     dp[:, :, 0:3] = -np.eye(3)
     dp[:, :, 3:6] = skew_matrices(local)
     BtR = tangents.mT @ R
@@ -143,11 +172,49 @@ def contact_linearisation(
         config.contact_point_sigma** 2 * normal_noise @ normal_noise.mT
         + config.contact_normal_sigma** 2 * np.eye(2)
     )
+    information = np.zeros((k, 3, 3))
+    information[:, 0, 0] = config.contact_point_sigma**-2
+    information[:, 1:3, 1:3] = inverse_2x2(normal_covariance)
+    return ContactTerms(residual, jacobian, information)
+
+
+def contact_linearisation(
+    surface: Surface,
+    T_world_object: pin.SE3,
+    points: np.ndarray,
+    normals: np.ndarray,
+    config: EstimatorConfig,
+    tangents: np.ndarray | None = None,
+) -> Linearisation:
+    """`contact_terms` stacked: r (3k,) = per contact [r_d [m], r_n (2) [-]], J (3k, 6) and
+    the block-diagonal Σ⁻¹ (3k, 3k)."""
+    terms = contact_terms(surface, T_world_object, points, normals, config, tangents)
+    k = len(terms.residual)
     information = np.zeros((3 * k, 3 * k))
-    for i, block in enumerate(inverse_2x2(normal_covariance)):
-        information[3 * i, 3 * i] = config.contact_point_sigma**-2
-        information[3 * i + 1 : 3 * i + 3, 3 * i + 1 : 3 * i + 3] = block
-    return Linearisation(residual.reshape(-1), jacobian.reshape(-1, 6), information)
+    for i, block in enumerate(terms.information):
+        information[3 * i : 3 * i + 3, 3 * i : 3 * i + 3] = block
+    return Linearisation(terms.residual.reshape(-1), terms.jacobian.reshape(-1, 6), information)
+
+
+def sphere_centre_measurement(
+    surface: Sphere, points: np.ndarray, normals: np.ndarray, config: EstimatorConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """The contacts of a sphere in closed form: each contact (point c, inward normal n) puts
+    the sphere's centre at z = c + (ρ + contact_offset) n, with the error σ_point along n and
+    √(σ_point² + (ρ + offset)² σ_normal²) across it (the point's error, and the normal's turn
+    over the lever ρ); the contact residuals (r_d, r_n) of `contact_terms` are these, to first
+    order. Returns their information-weighted mean z̄ (3,) [m] (world frame) and its
+    information W = Σ W_i (3, 3) [1/m²]: the centre's measurement, linear in the pose."""
+    lever = surface.radius + config.contact_offset
+    along = config.contact_point_sigma**-2
+    across = 1.0 / (config.contact_point_sigma**2 + lever**2 * config.contact_normal_sigma**2)
+    centres = points + lever * normals
+    # W_i = across I + (along − across) n nᵀ.
+    information = len(points) * across * np.eye(3) + (along - across) * (normals.T @ normals)
+    weighted = across * np.add.reduce(centres, axis=0) + (along - across) * (
+        normals.T @ np.vecdot(normals, centres)
+    )
+    return np.linalg.solve(information, weighted), information
 
 
 def pose_linearisation(
@@ -184,25 +251,44 @@ def fuse_measurements(
     (T_world_object, covariance H⁻¹ (6, 6) of the last linearisation, in the object's body
     frame) and the steps taken.
     """
-    camera_information = np.linalg.inv(config.camera_covariance())
+    camera_information = np.diag(1.0 / np.diag(config.camera_covariance()))
     prior_information = np.linalg.inv(prediction.covariance)
-    tangents = normal_tangents(normals)
+    ball = type(surface) is Sphere and len(points)
+    if ball:
+        centre, centre_information = sphere_centre_measurement(surface, points, normals, config)
+    else:
+        tangents = normal_tangents(normals)
 
     def linearise(T: pin.SE3) -> tuple[float, np.ndarray, np.ndarray]:
-        parts = [pose_linearisation(T, prediction.T_world_object, prior_information)]
-        parts += [
-            pose_linearisation(T, frame.T_world_object, camera_information) for frame in camera
-        ]
-        if len(points):
-            parts.append(contact_linearisation(surface, T, points, normals, config, tangents))
-        cost = 0.0
-        H = np.zeros((6, 6))
-        g = np.zeros(6)
-        for r, J, W in parts:
-            Wr = W @ r
-            cost += float(r @ Wr)
-            H += J.T @ W @ J
-            g += J.T @ Wr
+        r, J, W = pose_linearisation(T, prediction.T_world_object, prior_information)
+        JtW = J.T @ W
+        H = JtW @ J
+        g = JtW @ r
+        cost = float(r @ W @ r)
+        for frame in camera:
+            r, J, W = pose_linearisation(T, frame.T_world_object, camera_information)
+            JtW = J.T @ W
+            H += JtW @ J
+            g += JtW @ r
+            cost += float(r @ W @ r)
+        if ball:
+            # r = R c₀ + t − z (world), ∂r/∂δ = [R, −R [c₀]×].
+            R = T.rotation
+            r = R @ surface.centre + T.translation - centre
+            J = np.empty((3, 6))
+            J[:, 0:3] = R
+            J[:, 3:6] = -R @ skew_matrices(surface.centre)
+            JtW = J.T @ centre_information
+            H += JtW @ J
+            g += JtW @ r
+            cost += float(r @ centre_information @ r)
+        elif len(points):
+            r, J, W = contact_terms(surface, T, points, normals, config, tangents)
+            Wr = np.matvec(W, r)
+            JtW = J.mT @ W
+            H += np.add.reduce(JtW @ J, axis=0)
+            g += np.add.reduce(np.matvec(J.mT, Wr), axis=0)
+            cost += float(np.vecdot(r, Wr).sum())
         return cost, 0.5 * (H + H.T), g
 
     T = pin.SE3(prediction.T_world_object)

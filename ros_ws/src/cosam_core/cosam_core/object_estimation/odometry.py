@@ -56,6 +56,7 @@ from cosam_core.object_estimation.config import EstimatorConfig, PoseEstimate
 # Relative singular value below which the rows of `object_twist_from_fingertips` are rank
 # deficient (the contacts do not fix the object twist).
 RANK_TOLERANCE = 1e-9
+_IDENTITY_3, _IDENTITY_6 = np.eye(3), np.eye(6)
 
 
 def point_velocity_rows(point: np.ndarray) -> np.ndarray:
@@ -131,6 +132,7 @@ def grasp_odometry(
     points_after: np.ndarray,
     dt: float,
     config: EstimatorConfig,
+    rotation_guess: np.ndarray | None = None,
 ) -> OdometryStep:
     """The object's displacement over one step from k fingertips in rolling contact at both
     ends (module docstring: the midpoint form of eq. (10) and its noise).
@@ -139,7 +141,10 @@ def grasp_odometry(
     g_pf_i at the start and end (forward kinematics, eq. (5)); points_before/after (k, 3) [m]:
     their measured contact points, world frame; dt: the step's duration [s] (> 0); config:
     slip density [m/√s], σ_point [m], unobserved speeds [m/s, rad/s]. k may be 0 (the prior
-    alone: no motion, σ = speed · dt).
+    alone: no motion, σ = speed · dt). rotation_guess (3,) [rad]: the object's angular
+    displacement over the step expected beforehand (body frame, e.g. the last step's, scaled
+    to dt), which sets the contact points' share of the noise in one solve; None: a first
+    solve that takes the object as not turning gives it.
     """
     k = len(tips_before)
     if len(tips_after) != k:
@@ -155,27 +160,33 @@ def grasp_odometry(
     )
     if k == 0:
         return OdometryStep(np.zeros(6), np.diag(prior_sigma**2), 0)
-    R_object = T_world_object.rotation
+    R_object, p_object = T_world_object.rotation, T_world_object.translation
     zeta = np.array(
         [
             pin.log6(after * before.inverse()).vector
             for before, after in zip(tips_before, tips_after, strict=True)
         ]
     )
-    P = np.zeros((k, 3, 6))  # [I, −[c̄]×]
-    P[:, :, 0:3] = np.eye(3)
-    P[:, :, 3:6] = -skew_matrices(midpoints)
-    rows = P @ T_world_object.action  # (k, 3, 6)
-    targets = np.matvec(P, zeta)  # (k, 3)
-    slip = config.contact_slip_density**2 * dt * np.eye(3)
-    # First pass: the tips' own rotation as Δω; second: relative to the object's first guess.
-    omega_object = np.zeros(3)
-    for _ in range(2):
-        relative = skew_matrices(R_object @ omega_object - zeta[:, 3:6])
-        W = np.linalg.inv(slip + config.contact_point_sigma**2 * relative @ relative.mT)
+    # [I, −[c̄]×] Ad_T = [R, [p − c̄]× R] (k, 3, 6); [I, −[c̄]×] ζ = ζ_v + ζ_ω × c̄ (k, 3).
+    rows = np.empty((k, 3, 6))
+    rows[:, :, 0:3] = R_object
+    rows[:, :, 3:6] = skew_matrices(p_object - midpoints) @ R_object
+    targets = zeta[:, 0:3] + np.matvec(skew_matrices(zeta[:, 3:6]), midpoints)
+    slip = config.contact_slip_density**2 * dt
+    point_variance = config.contact_point_sigma**2
+    # Without a guess, a first pass with the tips' own rotation as Δω gives one.
+    if rotation_guess is None:
+        omega_object, passes = np.zeros(3), 2
+    else:
+        omega_object, passes = np.asarray(rotation_guess, dtype=float), 1
+    for _ in range(passes):
+        # W = (slip I + σ² [a]×[a]×ᵀ)⁻¹ = (I + (σ²/slip) a aᵀ) / (slip + σ² ‖a‖²), a = Δω.
+        a = R_object @ omega_object - zeta[:, 3:6]
+        W = _IDENTITY_3 + (point_variance / slip) * (a[:, :, None] * a[:, None, :])
+        W /= (slip + point_variance * np.vecdot(a, a))[:, None, None]
         WA = W @ rows
-        H = np.einsum('kji,kjl->il', rows, WA)
-        b = np.einsum('kji,kj->i', WA, targets)
+        H = np.add.reduce(rows.mT @ WA, axis=0)
+        b = np.add.reduce(np.matvec(WA.mT, targets), axis=0)
         displacement, sigma = _solve_with_prior(H, b, prior_sigma)
         omega_object = displacement[3:6]
     return OdometryStep(displacement, sigma, k)
@@ -191,7 +202,7 @@ def _solve_with_prior(
     scaled_H = 0.5 * (scaled_H + scaled_H.T)
     try:
         # Every eigenvalue >= 1 (the usual case: three contacts): the contacts alone.
-        np.linalg.cholesky(scaled_H - np.eye(6))
+        np.linalg.cholesky(scaled_H - _IDENTITY_6)
         sigma = np.linalg.inv(H)
         return sigma @ b, 0.5 * (sigma + sigma.T)
     except np.linalg.LinAlgError:
