@@ -1,11 +1,14 @@
 """The simulated hand, ball and sensors over MuJoCo, free of ROS.
 
 `HandSimulation` owns one MuJoCo model compiled from a scene of cosam_description (the same
-hand MJCF that Pinocchio loads), with the ball's radius, mass and friction set from the
-configuration. It advances physics under joint position targets (the hand's servos) and reads
-what a real hand's sensors would give: joint states, the object pose (as vision sees it, with
+hand MJCF that Pinocchio loads), with the object's shape, sizes, mass, inertia and friction set
+from the configuration (the scene's ball by default; `object_geoms` for the other shapes). It
+advances physics under joint position targets (the hand's servos) and reads what a real
+hand's sensors would give: joint states, the object pose (as vision sees it, with
 optional noise) and tactile contacts (point, normal, force in the contact frame, contact
-coordinates η of eq. (8)–(9), friction use and slip), with optional noise.
+coordinates η of eq. (8)–(9), friction use and slip), with optional noise. For a shape other
+than the ball the contact is the object's point nearest the tip centre and η is in the
+object's chart (`cosam_core.surface_kinematics.contact_coordinates`, patch `object_patch`).
 
 Everything random comes from one seeded generator, so equal seeds and commands give equal
 states, bit for bit.
@@ -25,7 +28,10 @@ from cosam_core.exceptions import InvalidInputError, KinematicsError
 from cosam_core.grasp_map import contact_frame_rotations
 from cosam_core.hand_model import HandModel, load_hand_model
 from cosam_core.inverse_kinematics import grasp_configuration
-from cosam_core.model import load_model
+from cosam_core.model import ObjectModel, load_model
+from cosam_core.solid_inertia import solid_inertia
+from cosam_core.surface_kinematics import contact_coordinates as surface_contact_coordinates
+from cosam_core.surfaces import Sphere
 from cosam_description import HAND_MJCF, scene_path
 
 FINGERS = (1, 2, 3)
@@ -53,6 +59,9 @@ class SimulationConfig:
     # The object, by default the shared model's (cosam_core.model); the node may simulate a
     # mass and friction that differ from the model (model error).
     ball_radius: float = field(default_factory=lambda: load_model().object.radius)  # [m]
+    # The object's shape and sizes (cosam_core.model) when it is not the ball of ball_radius;
+    # its mass and friction are ball_mass and friction.
+    object_shape: Optional[ObjectModel] = None
     ball_mass: float = field(default_factory=lambda: load_model().object.mass)  # [kg]
     friction: float = field(default_factory=lambda: load_model().object.friction)  # μ [-]
     lock_spin_joints: bool = False  # hold the distal spin joints fixed (3-joint fingers)
@@ -65,9 +74,18 @@ class SimulationConfig:
 
     def validate(self) -> None:
         """Raise InvalidInputError naming the first value out of its physical range."""
+        if self.object_shape is not None and not isinstance(self.object_shape, ObjectModel):
+            raise InvalidInputError(
+                'simulation parameter object_shape must be a cosam_core.model.ObjectModel',
+                self.object_shape,
+            )
         checks = [
             ('timestep', 1e-5 <= self.timestep <= 1e-2),
-            ('ball_radius', 0.0 < self.ball_radius <= 1.0),
+            (
+                'ball_radius',
+                self.object_shape is not None
+                or (self.ball_radius is not None and 0.0 < self.ball_radius <= 1.0),
+            ),
             ('ball_mass', 0.0 < self.ball_mass <= 100.0),
             ('friction', 0.0 < self.friction <= 10.0),
             ('vision_position_noise', 0.0 <= self.vision_position_noise <= 0.1),
@@ -78,7 +96,7 @@ class SimulationConfig:
         ]
         for name, ok in checks:
             value = getattr(self, name)
-            if not (ok and np.isfinite(value)):
+            if not (ok and (value is None or np.isfinite(value))):
                 raise InvalidInputError(
                     f'simulation parameter {name}={value!r} is out of range', value
                 )
@@ -101,11 +119,63 @@ class TactileContact:
     force_contact: np.ndarray = field(default_factory=lambda: np.zeros(3))  # [N], contact fr.
     contact_coordinates: np.ndarray = field(default_factory=lambda: np.zeros(5))  # η [rad]
     friction_use: float = 0.0  # ||f_t|| / (μ f_n) [-]
+    object_patch: int = 0  # patch of the object's surface that α_o is on (0 on the ball)
     slip_speed: float = 0.0  # tangential speed of tip over object at the contact [m/s]
 
 
+def object_geoms(spec: mujoco.MjSpec, shape: ObjectModel, mass: float) -> None:
+    """Make the scene's ball (body BALL_BODY, geom BALL_GEOM) the solid of `shape`, of `mass`
+    [kg] and the inertia `cosam_core.solid_inertia` gives (set on the body, so the geoms only
+    collide), keeping the ball geom's material and contact parameters.
+
+    Sphere, ellipsoid and capsule (axis z) are MuJoCo's own geoms. The rounded box is the union
+    of three boxes (the inner box grown by the edge radius ρ along one axis each) and twelve
+    capsules of radius ρ along its edges, whose caps fill the corners: the same surface exactly,
+    every piece a primitive with exact collision. Within about √(2 r d) of a seam (r the tip's
+    radius, d its penetration) a fingertip touches two pieces, and two contacts share its load.
+    """
+    ball = spec.geom(BALL_GEOM)
+    body = spec.body(BALL_BODY)
+    geom = mujoco.mjtGeom
+    if shape.shape == 'sphere':
+        ball.size = [shape.radius, 0.0, 0.0]
+    elif shape.shape == 'ellipsoid':
+        ball.type, ball.size = geom.mjGEOM_ELLIPSOID, list(shape.semi_axes)
+    elif shape.shape == 'capsule':
+        ball.type, ball.size = geom.mjGEOM_CAPSULE, [shape.radius, shape.half_length, 0.0]
+    else:
+        rho = shape.edge_radius
+        inner = np.asarray(shape.half_extents) - rho
+        pieces = []
+        for k in range(3):
+            grown = inner.copy()
+            grown[k] += rho
+            pieces.append((geom.mjGEOM_BOX, list(grown), np.zeros(3), np.eye(3)))
+        for k in range(3):
+            i, j = (k + 1) % 3, (k + 2) % 3
+            # A capsule's axis is its z: turn z onto axis k.
+            axes = np.column_stack([np.eye(3)[i], np.eye(3)[j], np.eye(3)[k]])
+            for si in (1.0, -1.0):
+                for sj in (1.0, -1.0):
+                    centre = si * inner[i] * np.eye(3)[i] + sj * inner[j] * np.eye(3)[j]
+                    pieces.append((geom.mjGEOM_CAPSULE, [rho, inner[k], 0.0], centre, axes))
+        for n, (kind, size, centre, axes) in enumerate(pieces):
+            piece = ball if n == 0 else body.add_geom()
+            if n > 0:
+                piece.name = f'{BALL_GEOM}_{n}'
+                for name in ('material', 'condim', 'friction', 'solref', 'solimp', 'rgba'):
+                    setattr(piece, name, getattr(ball, name))
+            quaternion = np.zeros(4)
+            mujoco.mju_mat2Quat(quaternion, axes.ravel())
+            piece.type, piece.size, piece.pos, piece.quat = kind, size, centre, quaternion
+    body.explicitinertial = True
+    body.mass = mass
+    body.ipos, body.iquat = [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]
+    body.inertia = solid_inertia(shape.shape, shape.sizes, mass)
+
+
 class HandSimulation:
-    """MuJoCo hand-and-ball world driven by joint position targets."""
+    """MuJoCo hand-and-object world driven by joint position targets."""
 
     def __init__(self, config: SimulationConfig, hand: Optional[HandModel] = None):
         config.validate()
@@ -124,12 +194,20 @@ class HandSimulation:
         self._ball_qvel = int(ball_joint.dofadr[0])
         self._ball_body = self.model.body(BALL_BODY).id
         self._ball_geom = self.model.geom(BALL_GEOM).id
+        # Every geom of the object (the rounded box is several; the ball one).
+        self._object_geoms = frozenset(
+            g for g in range(self.model.ngeom) if int(self.model.geom_bodyid[g]) == self._ball_body
+        )
         self._tip_geoms = [self.model.geom(f'finger{i}_tip_collision').id for i in FINGERS]
         self._tip_bodies = [int(self.model.geom_bodyid[g]) for g in self._tip_geoms]
         self._tip_sites = [self.model.site(f'finger{i}_tip').id for i in FINGERS]
         self._finger_bodies = [self._bodies_of_finger(i) for i in FINGERS]
         self._spin_locks = [self.model.equality(f'finger{i}_spin_lock').id for i in FINGERS]
         self.tip_radius = float(self.model.geom_size[self._tip_geoms[0], 0])
+        # The object's and a tip's surface for the contact geometry of a shape other than the
+        # ball (None: the ball's closed-form geometry).
+        shape = config.object_shape
+        self._surfaces = None if shape is None else (shape.surface(), Sphere(self.tip_radius))
         self._jacp = np.zeros((2, 3, self.model.nv))  # mj_jac's output, tip and ball
         self.targets = self.joint_positions().copy()
         self._apply_spin_locks()
@@ -142,9 +220,13 @@ class HandSimulation:
         spec = mujoco.MjSpec.from_file(str(scene_path(config.scene)))
         spec.option.timestep = config.timestep
         ball = spec.geom(BALL_GEOM)
-        ball.size[0] = config.ball_radius
-        ball.mass = config.ball_mass
-        ball.friction[0] = config.friction
+        if config.object_shape is None:
+            ball.size[0] = config.ball_radius
+            ball.mass = config.ball_mass
+        else:
+            object_geoms(spec, config.object_shape, config.ball_mass)
+        for geom in spec.body(BALL_BODY).geoms:
+            geom.friction[0] = config.friction
         for i in FINGERS:
             spec.geom(f'finger{i}_tip_collision').friction[0] = config.friction
         return spec.compile()
@@ -208,6 +290,12 @@ class HandSimulation:
             raise InvalidInputError('contact coordinates must be finite', eta)
         if not (0.0 < normal_force <= 20.0):
             raise InvalidInputError(f'normal force {normal_force} N out of (0, 20]', normal_force)
+        if self.config.object_shape is not None:
+            raise InvalidInputError(
+                'reset_grasp places the initial grasp of a ball only (simulation parameter '
+                f'object_shape is a {self.config.object_shape.shape})',
+                self.config.object_shape,
+            )
         key = self.model.key('home').id
         mujoco.mj_resetDataKeyframe(self.model, self.data, key)
         if ball_center is None:
@@ -301,16 +389,16 @@ class HandSimulation:
         for c in range(self.data.ncon):
             contact = self.data.contact[c]
             pair = (int(contact.geom1), int(contact.geom2))
-            if self._ball_geom not in pair:
+            if not self._object_geoms.intersection(pair):
                 continue
-            other = pair[0] if pair[1] == self._ball_geom else pair[1]
+            other = pair[1] if pair[0] in self._object_geoms else pair[0]
             if other not in self._tip_geoms:
                 continue
             mujoco.mj_contactForce(self.model, self.data, c, wrench)
             frame = contact.frame.reshape(3, 3)
             # Force of geom1 on geom2, in the contact frame (normal from geom1 to geom2).
             f_world = frame.T @ wrench[:3]
-            if pair[0] == self._ball_geom:
+            if pair[0] in self._object_geoms:
                 f_world = -f_world
             forces[self._tip_geoms.index(other)] += f_world
         return forces
@@ -321,9 +409,9 @@ class HandSimulation:
         for c in range(self.data.ncon):
             contact = self.data.contact[c]
             pair = (int(contact.geom1), int(contact.geom2))
-            if self._ball_geom not in pair:
+            if not self._object_geoms.intersection(pair):
                 continue
-            other = pair[0] if pair[1] == self._ball_geom else pair[1]
+            other = pair[1] if pair[0] in self._object_geoms else pair[0]
             if other not in self._tip_geoms and int(self.model.geom_bodyid[other]) != 0:
                 names.append(self.model.geom(other).name)
         return names
@@ -350,14 +438,20 @@ class HandSimulation:
         T_world_object = pin.SE3(self.data.xmat[self._ball_body].reshape(3, 3).copy(), ball_center)
         tip_centers = self.data.site_xpos[self._tip_sites]  # (3, 3), copies
         R_world_tips = self.data.site_xmat[self._tip_sites].reshape(len(FINGERS), 3, 3)
-        normals = ball_center - tip_centers
-        normals /= np.sqrt(np.vecdot(normals, normals))[:, None]
-        # Where the two spheres touch: on the line of centres, r from the tip centre.
+        if self._surfaces is None:
+            normals = ball_center - tip_centers
+            normals /= np.sqrt(np.vecdot(normals, normals))[:, None]
+            etas = contact_coordinates_of_tips(T_world_object, R_world_tips, tip_centers, R, r)
+            patches = np.zeros(len(FINGERS), dtype=int)
+        else:
+            normals, etas, patches = self._shape_contacts(
+                T_world_object, R_world_tips, tip_centers
+            )
+        # Where a sphere touches a convex surface: along the normal, r from the tip centre.
         points = tip_centers + r * normals
         R_world_contacts = contact_frame_rotations(normals)
         f_contacts = np.matvec(R_world_contacts.mT, np.array(forces))
         normals_tip = np.matvec(R_world_tips.mT, normals)
-        etas = contact_coordinates_of_tips(T_world_object, R_world_tips, tip_centers, R, r)
         slip = self._slip_speeds(points, normals)
         threshold = self.config.contact_force_threshold
         result, frames = [], []
@@ -376,10 +470,32 @@ class HandSimulation:
                     contact_coordinates=etas[i],
                     friction_use=self._friction_use(f_contact) if in_contact else 0.0,
                     slip_speed=slip[i],
+                    object_patch=int(patches[i]),
                 )
             )
             frames.append((R_world_tips[i], tip_centers[i]))
         return result, frames
+
+    def _shape_contacts(
+        self, T_world_object: pin.SE3, R_world_tips: np.ndarray, tip_centers: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(inward normals (3, 3), η (3, 5), object patches (3,)) of the tips on a shape other
+        than the ball: the normal at the object's point nearest each tip centre (the contact
+        of a sphere on a convex surface), η the inverse of eq. (8) for the object's and the
+        tip's surfaces."""
+        object_surface, tip_surface = self._surfaces
+        normals, etas, patches = np.zeros((3, 3)), np.zeros((3, 5)), np.zeros(3, dtype=int)
+        for i in range(len(FINGERS)):
+            nearest = object_surface.closest_point(T_world_object.actInv(tip_centers[i]))
+            normals[i] = -(T_world_object.rotation @ nearest.normal)
+            contact = surface_contact_coordinates(
+                T_world_object,
+                pin.SE3(R_world_tips[i].copy(), tip_centers[i].copy()),
+                object_surface,
+                tip_surface,
+            )
+            etas[i], patches[i] = contact.eta, contact.object_patch
+        return normals, etas, patches
 
     def _friction_use(self, f_contact: np.ndarray) -> float:
         """||f_t|| / (μ f_n) of a contact force [-] (0 without a normal force)."""
@@ -424,9 +540,15 @@ class HandSimulation:
     # -- checks --------------------------------------------------------------------------
 
     def ball_dropped(self, height_below_tips: float = 0.0) -> bool:
-        """True when the ball has fallen below every fingertip centre or lies on the palm."""
+        """True when the object has fallen below every fingertip centre or lies on the palm."""
         z_ball = self.data.xpos[self._ball_body][2]
         z_tips = min(self.data.site_xpos[s][2] for s in self._tip_sites)
+        if self._surfaces is not None:
+            # The object's highest and lowest points: its surface's support along ±z.
+            up = self.data.xmat[self._ball_body].reshape(3, 3).T @ np.array([0.0, 0.0, 1.0])
+            highest = z_ball + float(self._surfaces[0].support(up) @ up)
+            lowest = z_ball + float(self._surfaces[0].support(-up) @ up)
+            return bool(highest < z_tips - height_below_tips or lowest < 1e-3)
         return bool(
             z_ball < z_tips - height_below_tips - self.config.ball_radius
             or z_ball < self.config.ball_radius + 1e-3
