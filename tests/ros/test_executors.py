@@ -111,6 +111,41 @@ def test_a_service_is_answered_while_the_fast_path_is_never_idle(context, spun):
         client_executor.shutdown()
 
 
+def test_a_request_and_its_response_are_served_without_waiting_for_the_periodic_scan(context):
+    # With the periodic full scan an hour away, only the fast path's wake-ups on a ready
+    # request (server) and a ready response (client) can serve the call.
+    hour = 3600.0
+    server = rclpy.create_node('fast_server_no_scan', context=context)
+    client_node = rclpy.create_node('fast_client_no_scan', context=context)
+    server_executor = FastSubscriptionExecutor(context=context, full_scan_period=hour)
+    client_executor = FastSubscriptionExecutor(context=context, full_scan_period=hour)
+    thread = threading.Thread(target=server_executor.spin, daemon=True)
+    try:
+        server.create_service(
+            Trigger,
+            'ping_no_scan',
+            lambda request, response: setattr(response, 'success', True) or response,
+        )
+        client = client_node.create_client(Trigger, 'ping_no_scan')
+        server_executor.add_node(server)
+        client_executor.add_node(client_node)
+        server_executor.spin_once(timeout_sec=0.0)  # the first (due) full scan
+        client_executor.spin_once(timeout_sec=0.0)
+        thread.start()
+        assert client.wait_for_service(timeout_sec=HANG_GUARD)
+        for _ in range(3):
+            future = client.call_async(Trigger.Request())
+            client_executor.spin_until_future_complete(future, timeout_sec=HANG_GUARD)
+            assert future.done() and future.result().success
+    finally:
+        server_executor.shutdown()
+        client_executor.shutdown()
+        if thread.ident is not None:
+            thread.join(HANG_GUARD)
+        server.destroy_node()
+        client_node.destroy_node()
+
+
 def test_a_timer_fires_and_a_future_completes(fast, monkeypatch):
     executor, node = fast
     called = []

@@ -8,16 +8,20 @@ task. With the four composed controller nodes that is about 30 services (six par
 and a type-description service a node) and the QoS event waitables, scanned four times a sample
 to take four messages: measured here, about a quarter of the process's CPU.
 
-`FastSubscriptionExecutor` waits on the subscriptions and timers only, takes the ready messages,
-runs the due timers and calls their callbacks directly, node by node, timers first (rclpy's order).
-The rest (services, clients, waitables such as QoS events and action servers, guard conditions of
-the nodes, tasks) is served by rclpy's own executor, with subscriptions and timers left out of its
-wait set, in a full scan every `full_scan_period` [s, wall], and right away when the executor is
-woken (`wake()`: a node added or removed, an entity created, a task or a future done). rclpy's own
-wake-up guard is left out of the fast path: rclpy's executor triggers it after every callback it
-runs, which would make every full scan call for another one. So a service request or a node's guard
-condition is served up to `full_scan_period` later than with rclpy's executor (more while a long
-callback runs); a message or a timer as with it.
+`FastSubscriptionExecutor` waits on the subscriptions, timers, services and clients only, takes
+the ready messages, runs the due timers and calls their callbacks directly, node by node, timers
+first (rclpy's order). The rest is served by rclpy's own executor, with subscriptions and timers
+left out of its wait set, in a full scan: at once when a service request or a client's response is
+ready (the fast path only sees that it is), when the executor is woken (`wake()`: a node added or
+removed, an entity created, a task or a future done), and every `full_scan_period` [s, wall] for
+the waitables (QoS events, action servers and clients) and the nodes' guard conditions, which the
+fast path does not see. A full scan rebuilds rclpy's wait set of every entity in Python (measured:
+about a millisecond with a node's dozen services and event handlers on the loaded 2-core machine),
+so it runs only when something needs it. rclpy's own wake-up guard is left out of the fast path:
+rclpy's executor triggers it after every callback it runs, which would make every full scan call
+for another one. So a message, a timer, a service request or a response is served as with rclpy's
+executor, a waitable or a node's guard condition up to `full_scan_period` later (more while a long
+callback runs).
 
 For one thread only: callbacks run in the thread that spins. Callback groups are not consulted on
 the fast path. For plain callbacks that changes nothing (in one thread no callback runs while
@@ -50,7 +54,7 @@ from rclpy.subscription import Subscription
 from rclpy.task import Task
 from rclpy.timer import Timer
 
-FULL_SCAN_PERIOD = 0.02  # [s, wall] longest a service request waits for the full scan
+FULL_SCAN_PERIOD = 0.1  # [s, wall] longest a waitable (QoS event, action) waits for the full scan
 
 
 class FastSubscriptionExecutor(SingleThreadedExecutor):
@@ -165,7 +169,7 @@ class FastSubscriptionExecutor(SingleThreadedExecutor):
         if None in guards:  # shut down meanwhile
             return True
         entered = []
-        subscriptions, timers, order = [], [], []
+        subscriptions, timers, order, services, clients = [], [], [], [], []
         try:
             for guard in guards:
                 if not _enter(guard.handle, entered):
@@ -179,9 +183,15 @@ class FastSubscriptionExecutor(SingleThreadedExecutor):
                     if _enter(subscription.handle, entered):
                         subscriptions.append(subscription)
                         order.append(subscription)
+                # Services and clients are only watched here: a ready one calls for the full
+                # scan, which serves it.
+                services += [s.handle for s in node.services if _enter(s.handle, entered)]
+                clients += [c.handle for c in node.clients if _enter(c.handle, entered)]
             if not _enter(self._context.handle, entered):
                 return True
-            wait_set = self._wait_set_for(len(subscriptions), len(guards), len(timers))
+            wait_set = self._wait_set_for(
+                len(subscriptions), len(guards), len(timers), len(clients), len(services)
+            )
             wait_set.clear_entities()
             for subscription in subscriptions:
                 wait_set.add_subscription(subscription.handle)
@@ -189,6 +199,10 @@ class FastSubscriptionExecutor(SingleThreadedExecutor):
                 wait_set.add_timer(timer.handle)
             for guard in guards:
                 wait_set.add_guard_condition(guard.handle)
+            for service in services:
+                wait_set.add_service(service)
+            for client in clients:
+                wait_set.add_client(client)
             wait_set.wait(timeout_ns)
             if self._is_shutdown:
                 return True
@@ -196,7 +210,11 @@ class FastSubscriptionExecutor(SingleThreadedExecutor):
                 raise ExternalShutdownException()
             ready = set(wait_set.get_ready_entities('subscription'))
             ready.update(wait_set.get_ready_entities('timer'))
-            if wait_set.get_ready_entities('guard_condition'):
+            if (
+                wait_set.get_ready_entities('guard_condition')
+                or (services and wait_set.get_ready_entities('service'))
+                or (clients and wait_set.get_ready_entities('client'))
+            ):
                 self._next_full_scan_ns = 0
         finally:
             for handle in reversed(entered):
@@ -228,12 +246,14 @@ class FastSubscriptionExecutor(SingleThreadedExecutor):
                 self._tasks.append((task, None, None))
             self._wake_fast_path()
 
-    def _wait_set_for(self, subscriptions: int, guards: int, timers: int):
+    def _wait_set_for(
+        self, subscriptions: int, guards: int, timers: int, clients: int, services: int
+    ):
         """The wait set, made anew only when the number of entities changes."""
-        size = (subscriptions, guards, timers)
+        size = (subscriptions, guards, timers, clients, services)
         if size != self._wait_set_size:
             self._wait_set = _rclpy.WaitSet(
-                subscriptions, guards, timers, 0, 0, 0, self._context.handle
+                subscriptions, guards, timers, clients, services, 0, self._context.handle
             )
             self._wait_set_size = size
         return self._wait_set
