@@ -246,13 +246,14 @@ def test_deleteall_first_then_the_scene_on_simulated_time(context, running):
     arrays = feeder.arrays[1:]
     assert all(m.action != Marker.DELETEALL for a in arrays for m in a.markers)
     # The whole scene: every stable id once, the same in every whole array; the others hold
-    # some of those ids: what changed (the turning tip), not the palm nor the path.
+    # some of those ids: what changed (the turning tip), not the palm nor the path (once
+    # every input has been heard: the next to last whole scene on).
     keys = [(m.ns, m.id) for m in arrays[0].markers]
     assert len(keys) == len(set(keys))
     assert {ns for ns, _ in keys} == set(scene.NAMESPACES)
-    whole = [a for a in arrays if [(m.ns, m.id) for m in a.markers] == keys]
-    partial = [a for a in arrays if a not in whole]
-    assert len(whole) >= 3 and partial
+    whole_at = [i for i, a in enumerate(arrays) if [(m.ns, m.id) for m in a.markers] == keys]
+    partial = [a for i, a in enumerate(arrays) if i > whole_at[-2] and i not in whole_at]
+    assert len(whole_at) >= 3 and partial
     assert all({(m.ns, m.id) for m in a.markers} < set(keys) for a in partial)
     assert not any(
         ('hand', 0) in markers_by_key(a) or ('path', 0) in markers_by_key(a) for a in partial

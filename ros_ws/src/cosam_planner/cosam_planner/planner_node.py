@@ -63,12 +63,9 @@ import numpy as np
 import rclpy
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import (
-    CallbackGroup,
     MutuallyExclusiveCallbackGroup,
     ReentrantCallbackGroup,
 )
-from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
@@ -100,6 +97,9 @@ from cosam_ros import topics
 from cosam_ros.conversions import NANOSECONDS, nanoseconds, pose_from_se3, se3_from_pose
 from cosam_ros.main import DrainingMultiThreadedExecutor, run
 from cosam_ros.model import ModelAgreement, declare_model
+from cosam_ros.on_demand import NO_EVENTS as _NO_EVENTS
+from cosam_ros.on_demand import OnDemandGroup, move_clock_subscriptions, refresh_clock, take_all
+from cosam_ros.on_demand import unused as _unused
 from cosam_ros.parameters import ParameterError, ParameterSpec, declare_parameters
 
 PARAMETERS = [
@@ -313,38 +313,6 @@ def _deeper(profile: QoSProfile, depth: int) -> QoSProfile:
 # (reliable, as the controller publishes them).
 _FRAMES_QOS = _deeper(topics.SENSOR_DATA_QOS, _MAX_AVERAGED_FRAMES)
 _STATUS_QOS = _deeper(topics.SENSOR_QOS, _STATUS_HISTORY)
-# No QoS event handler on them: in the executor's wait set it would wake it at every message.
-_NO_EVENTS = SubscriptionEventCallbacks(use_default_callbacks=False)
-
-
-def _unused(_message) -> None:
-    """The callback of a reader in OnDemandGroup, which the executor never calls."""
-
-
-class OnDemandGroup(CallbackGroup):
-    """A callback group the executor never waits on nor runs: its subscriptions are read where
-    their messages are used (`take_all`), so a message costs its DDS delivery only."""
-
-    def can_execute(self, entity) -> bool:
-        return False
-
-    def beginning_execution(self, entity) -> bool:
-        return False
-
-    def ending_execution(self, entity) -> None:
-        pass
-
-
-def take_all(subscription) -> list:
-    """The messages waiting in `subscription`'s history (serialised if it is raw), oldest first;
-    none once it is destroyed (the node shutting down)."""
-    messages = []
-    with contextlib.suppress(InvalidHandle), subscription.handle:
-        while (
-            taken := subscription.handle.take_message(subscription.msg_type, subscription.raw)
-        ) is not None:
-            messages.append(taken[0])
-    return messages
 
 
 @dataclass
@@ -519,23 +487,13 @@ class PlannerNode(Node):
                 execution.status = final[0] if final else ours[-1]
 
     def _clock_readers(self) -> list:
-        """rclpy's /clock subscription (use_sim_time), moved with its event handlers into the
-        on-demand group (also one that rclpy makes anew when use_sim_time is set again)."""
-        readers = [s for s in self.subscriptions if s.topic_name == topics.CLOCK]
-        for reader in readers:
-            if reader.callback_group is not self._on_demand:
-                for entity in (reader, *reader.event_handlers):
-                    entity.callback_group = self._on_demand
-                    self._on_demand.add_entity(entity)
-        return readers
+        """rclpy's /clock subscription (use_sim_time) in the on-demand group."""
+        return move_clock_subscriptions(self, self._on_demand)
 
     def _refresh_clock(self) -> None:
         """Give the node's clock the newest /clock message (use_sim_time; else a no-op)."""
         with self._clock_lock:
-            for reader in self._clock_readers():
-                messages = take_all(reader)
-                if messages:
-                    reader.callback(messages[-1])
+            refresh_clock(self, self._on_demand)
 
     def _on_goal_request(self, _goal) -> GoalResponse:
         self._refresh_clock()  # the action server stamps the goal's acceptance with it

@@ -3,29 +3,28 @@ every marker in frame world (the scene is `cosam_viz.scene`).
 
 Inputs: the per-sample topics of the control loop, /hand/joint_states, /hand/contacts, the
 object pose (/sim/ground_truth/object_pose once one has been heard, else /object/pose),
-/cosam/grasp_forces (x^d, in the contact frames of the contacts) and /cosam/status, are
-subscribed best effort with a small depth and polled (`PolledInput`): at each array the newest
-sample of each is taken, serialised, and deserialised only if it is new, so that no Python runs
-per message of the 500 Hz loop; /object/pose is unsubscribed once a ground-truth pose has been
-heard. /cosam/path (latched) and /cosam/model are subscribed as usual.
+/cosam/grasp_forces (x^d, in the contact frames of the contacts) and /cosam/status, and rclpy's
+/clock subscription (use_sim_time) sit in a callback group the executor never runs
+(cosam_ros.on_demand): at each array the newest sample of each is taken serialised, and
+deserialised only if it is new, so that no Python runs per message of the 500 Hz loop;
+/object/pose is unsubscribed once a ground-truth pose has been heard. /cosam/path (latched)
+and /cosam/model are subscribed as usual.
 
-The arrays are published by a timer of this node on simulated time (`rate`), never from an
-input's callback. The first one is a lone DELETEALL, so that a viewer drops what an earlier run
-left. Then each array holds the markers that changed since they were last sent (the palm and
-the path, which do not move, only come with the whole scene), and every `refresh_period` the
-whole scene, for a viewer that joins late or a recording opened in the middle. Each marker
-message is made once and updated in place.
+The arrays are published at `rate` per second of simulated time: a wall-clock timer of
+`poll_period` reads /clock and publishes when an array is due (none before /clock is heard),
+never from an input's callback. The first array is a lone DELETEALL, so that a viewer drops
+what an earlier run left. Then each array holds the markers that changed since they were last
+sent (the palm and the path, which do not move, only come with the whole scene), and every
+`refresh_period` the whole scene, for a viewer that joins late or a recording opened in the
+middle. Each marker message is made once and updated in place.
 """
-
-from typing import Optional
 
 from geometry_msgs.msg import Point, PoseStamped
 import numpy as np
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
-from rclpy.type_support import check_is_valid_msg_type
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -34,6 +33,7 @@ from cosam_msgs.msg import ContactArray, GraspForces, GraspPath, ManipulationSta
 from cosam_ros import topics
 from cosam_ros.main import run
 from cosam_ros.model import ModelAgreement, declare_model
+from cosam_ros.on_demand import NO_EVENTS, OnDemandGroup, refresh_clock, take_all, unused
 from cosam_ros.parameters import ParameterSpec, declare_parameters
 from cosam_viz.scene import (
     HandGeometry,
@@ -52,6 +52,13 @@ STYLE = SceneStyle()
 PARAMETERS = [
     ParameterSpec(
         'rate', 30.0, 'marker arrays published per second of simulated time [Hz]', 0.1, 1000.0
+    ),
+    ParameterSpec(
+        'poll_period',
+        0.01,
+        'wall-clock period at which /clock is read to see whether an array is due [s]',
+        1e-3,
+        1.0,
     ),
     ParameterSpec(
         'refresh_period',
@@ -134,9 +141,20 @@ class SceneNode(Node):
         self._held = {}  # (ns, id) -> signature of what its ADD Marker holds
         self._sent = {}  # (ns, id) -> signature of what was last sent
         self._refresh_ns = int(round(p['refresh_period'] * 1e9))
+        self._period_ns = int(round(1e9 / p['rate']))
         self._last_refresh = None  # [ns] simulated time of the last whole scene
+        self._last_array = None  # [ns] simulated time of the last array
+        self._on_demand = OnDemandGroup()
         self._inputs = {
-            topic: PolledInput(self, msg_type, topic, topics.SENSOR_DATA_QOS)
+            topic: self.create_subscription(
+                msg_type,
+                topic,
+                unused,
+                topics.SENSOR_DATA_QOS,
+                callback_group=self._on_demand,
+                event_callbacks=NO_EVENTS,
+                raw=True,
+            )
             for topic, msg_type in INPUTS.items()
         }
         self.create_subscription(GraspPath, topics.PATH, self._on_path, topics.LATCHED_QOS)
@@ -147,7 +165,8 @@ class SceneNode(Node):
                 markers=[Marker(ns=deleteall.ns, id=deleteall.id, action=deleteall.action)]
             )
         )
-        self.create_timer(1.0 / p['rate'], self._on_timer)
+        wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(p['poll_period'], self._on_timer, clock=wall)
         self.get_logger().info(
             f'publishing {topics.SCENE} at {p["rate"]:g} Hz of simulated '
             f'time, {len(self.builder.markers(SceneState()))} markers'
@@ -155,20 +174,15 @@ class SceneNode(Node):
 
     # -- inputs -------------------------------------------------------------------------------
 
-    def destroy_node(self) -> None:
-        for polled in self._inputs.values():
-            polled.destroy()
-        super().destroy_node()
-
     def _poll(self) -> None:
         """Take the newest sample of each polled input; once a ground-truth pose has been
         heard, /object/pose is unsubscribed (its samples would only cost)."""
-        for topic, polled in self._inputs.items():
-            data = polled.newest()
-            if data is not None:
-                self._latest[topic] = data
+        for topic, reader in self._inputs.items():
+            taken = take_all(reader)
+            if taken:
+                self._latest[topic] = taken[-1]
         if topics.GROUND_TRUTH_OBJECT_POSE in self._latest and topics.OBJECT_POSE in self._inputs:
-            self._inputs.pop(topics.OBJECT_POSE).destroy()
+            self.destroy_subscription(self._inputs.pop(topics.OBJECT_POSE))
 
     def _on_path(self, msg: GraspPath) -> None:
         self._path_msg = msg
@@ -236,7 +250,15 @@ class SceneNode(Node):
     # -- output -------------------------------------------------------------------------------
 
     def _on_timer(self) -> None:
+        """Publish an array if one is due in simulated time (none before /clock is heard)."""
+        refresh_clock(self, self._on_demand)
         now = self.get_clock().now()
+        if now.nanoseconds == 0:
+            return
+        last = self._last_array
+        if last is not None and 0 <= now.nanoseconds - last < self._period_ns:
+            return
+        self._last_array = now.nanoseconds  # also after a clock reset
         since = None if self._last_refresh is None else now.nanoseconds - self._last_refresh
         whole = since is None or not 0 <= since < self._refresh_ns  # also after a clock reset
         if whole:
@@ -294,33 +316,6 @@ class SceneNode(Node):
         return marker
 
 
-class PolledInput:
-    """A subscription that no executor waits on, so no callback runs per message: `newest()`
-    takes what the middleware holds (at most the QoS depth) and returns the newest serialised
-    sample, or None when none arrived since the last call. (rclpy's Subscription is always in
-    its node's wait set; this is its handle alone.)"""
-
-    def __init__(self, node: Node, msg_type: type, topic: str, qos: QoSProfile):
-        check_is_valid_msg_type(msg_type)
-        with node.handle:
-            self._handle = _rclpy.Subscription(
-                node.handle, msg_type, topic, qos.get_c_qos_profile()
-            )
-        self._msg_type = msg_type
-
-    def newest(self) -> Optional[bytes]:
-        newest = None
-        with self._handle:
-            while True:
-                taken = self._handle.take_message(self._msg_type, True)
-                if taken is None:
-                    return newest
-                newest = taken[0]
-
-    def destroy(self) -> None:
-        self._handle.destroy_when_not_in_use()
-
-
 def _signature(spec: MarkerSpec) -> tuple:
     """What a viewer sees of a marker: equal signatures need not be sent again. For an ADD:
     (action, type, position, orientation, scale, rgba, points, text), arrays as bytes."""
@@ -339,7 +334,8 @@ def _signature(spec: MarkerSpec) -> tuple:
 
 
 def main(args=None) -> None:
-    run(SceneNode, 'scene', args, executor='fast')
+    # rclpy's executor: FastSubscriptionExecutor ignores callback groups (cosam_ros.on_demand).
+    run(SceneNode, 'scene', args, executor_factory=SingleThreadedExecutor)
 
 
 if __name__ == '__main__':
