@@ -232,3 +232,13 @@ def test_the_rounded_box_tends_to_mujocos_box_and_to_the_sphere() -> None:
         }
     ).object
     np.testing.assert_allclose(round_.inertia(), 0.4 * round_.mass * 0.02**2, rtol=1e-6)
+
+
+@pytest.mark.parametrize('name', sorted(SHAPES))
+def test_the_bounding_radius_is_the_farthest_surface_point(name: str) -> None:
+    obj = shaped(name).object
+    surface = obj.surface()
+    directions = np.random.default_rng(2).normal(size=(2000, 3))
+    farthest = max(np.linalg.norm(surface.support(d)) for d in directions)
+    assert farthest <= obj.bounding_radius + 1e-12
+    assert farthest == pytest.approx(obj.bounding_radius, rel=2e-2)

@@ -7,6 +7,12 @@
   circle, 3√3/4 R².
 - `triangle_quality`: the ratio of the two, the grasp quality every node reports [-];
   `contact_triangle_quality` the same from the contacts' (latitude, longitude) on the ball.
+- `squeeze_balance`: the quality for any object shape [-]: how near equal normal squeezes of
+  the contacts are to equilibrium, 1 when they balance with no friction at all (then Problem
+  2's max-margin force reaches the best margin any grasp has); on the ball exactly the
+  equilateral triangles on great circles, the optimum of footnote 1.
+  `squeeze_balance_in_coordinates` gives it with its gradient in the contacts' α_o on the
+  object's `Surface` charts (for the contact motion generator, eq. (13)).
 - `smallest_singular_value`: σ_min(G), how far the grasp map is from losing a wrench
   direction.
 - `is_force_closure`: whether internal forces strictly inside the friction cones exist and G
@@ -178,3 +184,69 @@ def is_force_closure(
     )
     result = solve_grasp_forces(problem, objective='max_margin')
     return bool(result.feasible and np.min(result.margins) > margin_tolerance)
+
+
+def _squeeze_wrench(points: np.ndarray, normals: np.ndarray, length: float) -> np.ndarray:
+    """w = Σ_i [ν_i; p_i × ν_i / ℓ] (6,) of unit normal squeezes."""
+    return np.concatenate([normals.sum(axis=0), cross(points, normals).sum(axis=0) / length])
+
+
+def _checked_contacts(points: np.ndarray, normals: np.ndarray, length: float) -> tuple:
+    p = np.asarray(points, dtype=float)
+    n = np.asarray(normals, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 3 or p.shape[0] < 2 or n.shape != p.shape:
+        raise InvalidInputError('k >= 2 contact points and normals (k, 3) are needed', points)
+    if not (np.isfinite(p).all() and np.isfinite(n).all()):
+        raise InvalidInputError('contact points and normals must be finite', (points, normals))
+    if not np.allclose(np.linalg.norm(n, axis=1), 1.0, atol=1e-9):
+        raise InvalidInputError('contact normals must be unit vectors', normals)
+    if not (math.isfinite(length) and length > 0.0):
+        raise InvalidInputError(f'length must be positive [m], got {length!r}', length)
+    return p, n, float(length)
+
+
+def squeeze_balance(points: np.ndarray, normals: np.ndarray, length: float) -> float:
+    """Grasp quality of k contacts on an object of any shape [-]: q = 1 − ‖w‖² / k².
+
+    points (k, 3) [m] and normals (k, 3) (unit, inward: into the object), in the object frame
+    about its centre of mass; length ℓ [m] the object's scale (`ObjectModel.bounding_radius`).
+    w = Σ_i [ν_i; p_i × ν_i / ℓ] is the wrench of equal unit normal squeezes (torque as a force
+    at ℓ): what friction has to cancel for the hand to squeeze every contact equally. q = 1
+    exactly when equal squeezes balance without friction; then, with normal forces capped at
+    f_max, Problem 2's max-margin force is those squeezes and its margin the largest any grasp
+    can have, μ f_max / √(1 + μ²). On a ball (ν_i = −p_i / R, no torque) q = 1 − ‖c‖² / R²
+    with c the contacts' centroid: 1 exactly when the centroid is the centre, for three
+    contacts the equilateral triangles on great circles, the optimum of footnote 1.
+    """
+    p, n, length = _checked_contacts(points, normals, length)
+    w = _squeeze_wrench(p, n, length)
+    return float(1.0 - (w @ w) / p.shape[0] ** 2)
+
+
+def squeeze_balance_in_coordinates(surface, contacts: list, length: float) -> tuple:
+    """(`squeeze_balance` q [-], ∂q/∂α_o (k, 2) [per chart unit]) of contacts on `surface`.
+
+    surface: the object's `cosam_core.surfaces.Surface` (body frame at the centre of mass);
+    contacts: k (patch index, α_o (2,)) pairs; length ℓ [m]. With the patch geometry at α_o
+    (Gauss frame E, metric M, curvature K): ∂p/∂α = E_xy M and, for the inward normal
+    ν = −z, ∂ν/∂α = −E_xy K M (the definitions of M and K), so
+    ∂q/∂α_i = −(2 / k²) wᵀ ∂w/∂α_i, ∂w/∂α_i = [∂ν_i; (∂p_i × ν_i + p_i × ∂ν_i) / ℓ].
+    """
+    if len(contacts) < 2:
+        raise InvalidInputError('k >= 2 contacts (patch, α_o) are needed', contacts)
+    geometries = [
+        surface.patches[patch].geometry(np.asarray(alpha, float)) for patch, alpha in contacts
+    ]
+    points = np.array([g.point for g in geometries])
+    normals = np.array([-g.frame[:, 2] for g in geometries])
+    p, n, length = _checked_contacts(points, normals, length)
+    k = p.shape[0]
+    w = _squeeze_wrench(p, n, length)
+    gradient = np.empty((k, 2))
+    for i, g in enumerate(geometries):
+        tangent = g.frame[:, 0:2]
+        dp = tangent @ g.metric  # (3, 2)
+        dn = -tangent @ (g.curvature @ g.metric)  # (3, 2)
+        dw = np.vstack([dn, (cross(dp.T, n[i]).T + cross(p[i], dn.T).T) / length])
+        gradient[i] = -2.0 / k**2 * (w @ dw)
+    return float(1.0 - (w @ w) / k**2), gradient

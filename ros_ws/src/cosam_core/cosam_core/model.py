@@ -138,6 +138,19 @@ class ObjectModel:
         shape, radius, mass, friction)."""
         return {'shape': self.shape, **self.sizes, 'mass': self.mass, 'friction': self.friction}
 
+    @property
+    def bounding_radius(self) -> float:
+        """Radius [m] of the smallest ball about the centre that holds the object: the length
+        that turns the object's torques into forces (e.g. in `grasp_quality.squeeze_balance`)."""
+        if self.shape == 'sphere':
+            return self.radius
+        if self.shape == 'ellipsoid':
+            return max(self.semi_axes)
+        if self.shape == 'capsule':
+            return self.radius + self.half_length
+        inner = np.asarray(self.half_extents) - self.edge_radius
+        return float(np.linalg.norm(inner)) + self.edge_radius
+
     def inertia(self) -> np.ndarray:
         """Principal moments (I_xx, I_yy, I_zz) [kg m²] about the centre (the body origin) of
         the homogeneous solid of this shape and mass (`cosam_core.solid_inertia`)."""
