@@ -44,7 +44,12 @@ from cosam_core.exceptions import CosamError
 from cosam_msgs.msg import ContactArray
 from cosam_msgs.srv import ResetGrasp
 from cosam_ros import topics
-from cosam_ros.conversions import contact_message, nanoseconds, pose_stamped, time_from_sample
+from cosam_ros.conversions import (
+    ContactArrayWriter,
+    nanoseconds,
+    pose_stamped,
+    time_from_sample,
+)
 from cosam_ros.events import publisher_events, subscription_events
 from cosam_ros.main import run
 from cosam_ros.model import ModelAgreement, declare_model
@@ -247,6 +252,7 @@ class SimulatorNode(Node):
         self.sim = HandSimulation(config)
         self.model_agreement = ModelAgreement(self, self.model)
         self._joint_index = {n: i for i, n in enumerate(self.sim.joint_names)}
+        self._contacts_writer = ContactArrayWriter(topics.WORLD_FRAME)
         self._reset_to_default_grasp()
 
         self.sample = 0
@@ -473,11 +479,10 @@ class SimulatorNode(Node):
             lost.friction_use = 0.0
         return contacts
 
-    def _contact_array(self, contacts: list, stamp) -> ContactArray:
-        msg = ContactArray(sample=self.sample, contacts=[contact_message(c) for c in contacts])
-        msg.header.stamp = stamp
-        msg.header.frame_id = topics.WORLD_FRAME
-        return msg
+    def _contact_array(self, contacts: list, stamp):
+        """The ContactArray of `contacts` at the current sample, as its CDR bytes
+        (cosam_ros.conversions.ContactArrayWriter; a message if the writer cannot)."""
+        return self._contacts_writer.serialize(contacts, self.sample, stamp)
 
     # -- reset ---------------------------------------------------------------------------
 
