@@ -1,5 +1,6 @@
 """The main job as users run it: `scripts/run` (the §5 scenario, paper_s5) in both process
-layouts, recording on and off, and once as it is by default (with the plots).
+layouts, recording on and off, without the scene node (`--no-viz`; it runs in all the others),
+and once as it is by default (with the plots).
 
 For each configuration it starts the real `scripts/run`, reads its output as it comes, and
 prints:
@@ -53,6 +54,9 @@ CONFIGURATIONS = {
     'separate-norec': ['--no-record', '--no-plot'],
     'composed': ['--composed', '--no-plot'],
     'composed-norec': ['--composed', '--no-record', '--no-plot'],
+    # The viewer pair: the scene node (on by default in all the above) left out.
+    'separate-noviz': ['--no-plot', '--no-viz'],
+    'composed-noviz': ['--composed', '--no-plot', '--no-viz'],
 }
 DESCRIPTIONS = {
     'default': 'separate, recording, plots',
@@ -60,6 +64,8 @@ DESCRIPTIONS = {
     'separate-norec': 'separate, no recording',
     'composed': 'composed, recording',
     'composed-norec': 'composed, no recording',
+    'separate-noviz': 'separate, recording, no scene node',
+    'composed-noviz': 'composed, recording, no scene node',
 }
 STARTED = re.compile(r'^started: (\S+) \(pid (\d+)\)')
 STOPPING = re.compile(r'^stopping: ')

@@ -48,7 +48,7 @@ from .scenario import (
     available_scenarios,
     load_scenario,
 )
-from .summary import RunReport, plot_run, write_summary
+from .summary import RunReport, plot_run, render_run, write_summary
 from .supervision import (
     MAX_RESTARTS,
     Output,
@@ -99,6 +99,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action=argparse.BooleanOptionalAction,
         default=True,
         help='plot the recording into RUN_DIR at the end (default: on)',
+    )
+    parser.add_argument(
+        '--viz',
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help='start the scene node (cosam_viz: /cosam/scene, the 3D scene, recorded) with a '
+        'simulator (default: on)',
+    )
+    parser.add_argument(
+        '--render',
+        action='store_true',
+        help='at the end, render the recording into RUN_DIR/scene.mp4 and a frame strip '
+        'RUN_DIR/scene.png (cosam render; default: off)',
     )
     parser.add_argument('--headless', action='store_true', help='no live status line')
     parser.add_argument(
@@ -442,6 +455,10 @@ class Run:
             and report.recording.exists()
         ):
             plots, notes = plot_run(report)
+        if self.args.record and self.args.render and report.recording.exists():
+            self.out.line(f'render: {report.recording}', sys.stderr)
+            videos, render_notes = render_run(report)
+            plots, notes = plots + videos, notes + render_notes
         return write_summary(report, plots, notes)
 
 
@@ -513,11 +530,14 @@ def prepare(args: argparse.Namespace) -> Scenario:
         simulator.parameters['clock_mode'] = args.clock
     if scenario.goal is not None and scenario.node('planner') is None:
         raise CliError(f'scenario {scenario.name} sends a goal but starts no planner')
+    if args.render and not args.record:
+        raise CliError('--render renders the recording: it needs --record')
     for spec in scenario.nodes:
         if spec.name != 'simulator':
             spec.parameters.setdefault('use_sim_time', True)
     if args.composed:
         scenario.compose()
+    scenario.set_viewer(args.viz)
     check_nodes_available(scenario)
     return scenario
 

@@ -135,7 +135,9 @@ NODES = {
             '/cosam/grasp_forces',
         ),
     ),
+    'scene': NodeKind('cosam_viz', 'scene_node', publishes=('/cosam/scene',)),
 }
+VIEWER = 'scene'  # the scene node, started with a simulator unless --no-viz
 CONTROLLER_NODES = (
     'object_motion_generator',
     'contact_motion_generator',
@@ -228,6 +230,17 @@ class Scenario:
             return model.with_overrides(self.model or {})
         except InvalidInputError as error:
             raise InvalidInputError(f'scenario {self.path.name}: {error}', error.value) from None
+
+    def set_viewer(self, on: bool) -> None:
+        """Start the scene node (VIEWER, with its own parameter file and simulated time) when
+        `on` and the scenario starts a simulator; leave it out when not `on`."""
+        present = self.node(VIEWER)
+        if not on:
+            if present is not None:
+                self.nodes.remove(present)
+        elif present is None and self.node('simulator') is not None:
+            kind = NODES[VIEWER]
+            self.nodes.append(NodeSpec(VIEWER, kind, kind.config, {'use_sim_time': True}))
 
     def process_of(self, name: str) -> str:
         """The name of the process that runs node `name` (its own name unless composed)."""

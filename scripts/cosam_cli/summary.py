@@ -7,6 +7,8 @@ from dataclasses import dataclass, field
 import json
 import math
 from pathlib import Path
+import subprocess
+import sys
 from typing import Optional
 
 from cosam_core.model import Model
@@ -17,6 +19,10 @@ from . import goal as goal_tool
 from .graph import CliError
 from .monitor import samples_text, state_name
 from .scenario import RESULT_NAMES, Scenario
+
+RENDER_NAME = 'scene'  # RUN_DIR/scene.mp4 and scene.png of `scripts/run --render`
+RENDER_FRAMES = 6  # frames of the PNG strip
+RENDER_TIMEOUT = 1800.0  # [s] wall: a hang guard for each rendering
 
 
 @dataclass
@@ -193,7 +199,8 @@ def summary_lines(report: RunReport, plots: list, notes: list) -> list:
             + (f' ({report.recorder_summary})' if report.recorder_summary else '')
         )
     for path in plots:
-        lines.append(f'  plot: {path}')
+        kind = 'video' if Path(path).name.startswith(RENDER_NAME) else 'plot'
+        lines.append(f'  {kind}: {path}')
     for note in notes:
         lines.append(f'  note: {note}')
     lines.append(f'  logs: {report.run_dir / "logs"}')
@@ -209,6 +216,44 @@ def plot_run(report: RunReport) -> tuple:
         return plot_recording(report.recording, report.run_dir, report.model_file)
     except CliError as exc:
         return [], [f'plots failed: {exc}']
+
+
+def render_run(report: RunReport, env: Optional[dict] = None) -> tuple:
+    """(files, notes): `cosam render` of the run's recording into RUN_DIR, a video
+    (RENDER_NAME.mp4) and a strip of RENDER_FRAMES frames (RENDER_NAME.png), each in a child
+    process (MuJoCo picks its OpenGL backend at import); a failure is one note, never the
+    run's result (a truncated recording is rendered up to the damage, with a note)."""
+    from .render import EXIT_TRUNCATED
+
+    files, notes = [], []
+    for suffix, extra in (('.mp4', []), ('.png', ['--frames', str(RENDER_FRAMES)])):
+        out = report.run_dir / f'{RENDER_NAME}{suffix}'
+        command = [sys.executable, '-m', 'cosam_cli', 'render', str(report.recording)]
+        try:
+            done = subprocess.run(
+                [*command, '-o', str(out), *extra],
+                env=env,
+                stdin=subprocess.DEVNULL,
+                capture_output=True,
+                text=True,
+                timeout=RENDER_TIMEOUT,
+            )
+        except subprocess.TimeoutExpired:
+            notes.append(f'render failed: {out.name} not done after {RENDER_TIMEOUT:g} s')
+            continue
+        said = [  # its one-line errors and the damage (not the progress bar, nor its notes)
+            line.removeprefix('cosam render: ')
+            for line in done.stderr.splitlines()
+            if line.startswith('cosam render: ')
+        ]
+        errors = [e for e in said if not e.startswith(('[', 'note: '))]
+        if out.exists() and done.returncode in (0, EXIT_TRUNCATED):
+            files.append(out)
+            notes += [f'render: {e}' for e in errors]
+        else:
+            why = errors[-1] if errors else f'exit status {done.returncode}'
+            notes.append(f'render failed: {why}')
+    return files, notes
 
 
 def write_summary(report: RunReport, plots: list, notes: list) -> int:

@@ -281,6 +281,7 @@ def run_scenario(
         'lockstep',
         '--headless',
         '--no-plot',
+        '--no-viz',  # no 3D scene: a sweep reads metrics
         '--record',
         '--run-dir',
         str(run_dir),

@@ -37,7 +37,7 @@ def recorded_run(tmp_path_factory):
     """(run dir, run log) of a sim-only run with the synthetic controller, ended by
     --duration after DURATION simulated seconds."""
     tmp_path = tmp_path_factory.mktemp('plot')
-    with run_script(tmp_path, '--scenario', 'sim_only', '--duration', DURATION) as (
+    with run_script(tmp_path, '--scenario', 'sim_only', '--duration', DURATION, '--no-viz') as (
         proc,
         log,
         env,

@@ -7,6 +7,7 @@ contacts project; bad input is one line and a non-zero exit."""
 import ctypes.util
 import math
 from pathlib import Path
+import shutil
 
 from geometry_msgs.msg import PoseStamped
 import imageio_ffmpeg
@@ -19,8 +20,10 @@ from sensor_msgs.msg import JointState
 from toolutil import run_cosam, tool_env
 
 from cosam_cli.mcap_storage import McapStorage
-from cosam_cli.render import EXIT_TRUNCATED
+from cosam_cli.render import DEFAULT_FPS, DEFAULT_SIZE, EXIT_TRUNCATED
 from cosam_cli.ros2msg import full_definition
+from cosam_cli.scenario import load_scenario
+from cosam_cli.summary import RENDER_FRAMES, RunReport, render_run, summary_lines
 from cosam_core.grasp_map import contact_frame
 from cosam_core.model import load_model
 from cosam_description import scene_path
@@ -393,3 +396,34 @@ def test_no_offscreen_opengl_names_the_library_to_install(recording, tmp_path):
     )
     assert result.returncode == 1, result.stderr
     assert result.stderr.count('\n') == 1 and 'install libosmesa6' in result.stderr, result.stderr
+
+
+def test_a_run_with_render_gets_a_video_and_a_strip_and_a_failure_is_one_note(recording, tmp_path):
+    """`scripts/run --render`: the recording of the run folder rendered beside the plots;
+    a recording that does not render is one note each, not the run's result."""
+    run_dir = tmp_path / 'run'
+    run_dir.mkdir()
+    shutil.copy(recording, run_dir / 'recording.mcap')
+    report = RunReport(
+        load_scenario('paper_s5'),
+        run_dir,
+        'lockstep',
+        True,
+        1.0,
+        load_model(),
+        run_dir / 'model.yaml',
+    )
+    files, notes = render_run(report, ENV)
+    assert files == [run_dir / 'scene.mp4', run_dir / 'scene.png'] and notes == [], notes
+    frames, _ = imageio_ffmpeg.count_frames_and_secs(str(files[0]))
+    assert frames == int(DURATION * DEFAULT_FPS) + 1
+    width, height = (int(v) for v in DEFAULT_SIZE.split('x'))
+    assert rgb_of(files[1]).shape == (height, RENDER_FRAMES * width, 3)
+    lines = summary_lines(report, files, notes)
+    assert f'  video: {files[0]}' in lines and f'  video: {files[1]}' in lines
+    for path in files:
+        path.unlink()
+    (run_dir / 'recording.mcap').write_text('not a recording')
+    files, notes = render_run(report, ENV)
+    assert files == [] and len(notes) == 2, notes
+    assert all(n.startswith('render failed: ') and 'not an MCAP file' in n for n in notes)

@@ -29,6 +29,7 @@ from cosam_cli.scenario import (
     CONTROLLER_NODES,
     MODEL_FILE,
     NODES,
+    VIEWER,
     available_scenarios,
     load_scenario,
 )
@@ -68,7 +69,26 @@ def test_every_scenario_file_parses():
         assert scenario.build_model().object.radius > 0.0, name  # its model: values check
     s5 = load_scenario('paper_s5')
     assert s5.goal.position == (0.0, 0.0, 0.1) and s5.goal.relative
-    assert [n.name for n in s5.nodes] == list(NODES)
+    assert [n.name for n in s5.nodes] == [n for n in NODES if n != VIEWER]
+
+
+@pytest.mark.parametrize('composed', [[], ['--composed']], ids=['separate', 'composed'])
+def test_the_scene_node_runs_with_a_simulator_unless_no_viz(tmp_path, composed):
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    scenario = prepare(parser.parse_args(composed))
+    scenario.model_file = tmp_path / 'model.yaml'
+    processes = dict(scenario.processes('python'))
+    command = processes[VIEWER]
+    assert command[:3] == ['python', '-m', 'cosam_viz.scene_node']
+    assert f'{VIEWER}:{MODEL_FILE}:={scenario.model_file}' in command
+    assert f'{VIEWER}:use_sim_time:=true' in command
+    assert VIEWER not in dict(prepare(parser.parse_args([*composed, '--no-viz'])).processes('p'))
+    bare = tmp_path / 'planner_only.yaml'
+    bare.write_text('nodes:\n  planner:\n')
+    assert prepare(parser.parse_args(['--scenario', str(bare)])).node(VIEWER) is None
+    with pytest.raises(CliError, match='--render renders the recording: it needs --record'):
+        prepare(parser.parse_args(['--render', '--no-record']))
 
 
 @pytest.mark.parametrize(
@@ -280,7 +300,9 @@ def test_unknown_scenario_and_bad_options(tmp_path):
 
 @pytest.mark.ros
 def test_sim_only_ready_records_and_stops_on_sigint(tmp_path):
-    with run_script(tmp_path, '--scenario', 'sim_only', '--clock', 'lockstep', '--no-plot') as (
+    with run_script(
+        tmp_path, '--scenario', 'sim_only', '--clock', 'lockstep', '--no-plot', '--no-viz'
+    ) as (
         proc,
         log,
         env,
@@ -369,7 +391,7 @@ def test_samples_advanced_without_a_command_are_in_the_summary(tmp_path):
         'model: {object: {mass: 0.05}, grasp: {min_normal_force: 0.8}}\n'
     )
     with run_script(
-        tmp_path, '--scenario', str(path), '--duration', str(ADVANCED), '--no-plot'
+        tmp_path, '--scenario', str(path), '--duration', str(ADVANCED), '--no-plot', '--no-viz'
     ) as (proc, log, _, run_dir):
         assert proc.wait(timeout=TIMEOUT) == 0, log_text(log)
     summary = json.loads((run_dir / 'summary.json').read_text())
@@ -393,7 +415,12 @@ def test_samples_advanced_without_a_command_are_in_the_summary(tmp_path):
 def test_a_node_with_another_model_ends_the_run(tmp_path):
     """A node of the run's domain that publishes another model on /cosam/model: the run ends
     with an error naming it and the differing value."""
-    with run_script(tmp_path, '--scenario', 'sim_only', '--no-record') as (proc, log, env, _):
+    with run_script(tmp_path, '--scenario', 'sim_only', '--no-record', '--no-viz') as (
+        proc,
+        log,
+        env,
+        _,
+    ):
         wait_ready(proc, log)
         other = graphutil.TestContext(int(env['ROS_DOMAIN_ID']), 'other_model')
         try:
@@ -413,7 +440,12 @@ def test_a_node_with_another_model_ends_the_run(tmp_path):
 
 @pytest.mark.ros
 def test_killed_node_ends_the_run_with_its_name(tmp_path):
-    with run_script(tmp_path, '--scenario', 'sim_only', '--no-record') as (proc, log, _, _):
+    with run_script(tmp_path, '--scenario', 'sim_only', '--no-record', '--no-viz') as (
+        proc,
+        log,
+        _,
+        _,
+    ):
         wait_ready(proc, log)
         os.kill(child_pid(log, 'simulator'), signal.SIGKILL)
         assert proc.wait(timeout=TIMEOUT) == 1, log_text(log)
@@ -426,7 +458,7 @@ def test_killed_node_ends_the_run_with_its_name(tmp_path):
 @pytest.mark.ros
 def test_restart_brings_a_dead_node_back(tmp_path):
     with run_script(
-        tmp_path, '--scenario', 'sim_only', '--no-record', '--restart', 'simulator'
+        tmp_path, '--scenario', 'sim_only', '--no-record', '--no-viz', '--restart', 'simulator'
     ) as (proc, log, _, _):
         wait_ready(proc, log)
         first = child_pid(log, 'simulator')
