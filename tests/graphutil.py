@@ -300,11 +300,15 @@ def running_graph(
     sim: dict = None,
     controller: dict = None,
     ready_timeout: float = 120.0,
-    composed: bool = False,
+    composed: bool = True,
 ) -> Iterator[tuple]:
-    """The simulator and the four controller nodes (`composed`: in one process) in lockstep on
-    an isolated domain; yields (GraphObserver, procs) once the graph closes the loop, and
-    checks no node died."""
+    """The simulator and the four controller nodes in lockstep on an isolated domain; yields
+    (GraphObserver, procs) once the graph closes the loop, and checks no node died.
+
+    `composed` (the default): the four nodes in one process (cosam_controller.composed), which
+    closes the loop about twice as fast and commands the same joint positions sample for sample
+    as four processes (tests/controller/test_composed.py); `composed=False` for the separate
+    processes, where the layout is what a test tests."""
     sim = {'lockstep_timeout': 2.0, **(sim or {})}
     controllers = (
         [composed_controller(**(controller or {}))]
@@ -339,5 +343,9 @@ def running_graph(
 
 
 def log_text(tmp_path: Path, name: str) -> str:
+    """The log of process `name`; a controller node's is the composed process's when the four
+    ran in one."""
     path = tmp_path / f'{name}.log'
+    if not path.exists() and name in CONTROLLER_NODES:
+        path = tmp_path / 'controller.log'
     return path.read_text(errors='replace') if path.exists() else ''

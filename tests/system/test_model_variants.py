@@ -36,7 +36,7 @@ def friction_use(forces: np.ndarray) -> np.ndarray:
     return np.linalg.norm(forces[:, :2], axis=1) / forces[:, 2]
 
 
-def run_lift(tmp_path, model, composed=False, controller=None):
+def run_lift(tmp_path, model, composed=True, controller=None):
     """The §5 lift with `model` given to the simulator and the controller; (observer, k0,
     k_end, models heard on /cosam/model by node)."""
     model_file = str(dump_model(model, tmp_path / 'model.yaml'))
@@ -105,7 +105,8 @@ def test_a_smaller_lighter_ball_reaches_every_node_and_is_lifted(tmp_path):
     model = load_model().with_overrides(
         {'object': {'radius': 0.03, 'mass': 0.05, 'friction': 0.6}}
     )
-    observer, k0, k_end, heard = run_lift(tmp_path, model)
+    # Four controller processes, each given the model file.
+    observer, k0, k_end, heard = run_lift(tmp_path, model, composed=False)
     assert_lifted(observer, k0, k_end)
     assert set(heard) == {'/simulator', *(f'/{n}' for n in CONTROLLER_NODES)}
     assert all(m == model for m in heard.values())

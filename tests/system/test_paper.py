@@ -7,6 +7,9 @@
   dropped.
 - Example 1, figure 4: the 120° grasp translated along y away from Finger Two, by eq. (10)
   alone (quality falls as the fingers cluster) and by CoSAM² (quality stays).
+
+The §5 lift runs in both process layouts (four controller processes, and the four composed in
+one); the other experiments in the composed layout, the faster one.
 """
 
 import numpy as np
@@ -63,7 +66,7 @@ def run_task(
     contacts_free,
     sim=None,
     controller=None,
-    composed=False,
+    composed=True,
 ):
     # The lockstep check below fails on any sample advanced without its command; the long
     # timeout keeps a slow machine's stall from being taken for one (a dead node still is).
