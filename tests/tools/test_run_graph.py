@@ -1,8 +1,10 @@
 """The run script with the whole graph: the `interactive` scenario (all six nodes, the
-ball held at the optimal grasp) in lockstep on an isolated domain, recording; `cosam goal`
-sends a short goal, SIGINT stops the run; the MCAP reads back with mcap_ros2 and rosbags (every
-message of every topic, both readers agreeing, sensible values), and `cosam plot` draws it.
-Every node ran the run's model, and the lockstep was exact once the graph was up."""
+ball held at the optimal grasp, and the scene node) in lockstep on an isolated domain,
+recording; `cosam goal` sends a short goal, SIGINT stops the run; the MCAP reads back with
+mcap_ros2 (Foxglove's ROS 2 parser) and rosbags (every message of every topic, both readers
+agreeing, sensible values), the recorded 3D scene is where the simulator's hand and ball were,
+and `cosam plot` draws it. Every node ran the run's model, and the lockstep was exact once the
+graph was up."""
 
 import dataclasses
 import json
@@ -18,7 +20,11 @@ import pytest
 from rosbags.highlevel import AnyReader
 from runutil import run_script
 from toolutil import log_text, run_cosam
+from visualization_msgs.msg import Marker
+import yaml
 
+from cosam_description import HAND_MJCF
+from cosam_viz import scene
 from rosutil import wait_for
 
 pytestmark = [pytest.mark.ros, pytest.mark.graph]
@@ -42,6 +48,7 @@ GRAPH_TOPICS = {
     '/cosam/path': 'cosam_msgs/msg/GraspPath',
     '/cosam/model': 'std_msgs/msg/String',
     '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
+    '/cosam/scene': 'visualization_msgs/msg/MarkerArray',
 }
 NODES = (
     'simulator',
@@ -50,6 +57,7 @@ NODES = (
     'contact_motion_generator',
     'grasp_force_optimizer',
     'compliant_motion_control',
+    'scene',
 )
 # Published at every control sample with the sample's stamp, and their frames (REP 103:
 # the palm `world`; V_po^d, η̇^d and the grasp forces in the object frame `ball`).
@@ -73,6 +81,9 @@ FIGURES = (
     'tracking_error.png',
 )
 SUCCEEDED = 3  # cosam_msgs/ManipulationStatus.SUCCEEDED
+TOLERANCE = 1e-4  # [m] 0.1 mm: the scene's markers against the simulator's geoms
+SCENE_WINDOW = 10_000_000  # [ns] simulated: the inputs a scene array may have been made of
+SCENE_CONFIG = Path(scene.__file__).resolve().parents[1] / 'config' / 'viz.yaml'
 
 
 def stamp_ns(msg) -> int:
@@ -139,7 +150,7 @@ def test_run_graph_records_a_goal_from_cosam_goal_and_reads_back(tmp_path):
         assert wait_for(
             lambda: 'ready:' in log_text(log) or proc.poll() is not None, HANG_GUARD
         ), log_text(log)
-        assert 'ready: 6 node(s) up' in log_text(log), log_text(log)
+        assert 'ready: 7 node(s) up' in log_text(log), log_text(log)
         goal = run_cosam(
             ['goal', '0', '0', str(LIFT), '--relative', '--duration', '2', '--wait', '60'],
             env,
@@ -162,7 +173,8 @@ def test_run_graph_records_a_goal_from_cosam_goal_and_reads_back(tmp_path):
     assert summary['lockstep_timeouts'] is not None, summary
     assert summary['lockstep_timeouts'] == summary['lockstep_timeouts_before_ready'], summary
     assert sorted(summary['model']['nodes']) == sorted(f'/{n}' for n in NODES), summary
-    check_recording(run_dir / 'recording.mcap')
+    decoded = check_recording(run_dir / 'recording.mcap')
+    check_scene(decoded)
     check_plots(run_dir / 'recording.mcap', tmp_path / 'plots', env)
 
 
@@ -245,6 +257,74 @@ def check_recording(mcap: Path) -> None:
     k_done = stamp_ns(done[0])
     truth = {stamp_ns(m): m for m in decoded['/sim/ground_truth/object_pose']}
     assert np.linalg.norm(position(truth[k_done].pose) - last) < 1e-3
+    return decoded
+
+
+def near(messages: list, stamp: int) -> list:
+    """The messages stamped within SCENE_WINDOW of `stamp`."""
+    return [m for m in messages if abs(stamp_ns(m) - stamp) <= SCENE_WINDOW]
+
+
+def check_scene(decoded: dict) -> None:
+    """The recorded scene against the simulator's recorded state near each array's stamp:
+    the hand's markers where MuJoCo puts hand.xml's visual geoms at a recorded joint state
+    and the ball at a ground-truth pose (within 0.1 mm), the measured force arrows as long as
+    a recorded contact force times force_scale, the ids stable."""
+    import mujoco
+
+    model = mujoco.MjModel.from_xml_path(str(HAND_MJCF))
+    data = mujoco.MjData(model)
+    visual = [g for g in range(model.ngeom) if model.geom_group[g] == scene.VISUAL_GROUP]
+    ids, next_id = [], 0  # each geom's marker: a capsule's is followed by its two spheres
+    for g in visual:
+        ids.append(next_id)
+        next_id += 3 if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE else 1
+    force_scale = yaml.safe_load(SCENE_CONFIG.read_text())['scene']['ros__parameters'][
+        'force_scale'
+    ]
+    arrays = decoded['/cosam/scene']
+    # The whole scene: the longest array, every namespace, each id once; every other array
+    # holds some of its ids (the changed markers), or is the DELETEALL.
+    keys = [(m.ns, m.id) for m in max(arrays, key=lambda a: len(a.markers)).markers]
+    assert len(keys) == len(set(keys)) and {ns for ns, _ in keys} == set(scene.NAMESPACES)
+    whole = [a for a in arrays if [(m.ns, m.id) for m in a.markers] == keys]
+    assert len(whole) >= 3, len(arrays)
+    assert all(
+        {(m.ns, m.id) for m in a.markers} <= set(keys)
+        for a in arrays
+        if a.markers[0].action != Marker.DELETEALL
+    )
+    assert all(m.header.frame_id == 'world' for a in arrays for m in a.markers)
+    for array in whole[-3:]:
+        got = {(m.ns, m.id): m for m in array.markers}
+        stamp = stamp_ns(array.markers[0])
+        errors = []
+        for joints in near(decoded['/hand/joint_states'], stamp):
+            for name, value in zip(joints.name, joints.position, strict=True):
+                data.qpos[model.joint(name).qposadr[0]] = value
+            mujoco.mj_kinematics(model, data)
+            errors.append(
+                max(
+                    np.linalg.norm(position(got[('hand', i)].pose) - data.geom_xpos[g])
+                    for i, g in zip(ids, visual, strict=True)
+                )
+            )
+        assert errors and min(errors) < TOLERANCE, errors
+        ball = position(got[('object', 0)].pose)
+        truth = near(decoded['/sim/ground_truth/object_pose'], stamp)
+        assert min(np.linalg.norm(position(m.pose) - ball) for m in truth) < TOLERANCE
+        for i in range(3):  # every finger touched throughout
+            arrow = got[('measured_forces', i)]
+            tail, head = (np.array([p.x, p.y, p.z]) for p in arrow.points)
+            lengths = [
+                force_scale * math.dist((0.0, 0.0, 0.0), as_vector(m.contacts[i].force_contact))
+                for m in near(decoded['/hand/contacts'], stamp)
+            ]
+            assert min(abs(np.linalg.norm(head - tail) - v) for v in lengths) < 1e-9
+
+
+def as_vector(v) -> tuple:
+    return (v.x, v.y, v.z)
 
 
 def check_plots(mcap: Path, out: Path, env: dict) -> None:

@@ -10,13 +10,16 @@ deserialised only if it is new, so that no Python runs per message of the 500 Hz
 /object/pose is unsubscribed once a ground-truth pose has been heard. /cosam/path (latched)
 and /cosam/model are subscribed as usual.
 
-The arrays are published at `rate` per second of simulated time: a wall-clock timer of
-`poll_period` reads /clock and publishes when an array is due (none before /clock is heard),
-never from an input's callback. The first array is a lone DELETEALL, so that a viewer drops
-what an earlier run left. Then each array holds the markers that changed since they were last
-sent (the palm and the path, which do not move, only come with the whole scene), and every
-`refresh_period` the whole scene, for a viewer that joins late or a recording opened in the
-middle. Each marker message is made once and updated in place.
+The arrays are published at `rate` per second of simulated time, never from an input's
+callback: a wall-clock timer reads /clock and publishes when an array is due (none before
+/clock is heard), and is set again to wake when the next one is due at the real-time factor it
+saw since its last look (at least `poll_period`, at most MAX_POLL_WAIT apart), so a lockstep
+simulation at a fraction of real time costs as few wake-ups as arrays. The first array is a
+lone DELETEALL, so that a viewer drops what an earlier run left. Then each array holds the
+markers that changed since they were last sent (the palm and the path, which do not move, only
+come with the whole scene), and every `refresh_period` the whole scene, for a viewer that joins
+late or a recording opened in the middle. Each marker message is made once and updated in
+place.
 """
 
 from geometry_msgs.msg import Point, PoseStamped
@@ -56,7 +59,7 @@ PARAMETERS = [
     ParameterSpec(
         'poll_period',
         0.01,
-        'wall-clock period at which /clock is read to see whether an array is due [s]',
+        'shortest wall-clock wait between two looks at /clock for a due array [s]',
         1e-3,
         1.0,
     ),
@@ -117,6 +120,9 @@ INPUTS = {
     topics.STATUS: ManipulationStatus,
 }
 WARN_PERIOD = 5.0  # [s] between repeated warnings about bad inputs
+# [s] wall: the longest wait between two looks at /clock (before it is heard, or while the
+# simulation stands still), so that a simulation that starts or speeds up is seen within it.
+MAX_POLL_WAIT = 0.25
 
 
 class SceneNode(Node):
@@ -144,6 +150,9 @@ class SceneNode(Node):
         self._period_ns = int(round(1e9 / p['rate']))
         self._last_refresh = None  # [ns] simulated time of the last whole scene
         self._last_array = None  # [ns] simulated time of the last array
+        self._poll_ns = int(round(p['poll_period'] * 1e9))
+        self._looked = None  # (simulated [ns], wall [ns]) at the last look at /clock
+        self._real_time_factor = None  # simulated over wall time between the last two looks
         self._on_demand = OnDemandGroup()
         self._inputs = {
             topic: self.create_subscription(
@@ -160,13 +169,11 @@ class SceneNode(Node):
         self.create_subscription(GraspPath, topics.PATH, self._on_path, topics.LATCHED_QOS)
         self.publisher = self.create_publisher(MarkerArray, topics.SCENE, topics.SCENE_QOS)
         deleteall = self.builder.deleteall()
-        self.publisher.publish(
-            MarkerArray(
-                markers=[Marker(ns=deleteall.ns, id=deleteall.id, action=deleteall.action)]
-            )
-        )
-        wall = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(p['poll_period'], self._on_timer, clock=wall)
+        clear = Marker(ns=deleteall.ns, id=deleteall.id, action=deleteall.action)
+        clear.header.frame_id = topics.WORLD_FRAME
+        self.publisher.publish(MarkerArray(markers=[clear]))
+        self._wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self._timer = self.create_timer(MAX_POLL_WAIT, self._on_timer, clock=self._wall)
         self.get_logger().info(
             f'publishing {topics.SCENE} at {p["rate"]:g} Hz of simulated '
             f'time, {len(self.builder.markers(SceneState()))} markers'
@@ -253,12 +260,35 @@ class SceneNode(Node):
         """Publish an array if one is due in simulated time (none before /clock is heard)."""
         refresh_clock(self, self._on_demand)
         now = self.get_clock().now()
-        if now.nanoseconds == 0:
-            return
-        last = self._last_array
-        if last is not None and 0 <= now.nanoseconds - last < self._period_ns:
-            return
-        self._last_array = now.nanoseconds  # also after a clock reset
+        try:
+            if now.nanoseconds == 0:
+                return
+            last = self._last_array
+            if last is None or not 0 <= now.nanoseconds - last < self._period_ns:
+                self._last_array = now.nanoseconds  # also after a clock reset
+                self._publish(now)
+        finally:
+            self._schedule(now.nanoseconds)
+
+    def _schedule(self, sim_ns: int) -> None:
+        """Wake the timer when the next array is due at the real-time factor seen since the
+        last look, within [poll_period, MAX_POLL_WAIT]."""
+        wall_ns = self._wall.now().nanoseconds
+        if self._looked is not None:
+            advanced, waited = sim_ns - self._looked[0], wall_ns - self._looked[1]
+            if advanced >= 0 and waited > 0:
+                self._real_time_factor = advanced / waited
+        self._looked = (sim_ns, wall_ns)
+        wait = int(MAX_POLL_WAIT * 1e9)
+        if sim_ns > 0 and self._last_array is not None and self._real_time_factor:
+            ahead = self._last_array + self._period_ns - sim_ns
+            wait = min(wait, max(self._poll_ns, int(ahead / self._real_time_factor)))
+        if wait != self._timer.timer_period_ns:
+            self._timer.timer_period_ns = wait
+            self._timer.reset()
+
+    def _publish(self, now) -> None:
+        """The array of simulated time `now`: the changed markers, or the whole scene."""
         since = None if self._last_refresh is None else now.nanoseconds - self._last_refresh
         whole = since is None or not 0 <= since < self._refresh_ns  # also after a clock reset
         if whole:
