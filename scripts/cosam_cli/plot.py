@@ -1,5 +1,6 @@
-"""`cosam plot FILE.mcap`: the paper's figures 4, 7 and 8, grasp quality and tracking error
-from a recording, as PNG files (matplotlib, Agg backend).
+"""`cosam plot FILE.mcap`: the paper's figures 4, 7 and 8, grasp quality, tracking error and
+the object state estimate against the ground truth and the raw camera, from a recording, as
+PNG files (matplotlib, Agg backend).
 
 The grasp quality (cosam_core.grasp_quality.triangle_quality) needs the object's radius R: it
 is the model's that the recording carries (/cosam/model, which every node and the run script
@@ -383,6 +384,83 @@ class Plotter:
         fig.tight_layout()
         self.save(fig, 'tracking_error.png')
 
+    # the object state estimate -------------------------------------------------------
+
+    def estimate_error(self) -> None:
+        """The object state estimate (/object/pose_estimate) and the raw camera (/object/pose)
+        against the ground truth over time: the estimate's position and orientation error
+        along each world axis with its ±2σ band (its covariance), the camera's error size."""
+        estimate = self.decoded.get(rec.OBJECT_POSE_ESTIMATE)
+        if estimate is None or rec.TRUTH_POSE not in self.decoded:
+            return self.skip(
+                'estimate error', 'no /object/pose_estimate with a ground-truth pose to compare'
+            )
+        t_truth, p_truth, q_truth = rec.pose_series(self.decoded[rec.TRUTH_POSE])
+
+        def truth_at(times: np.ndarray) -> tuple:
+            index = np.clip(np.searchsorted(t_truth, times), 0, len(t_truth) - 1)
+            return p_truth[index], q_truth[index]
+
+        t = estimate.times
+        p_est = np.array([_xyz(m.pose.pose.position) for m in estimate.messages])
+        q_est = np.array([_xyzw(m.pose.pose.orientation) for m in estimate.messages])
+        sigma = np.sqrt(
+            np.maximum(
+                np.array(
+                    [np.diag(np.reshape(m.pose.covariance, (6, 6))) for m in estimate.messages]
+                ),
+                0.0,
+            )
+        )
+        p_true, q_true = truth_at(t)
+        position_error = p_est - p_true
+        # The orientation error as a rotation vector in world axes: R_est R_trueᵀ.
+        orientation_error = np.array(
+            [_rotation_vector(a, b) for a, b in zip(q_est, q_true, strict=True)]
+        )
+        plt = _pyplot()
+        fig, (ax_p, ax_o) = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
+        camera = self.decoded.get(rec.OBJECT_POSE)
+        if camera is not None:
+            t_cam, p_cam, q_cam = rec.pose_series(camera)
+            p_ref, q_ref = truth_at(t_cam)
+            ax_p.plot(
+                *with_gaps(t_cam, 1e3 * np.linalg.norm(p_cam - p_ref, axis=1)),
+                color='0.6',
+                linewidth=0.6,
+                label='camera |error|',
+            )
+            ax_o.plot(
+                *with_gaps(
+                    t_cam,
+                    [
+                        math.degrees(rotation_angle(tuple(a), tuple(b)))
+                        for a, b in zip(q_cam, q_ref, strict=True)
+                    ],
+                ),
+                color='0.6',
+                linewidth=0.6,
+                label='camera |error|',
+            )
+        for axis, (name, colour) in enumerate(zip('xyz', FINGER_COLOURS, strict=True)):
+            for ax, error, band, scale in (
+                (ax_p, position_error[:, axis], sigma[:, axis], 1e3),
+                (ax_o, orientation_error[:, axis], sigma[:, 3 + axis], math.degrees(1.0)),
+            ):
+                tt, e = with_gaps(t, scale * error)
+                _, b = with_gaps(t, 2.0 * scale * band)
+                ax.plot(tt, e, color=colour, linewidth=0.9, label=f'estimate {name}')
+                ax.fill_between(tt, -b, b, color=colour, alpha=0.15, linewidth=0.0)
+        ax_p.set_ylabel('position error [mm]')
+        ax_o.set_ylabel('orientation error [deg]')
+        ax_o.set_xlabel('time [s]')
+        for ax in (ax_p, ax_o):
+            ax.grid(True, alpha=0.3)
+            ax.legend(loc='upper right', fontsize='small', ncol=2)
+        ax_p.set_title('object state estimate vs ground truth (bands: ±2σ of its covariance)')
+        fig.tight_layout()
+        self.save(fig, 'object_estimate.png')
+
     def _error_against_path(self):
         paths = self.decoded.get(rec.PATH)
         if paths is None or rec.TRUTH_POSE not in self.decoded:
@@ -419,6 +497,23 @@ class Plotter:
         return data[:, 0], data[:, 1], data[:, 2]
 
 
+def _xyz(v) -> tuple:
+    return (v.x, v.y, v.z)
+
+
+def _xyzw(q) -> tuple:
+    return (q.x, q.y, q.z, q.w)
+
+
+def _rotation_vector(q_a, q_b) -> np.ndarray:
+    """The rotation vector [rad] of R_a R_bᵀ (world axes) for quaternions (x, y, z, w)."""
+    import pinocchio as pin
+
+    R_a = pin.Quaternion(q_a[3], q_a[0], q_a[1], q_a[2]).normalized().matrix()
+    R_b = pin.Quaternion(q_b[3], q_b[0], q_b[1], q_b[2]).normalized().matrix()
+    return pin.log3(R_a @ R_b.T)
+
+
 def plot_recording(
     path: Path, output: Path, model_file: Optional[Path] = None, topics: tuple = rec.TOPICS
 ) -> tuple:
@@ -441,6 +536,7 @@ def plot_recording(
         plotter.top_view,
         plotter.quality,
         plotter.tracking_error,
+        plotter.estimate_error,
     ):
         figure()
     return plotter.written, plotter.notes

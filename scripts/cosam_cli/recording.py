@@ -31,7 +31,18 @@ GRASP_FORCES = topics.GRASP_FORCES
 STATUS = topics.STATUS
 PATH = topics.PATH
 MODEL = topics.MODEL
-TOPICS = (CONTACTS, TRUTH_CONTACTS, TRUTH_POSE, OBJECT_POSE, GRASP_FORCES, STATUS, PATH, MODEL)
+OBJECT_POSE_ESTIMATE = topics.OBJECT_POSE_ESTIMATE
+TOPICS = (
+    CONTACTS,
+    TRUTH_CONTACTS,
+    TRUTH_POSE,
+    OBJECT_POSE,
+    OBJECT_POSE_ESTIMATE,
+    GRASP_FORCES,
+    STATUS,
+    PATH,
+    MODEL,
+)
 FORCES_PER_MODEL = {0: 1, 1: 3, 2: 4}  # GraspForces.contact_models -> entries of x per contact
 # What a damaged file raises while streamed: bad records, and a chunk that does not decompress
 # (the chunk CRC is over the decompressed bytes, so zstd or lz4 fails first; lz4 raises

@@ -5,7 +5,9 @@
 # Overrides: `simulator` sets the simulated world (what really happens); `controller` sets
 # the four controller nodes. Model error: the simulator's `true_friction` / `true_object_mass`
 # make the world differ from the shared model (cosam_description model.yaml: μ = 0.9,
-# m = 80 g) that the planner and the controller believe.
+# m = 80 g) that the planner and the controller believe. The controllers and the planner take
+# the object pose from the object state estimator (object_pose_source estimate, their default;
+# vision_filter_time_constant applies to object_pose_source camera only).
 description: the §5 lift under sensor noise, model error, message loss and latency
 scenario: paper_s5
 goal_duration: 10.0    # [s] as paper_s5 (the planner makes it 11 s: the contacts' roll)
@@ -54,6 +56,19 @@ levels:
                 tactile_force_noise: 0.05, true_friction: 0.63, true_object_mass: 0.104,
                 vision_loss: 0.05, command_loss: 0.05, vision_latency: 0.004}
     controller: {vision_latency: 0.004}
+  # The controllers and the planner on the object state estimate (object_pose_source estimate,
+  # the default): harder camera faults.
+  - name: vision σ 5 mm, 3°
+    simulator: {vision_position_noise: 0.005, vision_orientation_noise: 0.05236}
+  - name: vision latency 50 ms
+    simulator: {vision_latency: 0.05}
+    controller: {vision_latency: 0.05}
+  - name: 30% of camera frames lost
+    simulator: {vision_loss: 0.3}
+  - name: 1 s camera blackout mid-lift
+    simulator: {vision_blackout: [6.0, 1.0]}
+  - name: no camera after the grasp
+    simulator: {vision_blackout: [0.5, 100000.0]}
 ci:   # about 15 min here: each run is the full §5 path (~5500 samples, the contacts' roll)
   seeds: [1, 2]
   levels: ['nominal', 'tactile force σ 10%', 'message loss 10%']

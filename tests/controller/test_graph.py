@@ -8,6 +8,10 @@ from graphutil import check_forces_in_cones, log_text, nearest, running_graph, s
 
 pytestmark = [pytest.mark.ros, pytest.mark.graph]
 
+# The controllers on the camera pose alone, and the simulator told so.
+CAMERA_ONLY = {'object_pose_source': 'camera'}
+CAMERA_ONLY_SIM = {'commands_need_camera': True}
+
 
 def test_graph_holds_and_tracks_a_screw_along_z(tmp_path):
     with running_graph(tmp_path) as (observer, procs):
@@ -37,11 +41,12 @@ def test_graph_holds_and_tracks_a_screw_along_z(tmp_path):
 
 
 def test_graph_holds_through_a_vision_blackout_and_recovers(tmp_path):
-    # 40 ms without camera frames from t = 0.5 s: no sample can be combined, the controller
-    # does not answer them, and the simulator steps through them holding the last joint
-    # command (at once: it knows no command can come).
+    # 40 ms without camera frames from t = 0.5 s, the controllers on the camera pose alone:
+    # no sample can be combined, the controller does not answer them, and the simulator steps
+    # through them holding the last joint command (at once: it knows no command can come).
     blackout = (0.5, 0.04)
-    with running_graph(tmp_path, sim={'vision_blackout': list(blackout)}) as (observer, procs):
+    sim = {'vision_blackout': list(blackout), **CAMERA_ONLY_SIM}
+    with running_graph(tmp_path, sim=sim, controller=CAMERA_ONLY) as (observer, procs):
         k_blackout = int(blackout[0] / 0.002)
         k_after = k_blackout + int(blackout[1] / 0.002)
         assert observer.wait_for_sample(k_after + 250)
@@ -65,9 +70,10 @@ def test_graph_holds_through_a_vision_blackout_and_recovers(tmp_path):
 
 
 def test_lost_camera_frames_and_commands_are_held_through_and_the_path_still_succeeds(tmp_path):
-    # 10% of the camera frames and 10% of the joint commands lost at random (seeded).
-    losses = {'vision_loss': 0.1, 'command_loss': 0.1, 'seed': 3}
-    with running_graph(tmp_path, sim=losses) as (observer, procs):
+    # 10% of the camera frames and 10% of the joint commands lost at random (seeded), the
+    # controllers on the camera pose alone.
+    losses = {'vision_loss': 0.1, 'command_loss': 0.1, 'seed': 3, **CAMERA_ONLY_SIM}
+    with running_graph(tmp_path, sim=losses, controller=CAMERA_ONLY) as (observer, procs):
         k0 = observer.latest_sample() + 25
         observer.path_pub.publish(screw_path(observer, k0, [0.0, 0.0, 0.01], 1.0, 0.5))
         k_end = k0 + 750

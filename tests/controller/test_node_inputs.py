@@ -1,5 +1,6 @@
 """One controller node in this process (tier 2): bad measurements are refused by name, the
-sample is not answered, and the node carries on."""
+sample is not answered, and the node carries on (the node on the camera pose alone,
+object_pose_source camera, and on the object state estimate)."""
 
 import math
 
@@ -16,9 +17,12 @@ from graphutil import JOINTS
 pytestmark = pytest.mark.ros
 
 
+CAMERA_ONLY = ['--ros-args', '-p', 'object_pose_source:=camera']
+
+
 @pytest.fixture
 def node():
-    rclpy.init()
+    rclpy.init(args=CAMERA_ONLY)
     created = ObjectMotionGeneratorNode()
     published = []
     created.publisher.publish = published.append  # what the node would send
@@ -102,7 +106,7 @@ def frame(z: float, k: int) -> PoseStamped:
 
 def test_the_camera_pose_filter_smooths_frames_and_ignores_resent_ones():
     tau = 0.02
-    rclpy.init(args=['--ros-args', '-p', f'vision_filter_time_constant:={tau}'])
+    rclpy.init(args=[*CAMERA_ONLY, '-p', f'vision_filter_time_constant:={tau}'])
     node = ObjectMotionGeneratorNode()
     try:
         node._on_pose(frame(0.09, 1))
@@ -113,6 +117,28 @@ def test_the_camera_pose_filter_smooths_frames_and_ignores_resent_ones():
         assert stored[1].pose.position.z == pytest.approx(0.09)
         assert stored[2].pose.position.z == pytest.approx(0.09 + a * 0.01)
         assert stored[2].header.frame_id == 'world'
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def test_the_estimating_node_keeps_good_camera_frames_and_refuses_bad_ones_by_name():
+    """object_pose_source estimate: a camera frame is kept for the estimator under its capture
+    sample; one in another frame or with a zero quaternion is refused with one line; no
+    sample waits for a frame (the synchronizer has no pose input)."""
+    rclpy.init()
+    node = ObjectMotionGeneratorNode()
+    try:
+        assert node.estimating and 'pose' not in node.sync.store
+        node._on_pose(frame(0.09, 3))
+        bad = frame(0.09, 4)
+        bad.header.frame_id = 'camera'
+        node._on_pose(bad)
+        zero = frame(0.09, 5)
+        zero.pose.orientation.w = 0.0
+        node._on_pose(zero)
+        assert list(node._frames) == [3]
+        assert node._frames[3].translation[2] == pytest.approx(0.09)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

@@ -114,7 +114,13 @@ def graph(tmp_path_factory):
         'planner_node',
         PARAMS,
         # The fake world sends a status only when a test says so.
-        {'control_period': T0, 'planning_time_budget': 30.0, 'controller_silence_timeout': 3600.0},
+        # The fake world is the camera: the planner takes the object pose from /object/pose.
+        {
+            'control_period': T0,
+            'planning_time_budget': 30.0,
+            'controller_silence_timeout': 3600.0,
+            'object_pose_source': 'camera',
+        },
     )
     with running_nodes(tmp, [('planner', command)]) as (ctx, procs):
         world = FakeWorld(ctx)

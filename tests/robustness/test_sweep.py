@@ -33,8 +33,8 @@ def test_the_uncertainty_sweep_covers_every_factor():
     def largest(name: str) -> float:
         return max(lv.simulator.get(name, 0.0) for lv in loaded.levels)
 
-    assert largest('vision_position_noise') == pytest.approx(0.002)  # 2 mm
-    assert largest('vision_orientation_noise') == pytest.approx(math.radians(1.0), 1e-3)
+    assert largest('vision_position_noise') == pytest.approx(0.005)  # 5 mm
+    assert largest('vision_orientation_noise') == pytest.approx(math.radians(3.0), 1e-3)
     assert largest('tactile_force_noise') == pytest.approx(0.1)  # 10%
     # Model error: the simulated world ±30% from the shared model the nodes believe.
     model = load_model()
@@ -49,7 +49,14 @@ def test_the_uncertainty_sweep_covers_every_factor():
     friction, mass = model.object.friction, model.object.mass
     assert (min(frictions), max(frictions)) == pytest.approx((0.7 * friction, 1.3 * friction))
     assert (min(masses), max(masses)) == pytest.approx((0.7 * mass, 1.3 * mass))
-    assert largest('vision_loss') == largest('command_loss') == 0.1
+    assert largest('vision_loss') == 0.3 and largest('command_loss') == 0.1
+    assert largest('vision_latency') == pytest.approx(0.05)
+    blackouts = [
+        lv.simulator['vision_blackout']
+        for lv in loaded.levels
+        if 'vision_blackout' in lv.simulator
+    ]
+    assert [1.0, 100000.0] == sorted(duration for _, duration in blackouts)  # 1 s; the rest
     latency = [lv for lv in loaded.levels if 'vision_latency' in lv.simulator]
     assert latency and all(
         lv.controller['vision_latency'] == lv.simulator['vision_latency'] for lv in latency

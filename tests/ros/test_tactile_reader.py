@@ -41,6 +41,8 @@ def test_readings_from_the_bytes_equal_rclpys(frame_id, fingers):
         assert got.stamp_ns == stamp[0] * 1_000_000_000 + stamp[1] == expected.stamp_ns
         np.testing.assert_array_equal(got.forces, expected.forces)
         np.testing.assert_array_equal(got.in_contact, expected.in_contact)
+        np.testing.assert_array_equal(got.points, expected.points)
+        np.testing.assert_array_equal(got.normals, expected.normals)
         # In finger order, whatever the message's order.
         by_finger = {c.finger: c for c in msg.contacts}
         np.testing.assert_array_equal(
@@ -55,6 +57,8 @@ def test_readings_from_the_bytes_equal_rclpys(frame_id, fingers):
             ],
         )
         assert list(got.in_contact) == [True, False, True]
+        np.testing.assert_array_equal(got.points[:, 0], [0.1 * f for f in (1, 2, 3)])
+        np.testing.assert_array_equal(got.normals[:, 1], [0.2, 0.2, 0.2])
 
 
 def test_a_bad_message_is_read_as_an_error_named_when_used():
@@ -71,7 +75,7 @@ def test_a_bad_message_is_read_as_an_error_named_when_used():
 
 def test_a_layout_that_reads_wrong_is_caught_on_the_first_message():
     reader = TactileReader()
-    reader._layout = [(n, sizes) for n, sizes in reader._layout if n != 'point_world']
+    reader._layout = [(n, sizes) for n, sizes in reader._layout if n != 'point_fingertip']
     msg = contact_array(fingers=(2, 3, 1))
     got = reader.read(serialize_message(msg))
     assert not reader.exact  # its reading differed from rclpy's: rclpy's from now on

@@ -196,7 +196,13 @@ def planner_subscriptions(graph: PlannerGraph) -> set:
     """The 1/T0 topics the planner subscribes to now (as the graph shows it)."""
     return {
         t
-        for t in (topics.OBJECT_POSE, topics.JOINT_STATES, topics.CONTACTS, topics.STATUS)
+        for t in (
+            topics.OBJECT_POSE,
+            topics.OBJECT_POSE_ESTIMATE,
+            topics.JOINT_STATES,
+            topics.CONTACTS,
+            topics.STATUS,
+        )
         if any(i.node_name == 'planner' for i in graph.ctx.node.get_subscriptions_info_by_topic(t))
     }
 

@@ -9,7 +9,10 @@
     lock_spin_joints: false
     vision_period: 0.002         # camera frame period [s]
     vision_latency: 0.0          # [s]
-    vision_filter_time_constant: 0.0  # τ of the camera-pose low-pass [s]; 0: none
+    vision_filter_time_constant: 0.0  # τ of the camera-pose low-pass [s]; 0: none (camera source)
+    object_pose_source: estimate # g_po^m(k): estimate (contacts, odometry, camera) | camera
+    vision_position_sigma: 0.002     # camera σ as the estimator weighs it [m]
+    vision_orientation_sigma: 0.0175 # [rad]
 
 object_motion_generator:
   ros__parameters:

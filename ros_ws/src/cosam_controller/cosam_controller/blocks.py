@@ -13,6 +13,9 @@ pure closed-loop tests run them directly against the simulator.
 - `GraspForceOptimizer`: Problem 2 (eq. (1)–(4)) for F^d(k+1) on the measured grasp.
 - `CompliantMotionControl`: V_pf^d = V_pf^K + K_c (F^d − F^m), eq. (9), (14), (15), then
   inverse kinematics to joint position targets with the limits (7).
+- `ObjectPoseTracker`: g_po^m(k), the measured object pose every block uses, from the object
+  state estimator (`cosam_core.object_estimation`: tactile contacts, grasp odometry of
+  eq. (9)–(10), camera frames at their capture sample).
 
 Units: SI, angles in radians; twists [v; ω] (Pinocchio's order); poses are pin.SE3 in the
 world (palm) frame; contact forces in the contact frames of `cosam_core.grasp_map.contact_frame`
@@ -64,6 +67,13 @@ from cosam_core.hand_model import (
     integrate_configuration,
 )
 from cosam_core.model import Model
+from cosam_core.object_estimation import (
+    CameraFrame,
+    EstimatorConfig,
+    ObjectStateEstimator,
+    PoseEstimate,
+    TactileContacts,
+)
 from cosam_core.screws import clamp_twist, object_twist
 
 
@@ -271,8 +281,10 @@ class MeasuredGrasp:
     contact frames; in_contact: (3,) bools; eta: (3, 5) contact coordinates [rad] from the
     fingertip poses (forward kinematics of q) and the object pose; gaps: (3,) [m];
     kinematics: the fingertips' forward kinematics of q (poses, Jacobians, g_ext), computed
-    once for every block of the sample (`cosam_core.hand_model.fingertip_kinematics`). The
-    arrays are read-only: the nodes of one process share one grasp (cosam_controller.composed).
+    once for every block of the sample (`cosam_core.hand_model.fingertip_kinematics`);
+    covariance: (6, 6) of T_world_object when it is an estimate (`ObjectPoseTracker`), else
+    None. The arrays are read-only: the nodes of one process share one grasp
+    (cosam_controller.composed).
     """
 
     q: np.ndarray
@@ -284,6 +296,7 @@ class MeasuredGrasp:
     eta: np.ndarray
     gaps: np.ndarray
     kinematics: Optional[FingertipKinematics] = field(default=None, repr=False)
+    covariance: Optional[np.ndarray] = field(default=None, repr=False)
     _rotations: Optional[np.ndarray] = field(default=None, repr=False)
     _eta_frames: Optional[GaussFrames] = field(default=None, repr=False)
 
@@ -296,16 +309,20 @@ class MeasuredGrasp:
         object_radius: float,
         forces: np.ndarray,
         in_contact: np.ndarray,
+        kinematics: Optional[FingertipKinematics] = None,
+        covariance: Optional[np.ndarray] = None,
     ) -> 'MeasuredGrasp':
-        """Contact geometry from forward kinematics and vision; forces from the tactile sensors.
+        """Contact geometry from forward kinematics and the object pose (the camera's or the
+        estimate of `ObjectPoseTracker`, with its covariance); forces from the tactile sensors.
 
         The contact point lies on the line of centres of ball and tip sphere, midway between
         the surfaces (`contact_points_of_tips`); the fingertips' forward kinematics are
-        computed once here for all blocks (`kinematics`).
+        computed once for all blocks (`kinematics`; here unless given).
         """
         q = np.array(q, dtype=float)
         q.setflags(write=False)
-        kinematics = fingertip_kinematics(hand, q)
+        if kinematics is None:
+            kinematics = fingertip_kinematics(hand, q)
         points, normals, gaps = contact_points_of_tips(
             T_world_object.translation, kinematics.positions, object_radius, hand.tip_radii
         )
@@ -327,7 +344,18 @@ class MeasuredGrasp:
         for array in arrays:
             array.setflags(write=False)
         points, normals, forces, in_contact, etas, gaps = arrays
-        return cls(q, T_world_object, points, normals, forces, in_contact, etas, gaps, kinematics)
+        return cls(
+            q,
+            T_world_object,
+            points,
+            normals,
+            forces,
+            in_contact,
+            etas,
+            gaps,
+            kinematics,
+            covariance,
+        )
 
     def contact_rotations_world(self) -> np.ndarray:
         """(3, 3, 3) contact frames R_world_contact (z = inward normal), computed once."""
@@ -348,6 +376,43 @@ class MeasuredGrasp:
         if self.kinematics is None:
             self.kinematics = fingertip_kinematics(hand, self.q)
         return self.kinematics
+
+
+class ObjectPoseTracker:
+    """g_po^m(k) for every block: the object state estimator (`ObjectStateEstimator`, the
+    object's surface from the shared model) stepped once a sample on the fingertip frames of
+    the sample's forward kinematics (eq. (5)), the tactile contacts (points and inward normals,
+    world frame) and the camera frames that arrived, each at its capture sample.
+
+    model: the shared model (its `object.surface()`); config: the estimator's noise model and
+    history (`EstimatorConfig`).
+    """
+
+    def __init__(self, model: Model, config: EstimatorConfig):
+        self.estimator = ObjectStateEstimator(model.object.surface(), config)
+
+    @property
+    def ready(self) -> bool:
+        """True once the estimator has an estimate (after the first camera frame)."""
+        return self.estimator.estimate is not None
+
+    def step(
+        self,
+        k: int,
+        kinematics: FingertipKinematics,
+        points: np.ndarray,
+        normals: np.ndarray,
+        in_contact: np.ndarray,
+        frames: list[CameraFrame],
+    ) -> PoseEstimate:
+        """The estimate of sample k (T_world_object, covariance (6, 6), object body frame).
+        Raises EstimatorNotReadyError before the first frame, InvalidInputError for bad
+        input (the estimator then stays as it was)."""
+        tips = [
+            pin.SE3(R, p) for R, p in zip(kinematics.rotations, kinematics.positions, strict=True)
+        ]
+        contacts = TactileContacts(points, normals, in_contact)
+        return PoseEstimate(*self.estimator.step(k, tips, contacts, frames))
 
 
 @dataclass

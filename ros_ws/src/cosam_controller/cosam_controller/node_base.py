@@ -1,8 +1,11 @@
 """What the four controller nodes share: parameters, inputs of sample k, the desired path.
 
 Every node ticks on the joint states of sample k, combines them with the tactile contacts
-of the same k, the newest camera frame of the object at k and (per node) the outputs of
-upstream blocks for k, and runs its block once for k. A node never mixes samples; when an
+of the same k, the object pose g_po^m(k) and (per node) the outputs of upstream blocks for k,
+and runs its block once for k. The object pose is the object state estimator's
+(`object_pose_source` estimate: blocks.ObjectPoseTracker, stepped once a sample in the
+measured-grasp step; camera frames are fed to it as they arrive, each at its capture sample)
+or the newest camera frame at k (`camera`). A node never mixes samples; when an
 input of k is missing it does not answer k (the simulator then holds the last command).
 Without a path it holds the object where it first saw it. The object and the grasp limits
 come from the shared model (`model_file`, cosam_ros.model); a node that hears another with a
@@ -17,11 +20,12 @@ import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from cosam_controller.blocks import DesiredPath, MeasuredGrasp
+from cosam_controller.blocks import DesiredPath, MeasuredGrasp, ObjectPoseTracker
 from cosam_controller.messages import BlockOutput, contact_forces, desired_path
 from cosam_core.exceptions import CosamError, InvalidInputError
 from cosam_core.grasp_model import object_weight_wrench
-from cosam_core.hand_model import load_hand_model
+from cosam_core.hand_model import fingertip_kinematics, load_hand_model
+from cosam_core.object_estimation import CameraFrame, EstimatorConfig, EstimatorNotReadyError
 from cosam_core.screws import low_pass_pose
 from cosam_msgs.msg import ContactArray, GraspPath
 from cosam_ros import topics
@@ -32,6 +36,7 @@ from cosam_ros.conversions import (
     pose_from_se3,
     sample_from_time,
     se3_from_pose,
+    tactile_readings,
     time_from_sample,
 )
 from cosam_ros.events import publisher_events, subscription_events
@@ -67,11 +72,36 @@ COMMON_PARAMETERS = [
         0.0,
         'τ of a first-order low-pass filter on '
         'the camera pose (SE(3)) before the blocks use it [s]; 0: the frames as '
-        'they come',
+        'they come (object_pose_source camera only)',
         0.0,
         1.0,
     ),
+    ParameterSpec(
+        'object_pose_source',
+        'estimate',
+        'the object pose g_po^m(k) the blocks use: estimate (the object state estimator: '
+        'tactile contacts, grasp odometry, camera frames at their capture sample) or camera '
+        '(the newest camera frame alone)',
+        choices=topics.OBJECT_POSE_SOURCES,
+    ),
+    ParameterSpec(
+        'vision_position_sigma',
+        0.002,
+        "σ of a camera frame's position per axis, as the estimator weighs it [m]",
+        1e-6,
+        1.0,
+    ),
+    ParameterSpec(
+        'vision_orientation_sigma',
+        0.0175,
+        "σ of a camera frame's orientation per axis, as the estimator weighs it [rad]",
+        1e-6,
+        3.2,
+    ),
 ]
+
+# Samples the estimator keeps beyond the camera latency for late frames.
+ESTIMATOR_HISTORY_MARGIN = 4
 
 
 INPUT_HISTORY = 200  # [samples] of inputs kept beyond the oldest camera frame still usable
@@ -106,7 +136,24 @@ class ControllerNode(Node):
         self.model_agreement = ModelAgreement(self, self.model)
         self.joint_names = list(self.hand.joint_names)
         self.path: Optional[DesiredPath] = None
-        others = {'contacts': None, 'pose': lambda k: vision_sample(k, frame_period, latency)}
+        self.estimating = self.params['object_pose_source'] == 'estimate'
+        self._frame_period, self._latency = frame_period, latency
+        others = {'contacts': None}
+        if self.estimating:
+            # The estimate needs no frame at a sample: frames go to the estimator as they come.
+            self.tracker = ObjectPoseTracker(
+                self.model,
+                EstimatorConfig(
+                    sample_period=T0,
+                    camera_position_sigma=self.params['vision_position_sigma'],
+                    camera_orientation_sigma=self.params['vision_orientation_sigma'],
+                    history_length=latency + frame_period + ESTIMATOR_HISTORY_MARGIN,
+                ),
+            )
+            self._frames: dict = {}  # capture sample -> pin.SE3, not yet given to the estimator
+            self._waiting: Optional[tuple] = None  # (k, inputs) of a sample before the first frame
+        else:
+            others['pose'] = lambda k: vision_sample(k, frame_period, latency)
         others.update({n: None for n in self.UPSTREAM})
         # Inputs are kept long enough for the oldest camera frame a sample can use.
         self.sync = SampleSynchronizer(
@@ -176,6 +223,46 @@ class ControllerNode(Node):
     # -- inputs --------------------------------------------------------------------------
 
     def _on_pose(self, msg: PoseStamped) -> None:
+        if self.estimating:
+            self._on_frame(msg)
+        else:
+            self._on_camera_pose(msg)
+
+    def _on_frame(self, msg: PoseStamped) -> None:
+        """A camera frame for the estimator, kept under its capture sample until a sample
+        takes it; a bad one is refused here with one line. A sample that waited for the
+        first frame is computed when it comes."""
+        sample = sample_from_time(msg.header.stamp, self.period_ns)
+        try:
+            if msg.header.frame_id != topics.WORLD_FRAME:
+                raise InvalidInputError(
+                    f'frame id {msg.header.frame_id!r}, expected {topics.WORLD_FRAME!r}'
+                )
+            if sample < 0:
+                raise InvalidInputError('stamp is not a control sample')
+            T = se3_from_pose(msg.pose)
+        except (CosamError, ValueError) as error:
+            self.get_logger().warn(f'camera frame refused: {error}', throttle_duration_sec=1.0)
+            return
+        self._frames.setdefault(sample, T)
+        while len(self._frames) > self.tracker.estimator.config.history_length:
+            del self._frames[min(self._frames)]  # frames no sample of this node took
+        if self._waiting is not None and not self.tracker.ready:
+            k, inputs = self._waiting
+            self._waiting = None
+            self._on_sample(k, inputs)
+
+    def _frames_for(self, k: int) -> list:
+        """The camera frames the estimator takes at sample k: before its first estimate every
+        frame there is; then those delivered (capture + latency) by sample k − 1, so that a
+        frame published with sample k's state (after it, in lockstep) is taken at k + 1 in
+        every run, not at k or k + 1 by the order of arrival (a late frame is fused at its
+        capture sample either way)."""
+        newest = k if not self.tracker.ready else k - 1 - self._latency
+        taken = [s for s in self._frames if s <= newest]
+        return [CameraFrame(s, self._frames.pop(s)) for s in sorted(taken)]
+
+    def _on_camera_pose(self, msg: PoseStamped) -> None:
         """A camera frame, low-pass filtered when vision_filter_time_constant > 0. Every node
         gets the same frames in order (reliable), so all filter alike; a re-sent or older frame
         and a bad one (left for measured_grasp to refuse) do not move the filter."""
@@ -236,8 +323,11 @@ class ControllerNode(Node):
             if self.bus is None:
                 grasp = self.measured_grasp(inputs)
             else:  # the nodes of one process got the same inputs: compute it once
-                refs = (inputs['joint_states'], inputs['contacts'], inputs['pose'])
-                if self._vision_filter > 0.0:
+                if self.estimating:
+                    refs = (inputs['joint_states'], inputs['contacts'])
+                    frame = 'estimate'
+                elif self._vision_filter > 0.0:
+                    refs = (inputs['joint_states'], inputs['contacts'], inputs['pose'])
                     # The pose by value: with the vision filter each node makes its own message.
                     pose = inputs['pose'].pose
                     frame = (
@@ -251,9 +341,13 @@ class ControllerNode(Node):
                         inputs['pose'].header.frame_id,
                     )
                 else:  # the camera frame as it came, the same message for every node
+                    refs = (inputs['joint_states'], inputs['contacts'], inputs['pose'])
                     frame = id(refs[2])
                 key = ('measured_grasp', id(refs[0]), id(refs[1]), frame, self.object_radius)
                 grasp = self.bus.shared(key, refs, lambda: self.measured_grasp(inputs))
+        except EstimatorNotReadyError:
+            self._waiting = (k, inputs)  # computed when the first camera frame comes
+            return
         except (CosamError, ValueError) as error:
             self.get_logger().warn(
                 f'sample {k}: bad measurement, holding: {error}', throttle_duration_sec=1.0
@@ -286,15 +380,39 @@ class ControllerNode(Node):
             q = np.array([joint_state.position[index[n]] for n in self.joint_names])
         if not math.isfinite(np.add.reduce(q)):
             raise InvalidInputError('joint positions are not finite')
+        forces, in_contact = contact_forces(inputs['contacts'])
+        if self.estimating:
+            return self._estimated_grasp(inputs, q, forces, in_contact)
         pose = inputs['pose']
         if pose.header.frame_id != topics.WORLD_FRAME:
             raise InvalidInputError(
                 f'object pose in frame {pose.header.frame_id!r}, expected {topics.WORLD_FRAME!r}'
             )
         T_world_object = se3_from_pose(pose.pose)
-        forces, in_contact = contact_forces(inputs['contacts'])
         return MeasuredGrasp.from_measurements(
             self.hand, q, T_world_object, self.object_radius, forces, in_contact
+        )
+
+    def _estimated_grasp(self, inputs: dict, q, forces, in_contact) -> MeasuredGrasp:
+        """The grasp of sample k on the object state estimate (one estimator step a sample:
+        in the composed process the grasp is shared, so only one node steps)."""
+        readings = inputs['contacts']
+        if not isinstance(readings, TactileReadings):
+            readings = tactile_readings(readings)
+        k = sample_from_time(inputs['joint_states'].header.stamp, self.period_ns)
+        kinematics = fingertip_kinematics(self.hand, q)
+        estimate = self.tracker.step(
+            k, kinematics, readings.points, readings.normals, in_contact, self._frames_for(k)
+        )
+        return MeasuredGrasp.from_measurements(
+            self.hand,
+            q,
+            estimate.T_world_object,
+            self.object_radius,
+            forces,
+            in_contact,
+            kinematics=kinematics,
+            covariance=estimate.covariance,
         )
 
     def stamp(self, k: int):

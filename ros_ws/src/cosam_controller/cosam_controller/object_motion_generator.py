@@ -1,11 +1,14 @@
-"""Object motion generator node: V_po^d(k) by eq. (12) (see blocks.ObjectMotionGenerator)."""
+"""Object motion generator node: V_po^d(k) by eq. (12) (see blocks.ObjectMotionGenerator) from
+g_po^m(k), which it also publishes when it is the object state estimate (/object/pose_estimate,
+the node being the one that uses it in eq. (12))."""
 
-from geometry_msgs.msg import TwistStamped
+from geometry_msgs.msg import PoseWithCovarianceStamped, TwistStamped
 
 from cosam_controller.blocks import ObjectMotionGenerator
 from cosam_controller.messages import ObjectTwistOutput, twist_message
 from cosam_controller.node_base import ControllerNode, run_node
 from cosam_ros import topics
+from cosam_ros.conversions import pose_with_covariance
 from cosam_ros.parameters import ParameterSpec
 
 PARAMETERS = [
@@ -35,8 +38,21 @@ class ObjectMotionGeneratorNode(ControllerNode):
         self.publisher = self.output_publisher(
             TwistStamped, topics.OBJECT_TWIST, topics.COMMAND_QOS
         )
+        self.estimate_publisher = (
+            self.create_publisher(
+                PoseWithCovarianceStamped, topics.OBJECT_POSE_ESTIMATE, topics.SENSOR_QOS
+            )
+            if self.estimating
+            else None
+        )
 
     def compute(self, k, inputs, grasp, path):
+        if self.estimate_publisher is not None and grasp.covariance is not None:
+            self.estimate_publisher.publish(
+                pose_with_covariance(
+                    grasp.T_world_object, grasp.covariance, self.stamp(k), topics.WORLD_FRAME
+                )
+            )
         twist = self.block.step(k, grasp.T_world_object, path)
         self.publish_output(
             self.publisher,

@@ -30,7 +30,8 @@ planner:
     start_lead: 0.1                # [s, sim]
     status_timeout: 5.0            # [s, sim]
     controller_silence_timeout: 10.0  # [s, wall]
-    pose_average_window: 0.05      # [s] of camera frames averaged for a plan's start pose
+    object_pose_source: estimate   # start pose: estimate (/object/pose_estimate) | camera
+    pose_average_window: 0.05      # [s] of object poses averaged for a plan's start pose
     measurement_timeout: 10.0      # [s, wall]
     pose_window_timeout: 1.0       # [s, wall] for camera frames spanning the window
     feedback_period: 0.1           # [s, wall] statuses read, newest relayed as feedback

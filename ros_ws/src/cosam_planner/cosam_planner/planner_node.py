@@ -8,13 +8,15 @@
   workspace, in collision, out of the fingers' reach or with no path within the planning
   budget with UNREACHABLE; both with a reason, and no path is published, so the controller
   keeps holding.
-* Current state: /object/pose (vision: the mean of the frames of pose_average_window, so
-  camera noise does not enter the plan), /hand/joint_states, /hand/contacts (all fingers
-  must touch); η is read off the fingertip poses so that closure (8) holds exactly. The
-  three are subscribed only while a plan, a replan or a hold path needs them: subscribed,
-  a measurement waits for a joint state, contacts and camera frames spanning
-  pose_average_window (at most pose_window_timeout, then it averages the frames that came:
-  a stalled simulator), and up to measurement_timeout for inputs that do not come at all.
+* Current state: the object pose of `object_pose_source`: /object/pose_estimate (the
+  controller's object state estimate, `estimate`) or /object/pose (vision, `camera`), the
+  mean of the poses of pose_average_window (so camera noise does not enter the plan),
+  /hand/joint_states, /hand/contacts (all fingers must touch); η is read off the fingertip
+  poses so that closure (8) holds exactly. The three are subscribed only while a plan, a
+  replan or a hold path needs them: subscribed, a measurement waits for a joint state,
+  contacts and object poses spanning pose_average_window (at most pose_window_timeout, then
+  it averages the poses that came: a stalled simulator), and up to measurement_timeout for
+  inputs that do not come at all.
 * Paths: a GraspPath, latched on topics.PATH, path_id increasing; start_time = now (sim time)
   + start_lead rounded up to a sample; its first configuration is the measured one.
 * Execution: /cosam/status (ManipulationStatus from the controller) of the path is relayed as
@@ -58,7 +60,7 @@ import threading
 import time
 from typing import Optional
 
-from geometry_msgs.msg import PoseStamped, Wrench
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, Wrench
 import numpy as np
 import rclpy
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
@@ -225,6 +227,13 @@ PARAMETERS = [
         3600.0,
     ),
     ParameterSpec(
+        'object_pose_source',
+        'estimate',
+        "the start pose's object pose: estimate (/object/pose_estimate, the controller's "
+        'object state estimate) or camera (/object/pose)',
+        choices=topics.OBJECT_POSE_SOURCES,
+    ),
+    ParameterSpec(
         'pose_average_window',
         0.05,
         'the start pose of a plan is the mean of the '
@@ -336,6 +345,9 @@ class PlannerNode(Node):
         super().__init__('planner')
         p = declare_parameters(self, PARAMETERS)
         self.params = p
+        estimate = p['object_pose_source'] == 'estimate'
+        self._pose_type = PoseWithCovarianceStamped if estimate else PoseStamped
+        self._pose_topic = topics.OBJECT_POSE_ESTIMATE if estimate else topics.OBJECT_POSE
         self.model = declare_model(self)
         self.period_ns = int(round(p['control_period'] * NANOSECONDS))
         self.hand = load_hand_model()
@@ -448,7 +460,7 @@ class PlannerNode(Node):
                 event_callbacks=_NO_EVENTS,
             )
             for message_type, topic, qos in (
-                (PoseStamped, topics.OBJECT_POSE, _FRAMES_QOS),
+                (self._pose_type, self._pose_topic, _FRAMES_QOS),
                 (JointState, topics.JOINT_STATES, topics.SENSOR_DATA_QOS),
                 (ContactArray, topics.CONTACTS, topics.SENSOR_DATA_QOS),
             )
@@ -563,7 +575,7 @@ class PlannerNode(Node):
         missing = [
             name
             for name, msg in (
-                (topics.OBJECT_POSE, frames),
+                (self._pose_topic, frames),
                 (topics.JOINT_STATES, joints),
                 (topics.CONTACTS, contacts),
             )
@@ -591,12 +603,12 @@ class PlannerNode(Node):
         """The poses of the serialised camera frames `frames` (oldest first) stamped within
         pose_average_window before the newest, one per stamp (lockstep re-publishes a
         frame); the newest must be valid (CosamError), an invalid older one is left out."""
-        newest_frame = deserialize_message(frames[-1], PoseStamped)
+        newest_frame = deserialize_message(frames[-1], self._pose_type)
         newest = nanoseconds(newest_frame.header.stamp)
         window = int(self.params['pose_average_window'] * NANOSECONDS)
-        poses, stamps = [se3_from_pose(newest_frame.pose)], {newest}
+        poses, stamps = [self._pose_of(newest_frame)], {newest}
         for data in reversed(frames[:-1]):
-            frame = deserialize_message(data, PoseStamped)
+            frame = deserialize_message(data, self._pose_type)
             stamp = nanoseconds(frame.header.stamp)
             if stamp < newest - window:
                 break
@@ -604,8 +616,20 @@ class PlannerNode(Node):
                 continue
             stamps.add(stamp)
             with contextlib.suppress(CosamError):
-                poses.append(se3_from_pose(frame.pose))
+                poses.append(self._pose_of(frame))
         return poses
+
+    def _pose_of(self, msg):
+        """The object pose of a /object/pose or /object/pose_estimate message (frame world,
+        else CosamError)."""
+        if msg.header.frame_id != topics.WORLD_FRAME:
+            raise InvalidInputError(
+                f'{self._pose_topic} in frame {msg.header.frame_id!r}, expected '
+                f'{topics.WORLD_FRAME!r}'
+            )
+        return se3_from_pose(
+            msg.pose.pose if self._pose_type is PoseWithCovarianceStamped else msg.pose
+        )
 
     def _wait_measured(self) -> tuple[Optional[GraspState], str]:
         """_measured() from the sensors subscribed for it (`_sensors`): it waits up to
@@ -640,7 +664,7 @@ class PlannerNode(Node):
         if len(self._poses) == self._poses.maxlen:
             return True
         first, newest = (
-            nanoseconds(deserialize_message(self._poses[i], PoseStamped).header.stamp)
+            nanoseconds(deserialize_message(self._poses[i], self._pose_type).header.stamp)
             for i in (0, -1)
         )
         return newest - first >= int(self.params['pose_average_window'] * NANOSECONDS)

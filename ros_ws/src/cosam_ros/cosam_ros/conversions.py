@@ -11,7 +11,14 @@ import struct
 from typing import Optional
 
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion, Vector3
+from geometry_msgs.msg import (
+    Point,
+    Pose,
+    PoseStamped,
+    PoseWithCovarianceStamped,
+    Quaternion,
+    Vector3,
+)
 import numpy as np
 import pinocchio as pin
 from rclpy.serialization import deserialize_message
@@ -79,6 +86,23 @@ def pose_stamped(T: pin.SE3, stamp: Time, frame_id: str) -> PoseStamped:
     return msg
 
 
+def pose_with_covariance(
+    T: pin.SE3, covariance: np.ndarray, stamp: Time, frame_id: str
+) -> PoseWithCovarianceStamped:
+    """A pose estimate as PoseWithCovarianceStamped: T in `frame_id`, and its covariance of
+    the body-frame perturbation T · exp6(δ), δ = [v; ω] (6, 6) [m², rad²], turned to the
+    message's convention (x, y, z, rotation about x, y, z, all in the axes of `frame_id`):
+    blockdiag(R, R) Σ blockdiag(R, R)ᵀ, row-major."""
+    msg = PoseWithCovarianceStamped()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.pose.pose = pose_from_se3(T)
+    rotate = np.zeros((6, 6))
+    rotate[0:3, 0:3] = rotate[3:6, 3:6] = T.rotation
+    msg.pose.covariance = (rotate @ covariance @ rotate.T).reshape(-1).tolist()
+    return msg
+
+
 def contact_message(contact) -> Contact:
     """A cosam_sim TactileContact (or anything with its fields) as a cosam_msgs/Contact."""
     return Contact(
@@ -103,14 +127,18 @@ FINGERS = (1, 2, 3)
 @dataclass(frozen=True)
 class TactileReadings:
     """What the controller takes of a ContactArray: its stamp [ns], the contact forces (3, 3)
-    [N] in the contact frames and the in-contact flags (3,), in finger order 1..3. `error`
-    says what is wrong with the message (then forces and in_contact are None); it is raised
-    where the readings are used (`checked`), as a bad message would be."""
+    [N] in the contact frames and the in-contact flags (3,), in finger order 1..3, and the
+    contact points (3, 3) [m] and inward normals (3, 3), world frame (the object state
+    estimator's tactile measurement). `error` says what is wrong with the message (then the
+    arrays are None); it is raised where the readings are used (`checked`), as a bad message
+    would be."""
 
     stamp_ns: int
     forces: Optional[np.ndarray]
     in_contact: Optional[np.ndarray]
     error: str = ''
+    points: Optional[np.ndarray] = None
+    normals: Optional[np.ndarray] = None
 
     def checked(self) -> tuple:
         """(forces, in_contact), or InvalidInputError(error)."""
@@ -127,10 +155,24 @@ def tactile_readings(msg: ContactArray) -> TactileReadings:
         [c.finger for c in contacts],
         [bool(c.in_contact) for c in contacts],
         [(c.force_contact.x, c.force_contact.y, c.force_contact.z) for c in contacts],
+        [
+            (
+                c.point_world.x,
+                c.point_world.y,
+                c.point_world.z,
+                c.normal_world.x,
+                c.normal_world.y,
+                c.normal_world.z,
+            )
+            for c in contacts
+        ],
     )
 
 
-def _readings(stamp_ns: int, fingers: list, in_contact: list, forces: list) -> TactileReadings:
+def _readings(
+    stamp_ns: int, fingers: list, in_contact: list, forces: list, geometry: list
+) -> TactileReadings:
+    """geometry: per contact (point_world (3), normal_world (3))."""
     if len(fingers) != len(FINGERS):
         return TactileReadings(
             stamp_ns, None, None, f'expected {len(FINGERS)} contacts, got {len(fingers)}'
@@ -139,10 +181,18 @@ def _readings(stamp_ns: int, fingers: list, in_contact: list, forces: list) -> T
         order = sorted(range(len(fingers)), key=fingers.__getitem__)
         in_contact = [in_contact[i] for i in order]
         forces = [forces[i] for i in order]
+        geometry = [geometry[i] for i in order]
     forces = np.array(forces, dtype=float)
     if not math.isfinite(np.add.reduce(forces, axis=None)):
         return TactileReadings(stamp_ns, None, None, 'contact forces are not finite')
-    return TactileReadings(stamp_ns, forces, np.array(in_contact, dtype=bool))
+    geometry = np.array(geometry, dtype=float)
+    return TactileReadings(
+        stamp_ns,
+        forces,
+        np.array(in_contact, dtype=bool),
+        points=geometry[:, 0:3],
+        normals=geometry[:, 3:6],
+    )
 
 
 _PRIMITIVE_SIZES = {
@@ -204,7 +254,8 @@ class TactileReader:
         names = [name for name, _ in layout or ()]
         known = (
             layout is not None
-            and {'finger', 'in_contact', 'force_contact'} <= set(names)
+            and {'finger', 'in_contact', 'force_contact', 'point_world', 'normal_world'}
+            <= set(names)
             and list(ContactArray.get_fields_and_field_types()) == ['header', 'sample', 'contacts']
         )
         self._layout = layout if known else None
@@ -213,7 +264,8 @@ class TactileReader:
         self._offsets: dict = {}  # element start % 8 -> (finger, in_contact, force, size)
 
     def _element(self, start: int) -> tuple:
-        """(finger, in_contact, force_contact offsets, size) of a Contact at payload `start`."""
+        """(finger, in_contact, force_contact, point_world, normal_world offsets, size) of a
+        Contact at payload `start`."""
         found = self._offsets.get(start % 8)
         if found is None:
             pos, offsets = start, {}
@@ -227,6 +279,8 @@ class TactileReader:
                 offsets['finger'],
                 offsets['in_contact'],
                 offsets['force_contact'],
+                offsets['point_world'],
+                offsets['normal_world'],
                 pos - start,
             )
         return found
@@ -240,16 +294,20 @@ class TactileReader:
         pos += -pos % 8
         _, count = struct.unpack_from('<QI', payload, pos)
         pos += 12
-        fingers, in_contact, forces = [], [], []
+        fingers, in_contact, forces, geometry = [], [], [], []
         for _ in range(count):
-            finger, flag, force, size = self._element(pos)
+            finger, flag, force, point, normal, size = self._element(pos)
             if pos + size > len(payload):
                 raise ValueError('truncated')
             fingers.append(payload[pos + finger])
             in_contact.append(payload[pos + flag] != 0)
             forces.append(struct.unpack_from('<3d', payload, pos + force))
+            geometry.append(
+                struct.unpack_from('<3d', payload, pos + point)
+                + struct.unpack_from('<3d', payload, pos + normal)
+            )
             pos += size
-        return _readings(sec * 1_000_000_000 + nanosec, fingers, in_contact, forces)
+        return _readings(sec * 1_000_000_000 + nanosec, fingers, in_contact, forces, geometry)
 
     def read(self, data: bytes) -> TactileReadings:
         """The readings of one serialised ContactArray."""
@@ -275,7 +333,12 @@ def _same_readings(a: TactileReadings, b: TactileReadings) -> bool:
         and (a.forces is None) == (b.forces is None)
         and (
             a.forces is None
-            or (np.array_equal(a.forces, b.forces) and np.array_equal(a.in_contact, b.in_contact))
+            or (
+                np.array_equal(a.forces, b.forces)
+                and np.array_equal(a.in_contact, b.in_contact)
+                and np.array_equal(a.points, b.points)
+                and np.array_equal(a.normals, b.normals)
+            )
         )
     )
 

@@ -24,6 +24,11 @@ JOINT_STATES = '/hand/joint_states'
 JOINT_COMMANDS = '/hand/joint_commands'
 CONTACTS = '/hand/contacts'
 OBJECT_POSE = '/object/pose'
+# The object state estimate g_po^m(k) (PoseWithCovarianceStamped, frame world, covariance in
+# world axes), published by object_motion_generator every sample it computes, SENSOR_QOS.
+OBJECT_POSE_ESTIMATE = '/object/pose_estimate'
+# Where the controller and the planner take the object pose from (their object_pose_source).
+OBJECT_POSE_SOURCES = ('estimate', 'camera')
 GROUND_TRUTH_OBJECT_POSE = '/sim/ground_truth/object_pose'
 GROUND_TRUTH_CONTACTS = '/sim/ground_truth/contacts'
 RESET_GRASP = '/sim/reset_grasp'

@@ -12,6 +12,7 @@ simulator:
     vision_latency: 0.0            # [s]
     vision_blackout: [0.0, 0.0]    # [start s, duration s] without camera frames
     vision_loss: 0.0               # probability a camera frame is lost [-]
+    commands_need_camera: false    # true: controllers on the camera alone (lost frame: no command)
     command_loss: 0.0              # probability a joint command is lost [-]
     tactile_dropout: [0.0, 0.0, 0.0]  # [finger (0: none), start s, duration s] sensor reads nothing
     vision_position_noise: 0.0     # σ [m]

@@ -14,9 +14,11 @@ Clock modes:
   command the simulator advances holding the last command and says so (0: wait forever):
   a WARN on /diagnostics counts the samples advanced so ('lockstep_timeouts'; OK and 0 at
   start), so that a run can check its lockstep was exact.
-  A sample whose camera frame was lost (`vision_blackout`, `vision_loss`) cannot be answered
-  by the controllers: it is stepped through at once, holding the last command, as in real
-  time.
+  With `commands_need_camera` (controllers with object_pose_source camera) a sample whose
+  camera frame was lost (`vision_blackout`, `vision_loss`) cannot be answered by the
+  controllers: it is stepped through at once, holding the last command, as in real time;
+  without it (the controllers estimate the object pose) every sample from the first
+  delivered frame on waits for its command.
 
 Faults to test with: `vision_blackout`, `vision_loss` (camera frames lost at random),
 `command_loss` (joint commands lost at random: the servos keep the previous targets) and
@@ -108,6 +110,13 @@ PARAMETERS = [
         'controller does not answer the samples that needed it)',
         0.0,
         0.5,
+    ),
+    ParameterSpec(
+        'commands_need_camera',
+        False,
+        'in lockstep, a sample whose camera frame was lost gets no command and is stepped '
+        'through (the controllers take the object pose from the camera alone); false: every '
+        'sample after the first delivered frame waits for its command',
     ),
     ParameterSpec(
         'command_loss',
@@ -224,6 +233,7 @@ class SimulatorNode(Node):
             int(round((blackout_start + blackout_length) / p['control_period'])),
         )
         self.vision_loss = p['vision_loss']
+        self.commands_need_camera = p['commands_need_camera']
         self.command_loss = p['command_loss']
         # Losses draw from their own stream: the sensor noise is the same with or without.
         self._loss_rng = np.random.default_rng([p['seed'], LOSS_STREAM])
@@ -367,10 +377,11 @@ class SimulatorNode(Node):
             )
 
     def _frame_lost_for(self, k: int) -> bool:
-        """True if sample `k` has no camera frame to be answered with: its frame was lost
-        (blackout or loss), or none was delivered yet (k < the vision latency)."""
+        """True if sample `k` has no camera frame to be answered with: none was delivered yet
+        (k < the vision latency), or, with `commands_need_camera`, its frame was lost
+        (blackout or loss)."""
         frame = vision_sample(k, self.vision_every, self.vision_delay)
-        return frame < 0 or frame in self._lost_frames
+        return frame < 0 or (self.commands_need_camera and frame in self._lost_frames)
 
     def _on_realtime_tick(self) -> None:
         self._advance()
