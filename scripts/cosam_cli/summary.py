@@ -22,6 +22,7 @@ from .scenario import RESULT_NAMES, Scenario
 
 RENDER_NAME = 'scene'  # RUN_DIR/scene.mp4 and scene.png of `scripts/run --render`
 RENDER_FRAMES = 6  # frames of the PNG strip
+RENDERED = {'.mp4': 'video', '.png': 'frames'}  # the summary's word for each rendering
 RENDER_TIMEOUT = 1800.0  # [s] wall: a hang guard for each rendering
 
 
@@ -199,7 +200,9 @@ def summary_lines(report: RunReport, plots: list, notes: list) -> list:
             + (f' ({report.recorder_summary})' if report.recorder_summary else '')
         )
     for path in plots:
-        kind = 'video' if Path(path).name.startswith(RENDER_NAME) else 'plot'
+        kind = (
+            RENDERED.get(Path(path).suffix, 'plot') if Path(path).stem == RENDER_NAME else 'plot'
+        )
         lines.append(f'  {kind}: {path}')
     for note in notes:
         lines.append(f'  note: {note}')

@@ -420,7 +420,7 @@ def test_a_run_with_render_gets_a_video_and_a_strip_and_a_failure_is_one_note(re
     width, height = (int(v) for v in DEFAULT_SIZE.split('x'))
     assert rgb_of(files[1]).shape == (height, RENDER_FRAMES * width, 3)
     lines = summary_lines(report, files, notes)
-    assert f'  video: {files[0]}' in lines and f'  video: {files[1]}' in lines
+    assert f'  video: {files[0]}' in lines and f'  frames: {files[1]}' in lines
     for path in files:
         path.unlink()
     (run_dir / 'recording.mcap').write_text('not a recording')
