@@ -188,6 +188,7 @@ def test_deleteall_first_then_the_scene_on_simulated_time(context, running):
     assert spin_until(context, nodes, lambda: feeder.arrays), 'no DELETEALL'
     first = feeder.arrays[0]
     assert [(m.action, m.ns, m.id) for m in first.markers] == [(Marker.DELETEALL, '', 0)]
+    assert first.markers[0].header.frame_id == topics.WORLD_FRAME
     # Without /clock the timer of simulated time does not fire.
     spin_until(context, nodes, lambda: False, budget=10)
     assert len(feeder.arrays) == 1
