@@ -30,7 +30,9 @@ CAMERA = [
     'vision_period:=0.004',
     'vision_latency:=0.004',
     'vision_filter_time_constant:=0.05',
-]  # a frame every 2 samples, 2 late, filtered
+    'object_pose_source:=camera',
+    'commands_need_camera:=true',
+]  # the camera pose alone: a frame every 2 samples, 2 late, filtered
 
 
 def lockstep_run(composed: bool, parameters: list) -> tuple:

@@ -22,6 +22,7 @@ pytestmark = [pytest.mark.ros, pytest.mark.graph]
 T0 = 0.002
 LIFT = [0.0, 0.0, 0.1]  # [m] the §5 lift
 DURATION, HOLD = 10.0, 1.0  # [s]
+SETTLE = 25  # [samples] waited past the path's end
 LOCKSTEP_TIMEOUT = 30.0  # [s] wall: a loaded machine's stall is not taken for a lost command
 NOISY_CAMERA = {'vision_position_noise': 0.002, 'vision_orientation_noise': math.radians(1.0)}
 # No frame from 0.1 s of simulated time on (the estimator starts on the first frames).
@@ -49,11 +50,11 @@ def test_section5_lift_on_the_estimate(tmp_path, camera):
             screw_path(observer, k0, LIFT, DURATION, HOLD, contacts_free=True)
         )
         k_end = k0 + int(round((DURATION + HOLD) / T0))
-        assert observer.wait_for_sample(k_end, timeout=1200.0), log_text(tmp_path, 'controller')[
-            -3000:
-        ]
+        # A few samples past the path's end: the statuses of its last samples all received.
+        done = observer.wait_for_sample(k_end + SETTLE, timeout=1200.0)
+        assert done, log_text(tmp_path, 'controller')[-3000:]
         check_lockstep_exact(observer, k0)
-    status = nearest(observer.status, k_end)
+    status = observer.status[max(k for k in observer.status if k <= k_end + SETTLE)]
     assert status.state == ManipulationStatus.SUCCEEDED, status.reason
     error = observer.position(k_end) - observer.position(k0) - np.array(LIFT)
     assert np.linalg.norm(error) < 1e-3
