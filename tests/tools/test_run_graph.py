@@ -79,6 +79,7 @@ FIGURES = (
     'fig8_grasp_forces.png',
     'grasp_quality.png',
     'tracking_error.png',
+    'object_estimate.png',
 )
 SUCCEEDED = 3  # cosam_msgs/ManipulationStatus.SUCCEEDED
 TOLERANCE = 1e-4  # [m] 0.1 mm: the scene's markers against the simulator's geoms
@@ -328,7 +329,7 @@ def as_vector(v) -> tuple:
 
 
 def check_plots(mcap: Path, out: Path, env: dict) -> None:
-    """`cosam plot` draws the five figures into `out`, real (not blank) images."""
+    """`cosam plot` draws the six figures into `out`, real (not blank) images."""
     plotted = run_cosam(['plot', str(mcap), '-o', str(out)], env, timeout=HANG_GUARD)
     assert plotted.returncode == 0, plotted.stderr
     assert sorted(plotted.stdout.split()) == sorted(str(out / n) for n in FIGURES)
