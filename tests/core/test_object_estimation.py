@@ -654,6 +654,43 @@ def test_a_late_frame_applied_at_its_capture_sample_gives_the_on_time_estimate(l
     assert late_j.T_world_object == T_late and on_time_j.T_world_object == T_on_time
 
 
+def test_a_frame_taken_before_the_first_step_starts_the_estimate():
+    """An estimator started after the camera's first frame was taken (a node that came up
+    late) starts from it at its own first sample, the frame's covariance grown by what the
+    object may have moved meanwhile; later samples then track the contacts."""
+    path = spinning_lift(30, NOISY.sample_period, spin=0.0, lift_speed=0.0)
+    estimator = ObjectStateEstimator(BALL, NOISY)
+    for k in range(20, 30):
+        frames = CameraFrame(2, path[2].T_world_object) if k == 25 else None
+        if k < 25:
+            with pytest.raises(EstimatorNotReadyError):
+                estimator.step(k, path[k].tips, path[k].contacts(), frames)
+            continue
+        T, P = estimator.step(k, path[k].tips, path[k].contacts(), frames)
+        assert estimator.status is EstimatorStatus.TRACKING
+        assert position_error(T, path[k].T_world_object) < 1e-4
+    assert estimator.report.dropped_frames == 0
+    # Started at sample 20, the oldest kept one: 18 samples after the frame.
+    assert estimator.estimate_at(20) is not None
+
+
+def test_a_sample_without_an_estimate_may_be_stepped_again_when_its_frame_comes():
+    """Before the first estimate, the sample just stepped may be stepped again with the
+    frame that came after it (a node that got the state before the frame); once there is an
+    estimate, samples must increase."""
+    path = spinning_lift(3, NOISY.sample_period, spin=0.0, lift_speed=0.0)
+    estimator = ObjectStateEstimator(BALL, NOISY)
+    with pytest.raises(EstimatorNotReadyError):
+        estimator.step(0, path[0].tips, path[0].contacts())
+    T, _ = estimator.step(
+        0, path[0].tips, path[0].contacts(), CameraFrame(0, path[0].T_world_object)
+    )
+    assert position_error(T, path[0].T_world_object) < 1e-4
+    with pytest.raises(InvalidInputError, match='does not follow'):
+        estimator.step(0, path[0].tips, path[0].contacts())
+    estimator.step(1, path[1].tips, path[1].contacts())
+
+
 def test_a_frame_older_than_the_history_is_dropped():
     path = spinning_lift(8, NOISY.sample_period)
     config = EstimatorConfig(history_length=4)

@@ -200,26 +200,52 @@ class ObjectStateEstimator:
     ) -> tuple[StepReport, _Clones | None]:
         """The step of a sample while there is no estimate: keep the inputs; the prior (at
         the first sample) or the earliest kept sample with a frame starts the estimate, and
-        the kept samples after it are stepped through. The kept inputs change only when the
-        step is committed."""
+        the kept samples after it are stepped through. A frame captured before every kept
+        sample (the estimator started after it was taken) starts it at the oldest kept
+        sample, its covariance grown by what the object may have moved since (the unobserved
+        speeds over the gap). The kept inputs change only when the step is committed."""
         pending = list(self._pending)
+        if pending and pending[-1].sample == k:
+            # The same sample again (it had no estimate): its inputs replaced, frames kept.
+            on_time = pending.pop().frames + on_time
         by_sample = {inputs.sample: index for index, inputs in enumerate(pending)}
         frames_at = {index: list(inputs.frames) for index, inputs in enumerate(pending)}
         dropped = 0
         latest = 0
+        oldest = pending[0].sample if pending else k
+        earlier = []
         for frame in late:
             index = by_sample.get(frame.capture_sample)
             if index is None:
-                dropped += 1
+                if frame.capture_sample < oldest and self.prior is None:
+                    earlier.append(frame)
+                else:
+                    dropped += 1
                 continue
             frames_at[index].append(frame)
             latest = max(latest, k - frame.capture_sample)
         pending.append(_Inputs(k, tips, contacts, list(on_time)))
         frames_at[len(pending) - 1] = list(on_time)
+        initial = None
         if self._last_sample is None and self.prior is not None:
             start = len(pending) - 1
         else:
             start = next((i for i in range(len(pending)) if frames_at[i]), None)
+            if earlier and (start is None or start > 0):
+                frame = max(earlier, key=lambda f: f.capture_sample)
+                dropped += len(earlier) - 1
+                gap = (oldest - frame.capture_sample) * self.config.sample_period
+                moved = np.array(
+                    [self.config.unobserved_speed * gap] * 3
+                    + [self.config.unobserved_angular_speed * gap] * 3
+                )
+                initial = PoseEstimate(
+                    frame.T_world_object, self.config.camera_covariance() + np.diag(moved**2)
+                )
+                start = 0
+                latest = max(latest, k - frame.capture_sample)
+            else:
+                dropped += len(earlier)
         if start is None:
             self._pending = deque(
                 [
@@ -229,7 +255,7 @@ class ObjectStateEstimator:
             )
             return StepReport(k, EstimatorStatus.UNINITIALISED, dropped_frames=dropped), None
         first = pending[start]
-        report, clones = self._first(first, frames_at[start])
+        report, clones = self._first(first, frames_at[start], initial)
         for index in range(start + 1, len(pending)):
             inputs = pending[index]
             report, clones = self._advance(
@@ -251,11 +277,16 @@ class ObjectStateEstimator:
             clones,
         )
 
-    def _first(self, inputs: _Inputs, frames: list[CameraFrame]) -> tuple[StepReport, _Clones]:
-        """The first estimate, at inputs.sample: from the prior, else the first frame."""
+    def _first(
+        self, inputs: _Inputs, frames: list[CameraFrame], initial: PoseEstimate | None = None
+    ) -> tuple[StepReport, _Clones]:
+        """The first estimate, at inputs.sample: from `initial` (an earlier frame's), the
+        prior, else the first frame."""
         config = self.config
-        from_prior = self._last_sample is None and self.prior is not None
-        if from_prior:
+        from_prior = initial is not None or (self._last_sample is None and self.prior is not None)
+        if initial is not None:
+            prediction = initial
+        elif from_prior:
             prediction = self.prior
         else:
             prediction = PoseEstimate(frames[0].T_world_object, config.camera_covariance())
@@ -274,7 +305,8 @@ class ObjectStateEstimator:
             inputs, prediction, frames if from_prior else frames[1:]
         )
         self._commit_update(clones, 0, prediction, posterior)
-        status = EstimatorStatus.TRACKING if frames or count else EstimatorStatus.ODOMETRY
+        tracking = frames or count or initial is not None
+        status = EstimatorStatus.TRACKING if tracking else EstimatorStatus.ODOMETRY
         return StepReport(inputs.sample, status, count, 0, len(frames), iterations), clones
 
     def _advance(
@@ -444,7 +476,9 @@ class ObjectStateEstimator:
     def _checked_sample(self, k: int) -> int:
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 0:
             raise InvalidInputError(f'the sample k must be an integer >= 0, got {k!r}', k)
-        if self._last_sample is not None and k <= self._last_sample:
+        # Before the first estimate a sample may be stepped again (a frame came after it).
+        again = k == self._last_sample and self._clones is None
+        if self._last_sample is not None and k <= self._last_sample and not again:
             raise InvalidInputError(f'sample {k} does not follow sample {self._last_sample}', k)
         return int(k)
 
