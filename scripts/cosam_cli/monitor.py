@@ -7,17 +7,16 @@ samples the lockstep simulator advanced without a command (/diagnostics). `Watch
 into contact events (a finger losing or regaining contact, the ball dropped: fewer than two
 fingers in contact), the grasp quality of the contacts and the status line.
 
-What it costs: the per-sample topics (/clock, /cosam/status, the contacts, /object/pose) are
-not spun. Their subscriptions are in a callback group no executor runs (`TakenByHand`), so a
-message wakes nothing; the run script takes them itself once a tick (`Monitor.take`, 10 Hz of
-wall time): the newest /clock, status and pose (keep-last-1 readers: DDS keeps only the
-newest), and every contact sample since the last tick (a reader KEEP_LAST
-`CONTACT_QUEUE_DEPTH`), read for its `in_contact` flags straight from the CDR bytes
-(`ContactFlags`), so that a finger that loses contact for a single sample is still seen.
-Messages are decoded only when looked at, once. The latched topics (/cosam/model,
-/diagnostics), the action (its feedback kept 1 deep) and the parameter clients are served by
-the run script's executor once a tick too, without waiting (`record.serve_ready`).
-"""
+What it costs: the per-sample topics (/clock, /cosam/status, the contacts, /object/pose) are not
+spun. Their subscriptions are in a callback group no executor runs
+(`cosam_ros.on_demand.OnDemandGroup`), so a message wakes nothing; the run script takes them itself
+once a tick (`Monitor.take`, 10 Hz of wall time): the newest /clock, status and pose (keep-last-1
+readers: DDS keeps only the newest), and every contact sample since the last tick (a reader
+KEEP_LAST `CONTACT_QUEUE_DEPTH`), read for its `in_contact` flags straight from the CDR bytes
+(`ContactFlags`), so that a finger that loses contact for a single sample is still seen. Messages
+are decoded only when looked at, once. The latched topics (/cosam/model, /diagnostics), the action
+(its feedback kept 1 deep) and the parameter clients are served by the run script's executor once a
+tick too, without waiting (`record.serve_ready`)."""
 
 import importlib
 import math
@@ -43,9 +42,10 @@ from cosam_msgs.action import Manipulate
 from cosam_msgs.msg import Contact, ContactArray, ManipulationStatus
 from cosam_ros import topics
 from cosam_ros.model import model_message, parse_model_message
+from cosam_ros.on_demand import OnDemandGroup, unused
 
 from . import goal as goal_tool
-from .record import TakenByHand, never_called, take_raw
+from .record import take_raw
 
 NODE_NAME = 'cosam_run'
 PARAMETER_RETRY = 3.0  # [s, wall] before a parameter listing is asked for again
@@ -269,12 +269,12 @@ class Monitor(Node):
         self.contacts_key = 'truth_contacts' if ground_truth else 'contacts'
         self.contact_flags = ContactFlags()
         self.contact_samples: list = []  # ContactSample of every sample since the last take
-        by_hand = TakenByHand()
+        by_hand = OnDemandGroup()
         for key in ['clock', 'status', self.contacts_key] + (['pose'] if need_pose else []):
             topic, cls = self.TOPICS[key]
             qos = CONTACT_QUEUE_QOS if key == self.contacts_key else LATEST_QOS
             self._polled[key] = self.create_subscription(
-                cls, topic, never_called, qos, callback_group=by_hand, raw=True
+                cls, topic, unused, qos, callback_group=by_hand, raw=True
             )
         # Feedback: only the newest is of use (the run script shows the status instead).
         self.action = ActionClient(

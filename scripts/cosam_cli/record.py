@@ -1,15 +1,13 @@
 """`cosam record`: record topics to MCAP as rosbag2's MCAP storage does.
 
-The messages are written as they were received, CDR bytes (raw subscriptions), never
-deserialised. They are not spun: the subscriptions are in a callback group no executor runs
-(`TakenByHand`), and every TAKE_PERIOD of wall time the recorder takes every message waiting
-in each reader, in one pass, and hands them to the MCAP writer. An executor per message would
-cost more than the writing: rclpy's rebuilds its wait set (every subscription, timer and
-service of the node) at each wake-up, about 11 times a control sample with `--all`. The
-readers keep RECORD_DEPTH messages, so a pass that comes late loses none. Every SERVE_PERIOD
-the executor runs what is ready (the discovery and flush timers, the node's services) without
-waiting.
-"""
+The messages are written as they were received, CDR bytes (raw subscriptions), never deserialised.
+They are not spun: the subscriptions are in a callback group no executor runs
+(`cosam_ros.on_demand.OnDemandGroup`), and every TAKE_PERIOD of wall time the recorder takes every
+message waiting in each reader, in one pass, and hands them to the MCAP writer. An executor per
+message would cost more than the writing: rclpy's rebuilds its wait set (every subscription, timer
+and service of the node) at each wake-up, about 11 times a control sample with `--all`. The readers
+keep RECORD_DEPTH messages, so a pass that comes late loses none. Every SERVE_PERIOD the executor
+runs what is ready (the discovery and flush timers, the node's services) without waiting."""
 
 import argparse
 from functools import partial
@@ -19,7 +17,6 @@ import time
 from typing import Optional
 
 import rclpy
-from rclpy.callback_groups import CallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidHandle
 from rclpy.executors import SingleThreadedExecutor, TimeoutException
@@ -27,6 +24,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from cosam_ros.main import quiet_interrupt, until_shutdown
+from cosam_ros.on_demand import OnDemandGroup, unused
 
 from .graph import (
     CliError,
@@ -49,20 +47,6 @@ MAX_CALLBACKS = 100  # callbacks run in one turn at most (a bound, not a budget)
 RECORD_DEPTH = 100
 
 
-class TakenByHand(CallbackGroup):
-    """A callback group no executor runs or waits on: the messages of its subscriptions stay
-    in their readers until taken by hand (`take_raw`)."""
-
-    def can_execute(self, entity) -> bool:
-        return False
-
-    def beginning_execution(self, entity) -> bool:
-        return False
-
-    def ending_execution(self, entity) -> None:
-        pass
-
-
 def take_raw(subscription) -> Optional[tuple]:
     """(CDR bytes, message info) of the oldest message waiting in the reader of a raw
     `subscription`, or None."""
@@ -75,11 +59,6 @@ def take_raw(subscription) -> Optional[tuple]:
 
 def _receive_time(entry: tuple) -> int:
     return entry[0]
-
-
-def never_called(*args) -> None:
-    """The callback of a subscription taken by hand."""
-    raise AssertionError('a subscription taken by hand was run by an executor')
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -159,7 +138,7 @@ class Recorder(Node):
         self._use_sim_time = use_sim_time
         self._recorded = {}
         self._channels = []  # [(subscription, channel id)]
-        self._by_hand = TakenByHand()
+        self._by_hand = OnDemandGroup()
         self._skipped = set()
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(DISCOVERY_PERIOD, self._discover, clock=wall)
@@ -216,7 +195,7 @@ class Recorder(Node):
             )
         else:
             subscription = self.create_subscription(
-                msg_class, topic, never_called, qos, callback_group=self._by_hand, raw=True
+                msg_class, topic, unused, qos, callback_group=self._by_hand, raw=True
             )
         self._recorded[topic] = subscription
         if not self._use_sim_time:
