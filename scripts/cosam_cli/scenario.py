@@ -137,6 +137,9 @@ NODES = {
     ),
     'scene': NodeKind('cosam_viz', 'scene_node', publishes=('/cosam/scene',)),
 }
+# The controllers' object pose source and the simulator's lockstep setting derived from it.
+POSE_SOURCE = 'object_pose_source'
+COMMANDS_NEED_CAMERA = 'commands_need_camera'
 VIEWER = 'scene'  # the scene node, started with a simulator unless --no-viz
 CONTROLLER_NODES = (
     'object_motion_generator',
@@ -176,6 +179,21 @@ class NodeSpec:
             str(self.config),
         ]
         return args + self.parameter_args(model_file)
+
+    def value(self, name: str) -> object:
+        """The node's parameter `name` as it will start: the override, else its parameter
+        file's (the node's own section above the `/**` one), else None."""
+        if name in self.parameters:
+            return self.parameters[name]
+        try:
+            sections = yaml.safe_load(self.config.read_text()) or {}
+        except (OSError, yaml.YAMLError) as error:
+            raise CliError(f'{self.config}: {error}') from None
+        for section in (self.name, f'/{self.name}', '/**'):
+            values = (sections.get(section) or {}).get('ros__parameters') or {}
+            if name in values:
+                return values[name]
+        return None
 
     def parameter_args(self, model_file: Optional[Path] = None) -> list:
         """`-p node:name:=value` of each override, then of `model_file` if given."""
@@ -230,6 +248,30 @@ class Scenario:
             return model.with_overrides(self.model or {})
         except InvalidInputError as error:
             raise InvalidInputError(f'scenario {self.path.name}: {error}', error.value) from None
+
+    def match_lockstep_to_pose_source(self) -> None:
+        """The simulator's `commands_need_camera` from the controller nodes'
+        `object_pose_source` (one setting, the controllers'): on the camera alone a controller
+        sends no command for a sample whose frame was lost, so the lockstep simulator must not
+        wait for one; on the estimate every sample gets its command. CliError when the four
+        disagree, or when the scenario sets the simulator's against them."""
+        simulator = self.node('simulator')
+        sources = {n.value(POSE_SOURCE) for n in self.nodes if n.name in CONTROLLER_NODES}
+        if simulator is None or not sources:
+            return
+        if len(sources) > 1:
+            raise CliError(
+                f'scenario {self.name}: the controller nodes must share one {POSE_SOURCE}, '
+                f'got {", ".join(sorted(map(str, sources)))}'
+            )
+        needs_camera = sources == {'camera'}
+        given = simulator.parameters.get(COMMANDS_NEED_CAMERA)
+        if given is not None and bool(given) != needs_camera:
+            raise CliError(
+                f'scenario {self.name}: simulator {COMMANDS_NEED_CAMERA} is set from the '
+                f"controllers' {POSE_SOURCE} ({sources.pop()}); leave it out"
+            )
+        simulator.parameters[COMMANDS_NEED_CAMERA] = needs_camera
 
     def set_viewer(self, on: bool) -> None:
         """Start the scene node (VIEWER, with its own parameter file and simulated time) when

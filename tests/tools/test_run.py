@@ -91,6 +91,39 @@ def test_the_scene_node_runs_with_a_simulator_unless_no_viz(tmp_path, composed):
         prepare(parser.parse_args(['--render', '--no-record']))
 
 
+def pose_source_scenario(tmp_path, source: str, simulator: str = '') -> Path:
+    """paper_s5's nodes with every controller node on `source`; `simulator` its overrides."""
+    nodes = [f'  {n}: {{object_pose_source: {source}}}' for n in CONTROLLER_NODES]
+    path = tmp_path / f'{source}.yaml'
+    path.write_text('nodes:\n  simulator: {' + simulator + '}\n' + '\n'.join(nodes) + '\n')
+    return path
+
+
+@pytest.mark.parametrize('composed', [[], ['--composed']], ids=['separate', 'composed'])
+def test_the_simulator_waits_for_commands_as_the_controllers_pose_source_needs(tmp_path, composed):
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+
+    def commands_need_camera(path=None) -> bool:
+        options = [*composed, *(['--scenario', str(path)] if path else [])]
+        return (
+            prepare(parser.parse_args(options))
+            .node('simulator')
+            .parameters['commands_need_camera']
+        )
+
+    assert commands_need_camera() is False  # the controllers' default: the estimate
+    assert commands_need_camera(pose_source_scenario(tmp_path, 'camera')) is True
+    assert commands_need_camera(pose_source_scenario(tmp_path, 'estimate')) is False
+    against = pose_source_scenario(tmp_path, 'camera', 'commands_need_camera: false')
+    with pytest.raises(CliError, match="set from the controllers' object_pose_source"):
+        commands_need_camera(against)
+    mixed = pose_source_scenario(tmp_path, 'camera')
+    mixed.write_text(mixed.read_text().replace('camera}', 'estimate}', 1))
+    with pytest.raises(CliError, match='must share one object_pose_source'):
+        commands_need_camera(mixed)
+
+
 @pytest.mark.parametrize(
     'text, message',
     [
