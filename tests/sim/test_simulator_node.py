@@ -173,6 +173,27 @@ def test_bad_parameter_is_refused_at_start(tmp_path):
     assert 'tactile_force_noise' in result.stdout + result.stderr
 
 
+def test_a_shape_without_an_initial_grasp_is_one_line_at_start(tmp_path):
+    """The simulator builds a non-ball object from the model, but places initial grasps on
+    the ball only: started with an egg it says so in one line and does not run."""
+    import subprocess
+
+    from cosam_core.model import dump_model, load_model
+    from rosutil import isolated_env, next_domain_id
+
+    egg = load_model().with_overrides(
+        {'object': {'shape': 'ellipsoid', 'semi_axes': [0.03, 0.03, 0.042]}}
+    )
+    model_file = dump_model(egg, tmp_path / 'egg.yaml')
+    command = simulator(model_file=str(model_file))[1]
+    result = subprocess.run(
+        command, env=isolated_env(next_domain_id()), capture_output=True, text=True, timeout=120
+    )
+    lines = (result.stdout + result.stderr).strip().splitlines()
+    assert result.returncode != 0, lines
+    assert 'initial grasp of a ball only' in lines[-1] and 'ellipsoid' in lines[-1], lines
+
+
 LOCKSTEP_TIMEOUT = 0.2  # [s] wall: the simulator advances alone this soon without a command
 
 

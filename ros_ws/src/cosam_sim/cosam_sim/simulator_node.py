@@ -246,10 +246,13 @@ class SimulatorNode(Node):
         self.lockstep_timeout = p['lockstep_timeout']
         self.publish_ground_truth = p['publish_ground_truth']
         self.reset_defaults = p
+        ball = self.model.object.shape == 'sphere'
         config = SimulationConfig(
             scene=p['scene'],
             timestep=p['timestep'],
-            ball_radius=self.model.object.radius,
+            # The ball keeps the scene's own geom; another shape is built from the model.
+            ball_radius=self.model.object.radius if ball else None,
+            object_shape=None if ball else self.model.object,
             ball_mass=p['true_object_mass'] or self.model.object.mass,
             friction=p['true_friction'] or self.model.object.friction,
             lock_spin_joints=p['lock_spin_joints'],
