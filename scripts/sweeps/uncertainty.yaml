@@ -6,8 +6,10 @@
 # the four controller nodes. Model error: the simulator's `true_friction` / `true_object_mass`
 # make the world differ from the shared model (cosam_description model.yaml: μ = 0.9,
 # m = 80 g) that the planner and the controller believe. The controllers and the planner take
-# the object pose from the object state estimator (object_pose_source estimate, their default;
-# vision_filter_time_constant applies to object_pose_source camera only).
+# the object pose from the object state estimator (object_pose_source estimate, their default);
+# the filtered levels put the controllers on the camera alone (object_pose_source camera, the
+# run script then lets a sample whose frame was lost pass without a command), which is what
+# vision_filter_time_constant filters: the comparison with the estimate.
 description: the §5 lift under sensor noise, model error, message loss and latency
 scenario: paper_s5
 goal_duration: 10.0    # [s] as paper_s5 (the planner makes it 11 s: the contacts' roll)
@@ -23,12 +25,12 @@ levels:
     simulator: {vision_position_noise: 0.001, vision_orientation_noise: 0.008727}
   - name: vision σ 2 mm, 1°
     simulator: {vision_position_noise: 0.002, vision_orientation_noise: 0.017453}
-  - name: vision σ 1 mm, 0.5°, filtered (τ 20 ms)
+  - name: vision σ 1 mm, 0.5°, camera only, filtered (τ 20 ms)
     simulator: {vision_position_noise: 0.001, vision_orientation_noise: 0.008727}
-    controller: {vision_filter_time_constant: 0.02}
-  - name: vision σ 2 mm, 1°, filtered (τ 20 ms)
+    controller: {object_pose_source: camera, vision_filter_time_constant: 0.02}
+  - name: vision σ 2 mm, 1°, camera only, filtered (τ 20 ms)
     simulator: {vision_position_noise: 0.002, vision_orientation_noise: 0.017453}
-    controller: {vision_filter_time_constant: 0.02}
+    controller: {object_pose_source: camera, vision_filter_time_constant: 0.02}
   - name: tactile force σ 5%
     simulator: {tactile_force_noise: 0.05}
   - name: tactile force σ 10%
