@@ -23,6 +23,7 @@ from toolutil import log_text, run_cosam
 from visualization_msgs.msg import Marker
 import yaml
 
+from cosam_cli import scenario
 from cosam_description import HAND_MJCF
 from cosam_viz import scene
 from rosutil import wait_for
@@ -84,7 +85,7 @@ FIGURES = (
 SUCCEEDED = 3  # cosam_msgs/ManipulationStatus.SUCCEEDED
 TOLERANCE = 1e-4  # [m] 0.1 mm: the scene's markers against the simulator's geoms
 SCENE_WINDOW = 10_000_000  # [ns] simulated: the inputs a scene array may have been made of
-SCENE_CONFIG = Path(scene.__file__).resolve().parents[1] / 'config' / 'viz.yaml'
+SCENE_CONFIG = scenario.NODES[scenario.VIEWER].config  # the parameter file the run script gives it
 
 
 def stamp_ns(msg) -> int:
