@@ -535,7 +535,7 @@ def prepare(args: argparse.Namespace) -> Scenario:
     for spec in scenario.nodes:
         if spec.name != 'simulator':
             spec.parameters.setdefault('use_sim_time', True)
-    scenario.match_lockstep_to_pose_source()
+    scenario.match_pose_sources()
     if args.composed:
         scenario.compose()
     scenario.set_viewer(args.viz)

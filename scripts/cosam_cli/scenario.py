@@ -137,7 +137,7 @@ NODES = {
     ),
     'scene': NodeKind('cosam_viz', 'scene_node', publishes=('/cosam/scene',)),
 }
-# The controllers' object pose source and the simulator's lockstep setting derived from it.
+# The controllers' object pose source, and what the run script derives from it.
 POSE_SOURCE = 'object_pose_source'
 COMMANDS_NEED_CAMERA = 'commands_need_camera'
 VIEWER = 'scene'  # the scene node, started with a simulator unless --no-viz
@@ -249,29 +249,36 @@ class Scenario:
         except InvalidInputError as error:
             raise InvalidInputError(f'scenario {self.path.name}: {error}', error.value) from None
 
-    def match_lockstep_to_pose_source(self) -> None:
-        """The simulator's `commands_need_camera` from the controller nodes'
-        `object_pose_source` (one setting, the controllers'): on the camera alone a controller
-        sends no command for a sample whose frame was lost, so the lockstep simulator must not
-        wait for one; on the estimate every sample gets its command. CliError when the four
-        disagree, or when the scenario sets the simulator's against them."""
-        simulator = self.node('simulator')
+    def match_pose_sources(self) -> None:
+        """One object pose source for the run, the controller nodes' `object_pose_source`: the
+        planner takes the same (the estimate it plans from is the controllers'
+        /object/pose_estimate), and the simulator's `commands_need_camera` follows it (on the
+        camera alone a controller sends no command for a sample whose frame was lost, so the
+        lockstep simulator must not wait for one; on the estimate every sample gets its
+        command). CliError when the four disagree, or when the scenario sets the planner's or
+        the simulator's against them."""
         sources = {n.value(POSE_SOURCE) for n in self.nodes if n.name in CONTROLLER_NODES}
-        if simulator is None or not sources:
+        if not sources:
             return
         if len(sources) > 1:
             raise CliError(
                 f'scenario {self.name}: the controller nodes must share one {POSE_SOURCE}, '
                 f'got {", ".join(sorted(map(str, sources)))}'
             )
-        needs_camera = sources == {'camera'}
-        given = simulator.parameters.get(COMMANDS_NEED_CAMERA)
-        if given is not None and bool(given) != needs_camera:
-            raise CliError(
-                f'scenario {self.name}: simulator {COMMANDS_NEED_CAMERA} is set from the '
-                f"controllers' {POSE_SOURCE} ({sources.pop()}); leave it out"
-            )
-        simulator.parameters[COMMANDS_NEED_CAMERA] = needs_camera
+        (source,) = sources
+        derived = {'planner': (POSE_SOURCE, source)}
+        derived['simulator'] = (COMMANDS_NEED_CAMERA, source == 'camera')
+        for name, (parameter, value) in derived.items():
+            spec = self.node(name)
+            if spec is None:
+                continue
+            given = spec.parameters.get(parameter)
+            if given is not None and given != value:
+                raise CliError(
+                    f"scenario {self.name}: {name} {parameter} is set from the controllers' "
+                    f'{POSE_SOURCE} ({source}); leave it out'
+                )
+            spec.parameters[parameter] = value
 
     def set_viewer(self, on: bool) -> None:
         """Start the scene node (VIEWER, with its own parameter file and simulated time) when

@@ -91,11 +91,13 @@ def test_the_scene_node_runs_with_a_simulator_unless_no_viz(tmp_path, composed):
         prepare(parser.parse_args(['--render', '--no-record']))
 
 
-def pose_source_scenario(tmp_path, source: str, simulator: str = '') -> Path:
-    """paper_s5's nodes with every controller node on `source`; `simulator` its overrides."""
+def pose_source_scenario(tmp_path, source: str, simulator: str = '', planner: str = '') -> Path:
+    """paper_s5's nodes with every controller node on `source`; `simulator`, `planner` their
+    overrides."""
     nodes = [f'  {n}: {{object_pose_source: {source}}}' for n in CONTROLLER_NODES]
+    nodes += [f'  simulator: {{{simulator}}}', f'  planner: {{{planner}}}']
     path = tmp_path / f'{source}.yaml'
-    path.write_text('nodes:\n  simulator: {' + simulator + '}\n' + '\n'.join(nodes) + '\n')
+    path.write_text('nodes:\n' + '\n'.join(nodes) + '\n')
     return path
 
 
@@ -116,8 +118,11 @@ def test_the_simulator_waits_for_commands_as_the_controllers_pose_source_needs(t
     assert commands_need_camera(pose_source_scenario(tmp_path, 'camera')) is True
     assert commands_need_camera(pose_source_scenario(tmp_path, 'estimate')) is False
     against = pose_source_scenario(tmp_path, 'camera', 'commands_need_camera: false')
-    with pytest.raises(CliError, match="set from the controllers' object_pose_source"):
+    with pytest.raises(CliError, match='simulator commands_need_camera is set from the contr'):
         commands_need_camera(against)
+    planner_against = pose_source_scenario(tmp_path, 'camera', '', 'object_pose_source: estimate')
+    with pytest.raises(CliError, match='planner object_pose_source is set from the contr'):
+        commands_need_camera(planner_against)
     mixed = pose_source_scenario(tmp_path, 'camera')
     mixed.write_text(mixed.read_text().replace('camera}', 'estimate}', 1))
     with pytest.raises(CliError, match='must share one object_pose_source'):
