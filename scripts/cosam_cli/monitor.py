@@ -18,7 +18,6 @@ are decoded only when looked at, once. The latched topics (/cosam/model, /diagno
 (its feedback kept 1 deep) and the parameter clients are served by the run script's executor once a
 tick too, without waiting (`record.serve_ready`)."""
 
-import importlib
 import math
 import struct
 import time
@@ -39,8 +38,9 @@ from cosam_core.exceptions import InvalidInputError
 from cosam_core.grasp_quality import triangle_quality
 from cosam_core.model import Model
 from cosam_msgs.action import Manipulate
-from cosam_msgs.msg import Contact, ContactArray, ManipulationStatus
+from cosam_msgs.msg import ContactArray, ManipulationStatus
 from cosam_ros import topics
+from cosam_ros.conversions import ContactArrayLayout
 from cosam_ros.model import model_message, parse_model_message
 from cosam_ros.on_demand import OnDemandGroup, unused
 
@@ -119,48 +119,6 @@ class ContactSample(NamedTuple):
     fingers: tuple  # ((finger, in_contact), ...) in message order
 
 
-_PRIMITIVE_SIZES = {
-    'boolean': 1,
-    'octet': 1,
-    'char': 1,
-    'uint8': 1,
-    'int8': 1,
-    'uint16': 2,
-    'int16': 2,
-    'uint32': 4,
-    'int32': 4,
-    'float': 4,
-    'uint64': 8,
-    'int64': 8,
-    'double': 8,
-}
-
-
-def _fixed_layout(msg_class) -> Optional[list]:
-    """[(field name, [primitive sizes])] of a message of fixed size (CDR aligns each
-    primitive to its size), or None if it holds a string or a sequence."""
-    layout = []
-    for name, type_text in msg_class.get_fields_and_field_types().items():
-        count = 1
-        if type_text.endswith(']'):
-            type_text, _, size = type_text[:-1].partition('[')
-            if not size.isdigit():
-                return None  # a bounded or unbounded sequence
-            count = int(size)
-        if type_text in _PRIMITIVE_SIZES:
-            sizes = [_PRIMITIVE_SIZES[type_text]] * count
-        elif '/' in type_text and '<' not in type_text:
-            package, _, name_ = type_text.partition('/')
-            nested = _fixed_layout(getattr(importlib.import_module(f'{package}.msg'), name_))
-            if nested is None:
-                return None
-            sizes = [size for _, sub in nested for size in sub] * count
-        else:
-            return None  # string, wstring, sequence<...>
-        layout.append((name, sizes))
-    return layout
-
-
 class ContactFlags:
     """`ContactSample`s straight from the CDR bytes of ContactArray messages, without building
     the Python message: rclpy's deserialisation of one takes about 0.3 ms (22 floats and five
@@ -173,52 +131,16 @@ class ContactFlags:
     """
 
     def __init__(self):
-        self._offsets = {}  # element start % 8 -> (finger offset, in_contact offset, size)
+        self._layout = ContactArrayLayout(('finger', 'in_contact'))
+        self.exact = self._layout.known
         self._checked = False
-        layout = _fixed_layout(Contact)
-        names = [name for name, _ in layout or ()]
-        self._layout = (
-            layout
-            if layout is not None
-            and 'finger' in names
-            and 'in_contact' in names
-            and list(ContactArray.get_fields_and_field_types()) == ['header', 'sample', 'contacts']
-            else None
-        )
-        self.exact = self._layout is not None
-
-    def _element(self, start: int) -> tuple:
-        """(finger offset, in_contact offset, size) of a Contact at payload offset `start`."""
-        key = start % 8
-        found = self._offsets.get(key)
-        if found is None:
-            pos, offsets = start, {}
-            for name, sizes in self._layout:
-                for i, size in enumerate(sizes):
-                    pos += -pos % size
-                    if i == 0:
-                        offsets[name] = pos - start
-                    pos += size
-            found = self._offsets[key] = (offsets['finger'], offsets['in_contact'], pos - start)
-        return found
 
     def _parse(self, data: bytes) -> ContactSample:
-        if data[1] != 1:  # encapsulation: CDR little endian
-            raise ValueError('not little-endian CDR')
-        payload = memoryview(data)[4:]
-        sec, nanosec, length = struct.unpack_from('<iII', payload, 0)
-        pos = 12 + length
-        pos += -pos % 8
-        sample, count = struct.unpack_from('<QI', payload, pos)
-        pos += 12
-        fingers = []
-        for _ in range(count):
-            finger, in_contact, size = self._element(pos)
-            if pos + size > len(payload):
-                raise ValueError('truncated')
-            fingers.append((payload[pos + finger], payload[pos + in_contact] != 0))
-            pos += size
-        return ContactSample(sec + 1e-9 * nanosec, sample, tuple(fingers))
+        sec, nanosec, sample, payload, elements = self._layout.parse(data)
+        fingers = tuple(
+            (payload[pos + finger], payload[pos + flag] != 0) for pos, (finger, flag) in elements
+        )
+        return ContactSample(sec + 1e-9 * nanosec, sample, fingers)
 
     @staticmethod
     def _from_message(msg: ContactArray) -> ContactSample:

@@ -75,7 +75,8 @@ def test_a_bad_message_is_read_as_an_error_named_when_used():
 
 def test_a_layout_that_reads_wrong_is_caught_on_the_first_message():
     reader = TactileReader()
-    reader._layout = [(n, sizes) for n, sizes in reader._layout if n != 'point_fingertip']
+    layout = reader._layout  # ContactArrayLayout: drop a field from the Contact layout
+    layout._layout = [(n, sizes) for n, sizes in layout._layout if n != 'point_fingertip']
     msg = contact_array(fingers=(2, 3, 1))
     got = reader.read(serialize_message(msg))
     assert not reader.exact  # its reading differed from rclpy's: rclpy's from now on

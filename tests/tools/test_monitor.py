@@ -62,7 +62,8 @@ def test_contact_flags_read_from_the_cdr_bytes_as_rclpy_decodes_them(frame, fing
 def test_contact_flags_fall_back_to_rclpy_when_the_reading_differs():
     """A reading that disagrees with rclpy on the first message is never used."""
     reader = ContactFlags()
-    reader._layout = [('in_contact', [1]), ('finger', [1])] + reader._layout[2:]  # swapped
+    layout = reader._layout  # the Contact fields' layout (cosam_ros.conversions)
+    layout._layout = [('in_contact', [1]), ('finger', [1])] + layout._layout[2:]  # swapped
     data = serialize_message(contacts_message(3, (True, False, True)))
     assert reader.read(data).fingers == ((1, True), (2, False), (3, True))
     assert not reader.exact

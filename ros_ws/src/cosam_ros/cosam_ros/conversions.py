@@ -237,6 +237,67 @@ def _fixed_layout(msg_class) -> Optional[list]:
     return layout
 
 
+class ContactArrayLayout:
+    """Where `fields` of each Contact stand in the CDR bytes of a ContactArray, read without
+    building the Python message (the readers of the controller and of the run script).
+
+    The layout comes from the message definitions: std_msgs/Header, uint64 sample, a sequence
+    of Contact whose fields all have a fixed size (`known` False otherwise, or when a field of
+    `fields` is not one of them). CDR aligns each primitive to its size, so a Contact's field
+    offsets depend on where the element starts modulo 8; they are computed once for each.
+    """
+
+    def __init__(self, fields: tuple):
+        layout = _fixed_layout(Contact)
+        names = {name for name, _ in layout or ()}
+        self.known = (
+            layout is not None
+            and set(fields) <= names
+            and list(ContactArray.get_fields_and_field_types()) == ['header', 'sample', 'contacts']
+        )
+        self._layout = layout if self.known else None
+        self._fields = tuple(fields)
+        self._offsets: dict = {}  # element start % 8 -> (offsets of `fields`, size)
+
+    def _element(self, start: int) -> tuple:
+        """(offsets of `fields` from `start`, size) of a Contact at payload offset `start`."""
+        found = self._offsets.get(start % 8)
+        if found is None:
+            pos, offsets = start, {}
+            for name, sizes in self._layout:
+                for i, size in enumerate(sizes):
+                    pos += -pos % size
+                    if i == 0:
+                        offsets[name] = pos - start
+                    pos += size
+            found = self._offsets[start % 8] = (
+                tuple(offsets[name] for name in self._fields),
+                pos - start,
+            )
+        return found
+
+    def parse(self, data: bytes) -> tuple:
+        """(header.stamp sec, nanosec, sample, payload, [(element start, offsets of `fields`)])
+        of one serialised ContactArray (`known` only); ValueError or struct.error when the
+        bytes are not little-endian CDR of it or are truncated."""
+        if data[1] != 1:  # encapsulation: CDR little endian
+            raise ValueError('not little-endian CDR')
+        payload = memoryview(data)[4:]
+        sec, nanosec, length = struct.unpack_from('<iII', payload, 0)
+        pos = 12 + length
+        pos += -pos % 8
+        sample, count = struct.unpack_from('<QI', payload, pos)
+        pos += 12
+        elements = []
+        for _ in range(count):
+            offsets, size = self._element(pos)
+            if pos + size > len(payload):
+                raise ValueError('truncated')
+            elements.append((pos, offsets))
+            pos += size
+        return sec, nanosec, sample, payload, elements
+
+
 class TactileReader:
     """`TactileReadings` straight from the CDR bytes of ContactArray messages (a raw
     subscription): rclpy's deserialisation builds some thirty Python objects a message (five
@@ -250,55 +311,16 @@ class TactileReader:
     """
 
     def __init__(self):
-        layout = _fixed_layout(Contact)
-        names = [name for name, _ in layout or ()]
-        known = (
-            layout is not None
-            and {'finger', 'in_contact', 'force_contact', 'point_world', 'normal_world'}
-            <= set(names)
-            and list(ContactArray.get_fields_and_field_types()) == ['header', 'sample', 'contacts']
+        self._layout = ContactArrayLayout(
+            ('finger', 'in_contact', 'force_contact', 'point_world', 'normal_world')
         )
-        self._layout = layout if known else None
-        self.exact = known
+        self.exact = self._layout.known
         self._checked = False
-        self._offsets: dict = {}  # element start % 8 -> (finger, in_contact, force, size)
-
-    def _element(self, start: int) -> tuple:
-        """(finger, in_contact, force_contact, point_world, normal_world offsets, size) of a
-        Contact at payload `start`."""
-        found = self._offsets.get(start % 8)
-        if found is None:
-            pos, offsets = start, {}
-            for name, sizes in self._layout:
-                for i, size in enumerate(sizes):
-                    pos += -pos % size
-                    if i == 0:
-                        offsets[name] = pos - start
-                    pos += size
-            found = self._offsets[start % 8] = (
-                offsets['finger'],
-                offsets['in_contact'],
-                offsets['force_contact'],
-                offsets['point_world'],
-                offsets['normal_world'],
-                pos - start,
-            )
-        return found
 
     def _parse(self, data: bytes) -> TactileReadings:
-        if data[1] != 1:  # encapsulation: CDR little endian
-            raise ValueError('not little-endian CDR')
-        payload = memoryview(data)[4:]
-        sec, nanosec, length = struct.unpack_from('<iII', payload, 0)
-        pos = 12 + length
-        pos += -pos % 8
-        _, count = struct.unpack_from('<QI', payload, pos)
-        pos += 12
+        sec, nanosec, _, payload, elements = self._layout.parse(data)
         fingers, in_contact, forces, geometry = [], [], [], []
-        for _ in range(count):
-            finger, flag, force, point, normal, size = self._element(pos)
-            if pos + size > len(payload):
-                raise ValueError('truncated')
+        for pos, (finger, flag, force, point, normal) in elements:
             fingers.append(payload[pos + finger])
             in_contact.append(payload[pos + flag] != 0)
             forces.append(struct.unpack_from('<3d', payload, pos + force))
@@ -306,7 +328,6 @@ class TactileReader:
                 struct.unpack_from('<3d', payload, pos + point)
                 + struct.unpack_from('<3d', payload, pos + normal)
             )
-            pos += size
         return _readings(sec * 1_000_000_000 + nanosec, fingers, in_contact, forces, geometry)
 
     def read(self, data: bytes) -> TactileReadings:
