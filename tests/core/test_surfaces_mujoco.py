@@ -80,7 +80,7 @@ def _world(obj, tip_radius: float, gravity: np.ndarray) -> mujoco.MjModel:
     geom = body.add_geom(name=BALL_GEOM, type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.035, 0, 0])
     for name in ('condim', 'solref', 'solimp'):
         setattr(geom, name, getattr(ball, name))
-    object_geoms(spec, obj, 1.0)
+    object_geoms(spec, obj)
     for piece in body.geoms:
         piece.friction[0] = FRICTION
     finger = spec.worldbody.add_body(name='tip')

@@ -1,5 +1,7 @@
 """The ROS-free simulation: initial grasp, holding, tactile sensing, η, noise, repeatability."""
 
+from dataclasses import replace
+
 import mujoco
 import numpy as np
 import pinocchio as pin
@@ -47,7 +49,7 @@ def test_tactile_forces_balance_the_ball_weight(held_simulation):
     for c in sim.contacts(noisy=False):
         _, R_world_contact = contact_frame(c.point_world, c.normal_world)
         total += R_world_contact @ c.force_contact
-    weight = sim.config.ball_mass * 9.81
+    weight = sim.config.object.mass * 9.81
     np.testing.assert_allclose(total, [0.0, 0.0, weight], atol=1e-4 * weight)
 
 
@@ -70,11 +72,11 @@ def test_contact_coordinates_match_the_poses(held_simulation):
         )
         gap = (
             np.linalg.norm(T_world_tip.translation - T_world_object.translation)
-            - sim.config.ball_radius
+            - sim.config.object.radius
             - sim.tip_radius
         )
         T_rebuilt = T_world_object * relative_pose(
-            c.contact_coordinates, sim.config.ball_radius, sim.tip_radius, gap
+            c.contact_coordinates, sim.config.object.radius, sim.tip_radius, gap
         )
         np.testing.assert_allclose(T_rebuilt.homogeneous, T_world_tip.homogeneous, atol=1e-9)
 
@@ -126,10 +128,13 @@ def test_spin_lock_holds_the_spin_joints():
 
 
 def test_bad_configuration_is_rejected():
-    with pytest.raises(InvalidInputError, match='ball_mass'):
-        HandSimulation(SimulationConfig(ball_mass=-0.1))
-    with pytest.raises(InvalidInputError, match='friction'):
-        HandSimulation(SimulationConfig(friction=float('nan')))
+    ball = SimulationConfig().object
+    with pytest.raises(InvalidInputError, match='object.mass'):
+        HandSimulation(SimulationConfig(object=replace(ball, mass=-0.1)))
+    with pytest.raises(InvalidInputError, match='object.friction'):
+        HandSimulation(SimulationConfig(object=replace(ball, friction=float('nan'))))
+    with pytest.raises(InvalidInputError, match='timestep'):
+        HandSimulation(SimulationConfig(timestep=0.5))
 
 
 def test_bad_commands_and_grasps_are_rejected():

@@ -2,6 +2,8 @@
 mass and inertia of `cosam_core.solid_inertia`, each shape's scene stepped without warnings,
 and the ball's scene exactly the MJCF's."""
 
+from dataclasses import replace
+
 import mujoco
 import numpy as np
 import pinocchio as pin
@@ -65,7 +67,7 @@ def _object_alone(values: dict) -> tuple[mujoco.MjModel, mujoco.MjData]:
     spec = mujoco.MjSpec()
     body = spec.worldbody.add_body(name=BALL_BODY)
     body.add_geom(name=BALL_GEOM, type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.035, 0, 0])
-    object_geoms(spec, shape(values), 0.08)
+    object_geoms(spec, shape(values))
     model = spec.compile()
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
@@ -92,7 +94,7 @@ def test_mujocos_object_is_the_models_surface(name: str) -> None:
 @pytest.mark.parametrize('name', sorted(SHAPES))
 def test_the_object_has_the_models_mass_and_inertia(name: str) -> None:
     obj = shape(SHAPES[name])
-    sim = HandSimulation(SimulationConfig(object_shape=obj, ball_mass=0.1))
+    sim = HandSimulation(SimulationConfig(object=replace(obj, mass=0.1)))
     body = sim.model.body(BALL_BODY).id
     assert sim.model.body_mass[body] == 0.1
     np.testing.assert_array_equal(sim.model.body_ipos[body], 0.0)
@@ -104,7 +106,7 @@ def test_the_object_has_the_models_mass_and_inertia(name: str) -> None:
 
 @pytest.mark.parametrize('name', sorted(HELD))
 def test_a_shape_on_the_balls_equator_is_held_from_home(name: str) -> None:
-    sim = HandSimulation(SimulationConfig(object_shape=shape(HELD[name])))
+    sim = HandSimulation(SimulationConfig(object=shape(HELD[name])))
     from_home(sim)
     start, _ = sim.object_pose(noisy=False)
     sim.step(STEPS)
@@ -131,7 +133,7 @@ def test_a_shape_on_the_balls_equator_is_held_from_home(name: str) -> None:
 
 
 def test_the_rounded_box_falls_and_rests_on_a_face_without_warnings() -> None:
-    sim = HandSimulation(SimulationConfig(object_shape=shape(BOX)))
+    sim = HandSimulation(SimulationConfig(object=shape(BOX)))
     from_home(sim)
     sim.step(3 * STEPS)
     position, quat = sim.object_pose(noisy=False)
@@ -143,16 +145,11 @@ def test_the_rounded_box_falls_and_rests_on_a_face_without_warnings() -> None:
 
 
 def test_the_initial_grasp_of_a_shape_other_than_the_ball_is_refused() -> None:
-    sim = HandSimulation(SimulationConfig(object_shape=shape(HELD['ellipsoid'])))
-    with pytest.raises(InvalidInputError, match='object_shape is a ellipsoid'):
+    sim = HandSimulation(SimulationConfig(object=shape(HELD['ellipsoid'])))
+    with pytest.raises(InvalidInputError, match='object is a ellipsoid'):
         sim.reset_grasp()
 
 
-def test_object_shape_must_be_a_model_object() -> None:
-    with pytest.raises(InvalidInputError, match='object_shape'):
-        HandSimulation(SimulationConfig(object_shape={'shape': 'sphere'}))
-
-
-def test_a_ball_without_a_radius_is_refused_naming_it() -> None:
-    with pytest.raises(InvalidInputError, match='ball_radius=None'):
-        HandSimulation(SimulationConfig(ball_radius=None))
+def test_the_object_must_be_a_model_object() -> None:
+    with pytest.raises(InvalidInputError, match='simulation parameter object must be'):
+        HandSimulation(SimulationConfig(object={'shape': 'sphere', 'radius': 0.035}))

@@ -56,14 +56,10 @@ class SimulationConfig:
 
     scene: str = 'scene'  # scene MJCF in cosam_description (without .xml)
     timestep: float = 0.001  # physics step [s]
-    # The object, by default the shared model's (cosam_core.model); the node may simulate a
-    # mass and friction that differ from the model (model error).
-    ball_radius: float = field(default_factory=lambda: load_model().object.radius)  # [m]
-    # The object's shape and sizes (cosam_core.model) when it is not the ball of ball_radius;
-    # its mass and friction are ball_mass and friction.
-    object_shape: Optional[ObjectModel] = None
-    ball_mass: float = field(default_factory=lambda: load_model().object.mass)  # [kg]
-    friction: float = field(default_factory=lambda: load_model().object.friction)  # μ [-]
+    # The simulated object (cosam_core.model): its shape and sizes, mass [kg] and friction μ
+    # [-], by default the shared model's. The ball (shape sphere) is the scene's own geom; the
+    # node may simulate a mass and friction that differ from the model (model error).
+    object: ObjectModel = field(default_factory=lambda: load_model().object)
     lock_spin_joints: bool = False  # hold the distal spin joints fixed (3-joint fingers)
     seed: int = 0  # seed of every noise source
     vision_position_noise: float = 0.0  # σ of the object position seen by vision [m]
@@ -73,21 +69,15 @@ class SimulationConfig:
     contact_force_threshold: float = 1e-3  # normal force above which a tip is in contact [N]
 
     def validate(self) -> None:
-        """Raise InvalidInputError naming the first value out of its physical range."""
-        if self.object_shape is not None and not isinstance(self.object_shape, ObjectModel):
+        """Raise InvalidInputError naming the first value out of its physical range (the
+        object's sizes, mass and friction are checked by its ObjectModel)."""
+        if not isinstance(self.object, ObjectModel):
             raise InvalidInputError(
-                'simulation parameter object_shape must be a cosam_core.model.ObjectModel',
-                self.object_shape,
+                'simulation parameter object must be a cosam_core.model.ObjectModel',
+                self.object,
             )
         checks = [
             ('timestep', 1e-5 <= self.timestep <= 1e-2),
-            (
-                'ball_radius',
-                self.object_shape is not None
-                or (self.ball_radius is not None and 0.0 < self.ball_radius <= 1.0),
-            ),
-            ('ball_mass', 0.0 < self.ball_mass <= 100.0),
-            ('friction', 0.0 < self.friction <= 10.0),
             ('vision_position_noise', 0.0 <= self.vision_position_noise <= 0.1),
             ('vision_orientation_noise', 0.0 <= self.vision_orientation_noise <= 1.0),
             ('tactile_force_noise', 0.0 <= self.tactile_force_noise <= 1.0),
@@ -96,7 +86,7 @@ class SimulationConfig:
         ]
         for name, ok in checks:
             value = getattr(self, name)
-            if not (ok and (value is None or np.isfinite(value))):
+            if not (ok and np.isfinite(value)):
                 raise InvalidInputError(
                     f'simulation parameter {name}={value!r} is out of range', value
                 )
@@ -123,8 +113,8 @@ class TactileContact:
     slip_speed: float = 0.0  # tangential speed of tip over object at the contact [m/s]
 
 
-def object_geoms(spec: mujoco.MjSpec, shape: ObjectModel, mass: float) -> None:
-    """Make the scene's ball (body BALL_BODY, geom BALL_GEOM) the solid of `shape`, of `mass`
+def object_geoms(spec: mujoco.MjSpec, shape: ObjectModel) -> None:
+    """Make the scene's ball (body BALL_BODY, geom BALL_GEOM) the solid of `shape`, of its mass
     [kg] and the inertia `cosam_core.solid_inertia` gives (set on the body, so the geoms only
     collide), keeping the ball geom's material and contact parameters.
 
@@ -169,9 +159,9 @@ def object_geoms(spec: mujoco.MjSpec, shape: ObjectModel, mass: float) -> None:
             mujoco.mju_mat2Quat(quaternion, axes.ravel())
             piece.type, piece.size, piece.pos, piece.quat = kind, size, centre, quaternion
     body.explicitinertial = True
-    body.mass = mass
+    body.mass = shape.mass
     body.ipos, body.iquat = [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]
-    body.inertia = solid_inertia(shape.shape, shape.sizes, mass)
+    body.inertia = solid_inertia(shape.shape, shape.sizes, shape.mass)
 
 
 class HandSimulation:
@@ -206,8 +196,9 @@ class HandSimulation:
         self.tip_radius = float(self.model.geom_size[self._tip_geoms[0], 0])
         # The object's and a tip's surface for the contact geometry of a shape other than the
         # ball (None: the ball's closed-form geometry).
-        shape = config.object_shape
-        self._surfaces = None if shape is None else (shape.surface(), Sphere(self.tip_radius))
+        shape = config.object
+        ball = shape.shape == 'sphere'
+        self._surfaces = None if ball else (shape.surface(), Sphere(self.tip_radius))
         self._jacp = np.zeros((2, 3, self.model.nv))  # mj_jac's output, tip and ball
         self.targets = self.joint_positions().copy()
         self._apply_spin_locks()
@@ -219,16 +210,16 @@ class HandSimulation:
     def _compile(config: SimulationConfig) -> mujoco.MjModel:
         spec = mujoco.MjSpec.from_file(str(scene_path(config.scene)))
         spec.option.timestep = config.timestep
-        ball = spec.geom(BALL_GEOM)
-        if config.object_shape is None:
-            ball.size[0] = config.ball_radius
-            ball.mass = config.ball_mass
+        ball, shape = spec.geom(BALL_GEOM), config.object
+        if shape.shape == 'sphere':
+            ball.size[0] = shape.radius
+            ball.mass = shape.mass
         else:
-            object_geoms(spec, config.object_shape, config.ball_mass)
+            object_geoms(spec, shape)
         for geom in spec.body(BALL_BODY).geoms:
-            geom.friction[0] = config.friction
+            geom.friction[0] = shape.friction
         for i in FINGERS:
-            spec.geom(f'finger{i}_tip_collision').friction[0] = config.friction
+            spec.geom(f'finger{i}_tip_collision').friction[0] = shape.friction
         return spec.compile()
 
     def _bodies_of_finger(self, finger: int) -> set:
@@ -290,11 +281,11 @@ class HandSimulation:
             raise InvalidInputError('contact coordinates must be finite', eta)
         if not (0.0 < normal_force <= 20.0):
             raise InvalidInputError(f'normal force {normal_force} N out of (0, 20]', normal_force)
-        if self.config.object_shape is not None:
+        if self._surfaces is not None:
             raise InvalidInputError(
                 'reset_grasp places the initial grasp of a ball only (simulation parameter '
-                f'object_shape is a {self.config.object_shape.shape})',
-                self.config.object_shape,
+                f'object is a {self.config.object.shape})',
+                self.config.object,
             )
         key = self.model.key('home').id
         mujoco.mj_resetDataKeyframe(self.model, self.data, key)
@@ -303,7 +294,7 @@ class HandSimulation:
         ball_center = np.asarray(ball_center, dtype=float)
         if ball_center.shape != (3,) or not np.all(np.isfinite(ball_center)):
             raise InvalidInputError('ball centre must be 3 finite values [m]', ball_center)
-        R = self.config.ball_radius
+        R = self.config.object.radius
         T_world_object = pin.SE3(np.eye(3), ball_center)
         q_touch = grasp_configuration(self.hand, T_world_object, R, eta, penetration=0.0)
         depth = self._squeeze_depth(q_touch, ball_center, normal_force)
@@ -432,7 +423,7 @@ class HandSimulation:
         """Noise-free contacts, and each fingertip's (R_world_tip, tip centre [m]); the
         geometry of the three tips in one array evaluation."""
         forces = self.ball_contact_forces_world()
-        R = self.config.ball_radius
+        R = self.config.object.radius
         r = self.tip_radius
         ball_center = self.data.xpos[self._ball_body].copy()
         T_world_object = pin.SE3(self.data.xmat[self._ball_body].reshape(3, 3).copy(), ball_center)
@@ -501,7 +492,7 @@ class HandSimulation:
         """||f_t|| / (μ f_n) of a contact force [-] (0 without a normal force)."""
         f_n = f_contact[2]
         return (
-            float(np.linalg.norm(f_contact[:2]) / (self.config.friction * f_n))
+            float(np.linalg.norm(f_contact[:2]) / (self.config.object.friction * f_n))
             if f_n > 1e-9
             else 0.0
         )
@@ -549,10 +540,8 @@ class HandSimulation:
             highest = z_ball + float(self._surfaces[0].support(up) @ up)
             lowest = z_ball + float(self._surfaces[0].support(-up) @ up)
             return bool(highest < z_tips - height_below_tips or lowest < 1e-3)
-        return bool(
-            z_ball < z_tips - height_below_tips - self.config.ball_radius
-            or z_ball < self.config.ball_radius + 1e-3
-        )
+        radius = self.config.object.radius
+        return bool(z_ball < z_tips - height_below_tips - radius or z_ball < radius + 1e-3)
 
     def state_digest(self) -> str:
         """SHA-256 of the full physical state (time, qpos, qvel, act): equal iff bit-equal."""

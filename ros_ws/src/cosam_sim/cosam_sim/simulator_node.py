@@ -32,6 +32,7 @@ targets; a lockstep run stops advancing).
 """
 
 from collections import deque
+from dataclasses import replace
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -246,15 +247,16 @@ class SimulatorNode(Node):
         self.lockstep_timeout = p['lockstep_timeout']
         self.publish_ground_truth = p['publish_ground_truth']
         self.reset_defaults = p
-        ball = self.model.object.shape == 'sphere'
+        shared = self.model.object
         config = SimulationConfig(
             scene=p['scene'],
             timestep=p['timestep'],
-            # The ball keeps the scene's own geom; another shape is built from the model.
-            ball_radius=self.model.object.radius if ball else None,
-            object_shape=None if ball else self.model.object,
-            ball_mass=p['true_object_mass'] or self.model.object.mass,
-            friction=p['true_friction'] or self.model.object.friction,
+            # The model's object, with the simulated mass and friction (model error).
+            object=replace(
+                shared,
+                mass=p['true_object_mass'] or shared.mass,
+                friction=p['true_friction'] or shared.friction,
+            ),
             lock_spin_joints=p['lock_spin_joints'],
             seed=p['seed'],
             vision_position_noise=p['vision_position_noise'],
