@@ -4,18 +4,44 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from cosam_core import contact_kinematics
 from cosam_core.contact_kinematics import contact_coordinates, contact_gap, wrap_angle
-from cosam_core.exceptions import KinematicsError
+from cosam_core.exceptions import InvalidInputError, KinematicsError
 from cosam_core.hand_model import fingertip_jacobians, fingertip_poses, integrate_configuration
 from cosam_core.inverse_kinematics import (
     GraspTarget,
     grasp_configuration,
+    grasp_tip_poses,
     joint_velocities_for_tip_twists,
     velocity_bounds,
 )
+from cosam_core.surfaces import Capsule, Ellipsoid, RoundedBox, Sphere
 import models
 
 RADIUS = 0.035
+# Grasps of each shape in its own chart, centred where the §5 ball starts: (surface, η (3, 5),
+# patches). The egg and the capsule (standing on end) at the §5 longitudes; the rounded box
+# on faces −x and −y and the vertical edge +x+y.
+BOX = RoundedBox([0.03, 0.025, 0.035], 0.008)
+SHAPE_GRASPS = {
+    'egg': (
+        Ellipsoid([0.03, 0.03, 0.042]),
+        models.SECTION5_INITIAL_ETA,
+        [0, 0, 0],
+    ),
+    'capsule': (
+        Capsule(0.025, 0.03),
+        models.SECTION5_INITIAL_ETA + np.array([0.01, 0.0, 0.0, 0.0, 0.0]),
+        [Capsule.SIDE] * 3,
+    ),
+    'rounded_box': (
+        BOX,
+        np.array(
+            [[0.0, 0.0, np.pi, 0.0, 0.0], [0.005, 0.0, np.pi, 0.0, 0.0], [0.0, 0.8, np.pi, 0, 0]]
+        ),
+        [BOX.patch_index({0: -1}), BOX.patch_index({1: -1}), BOX.patch_index({0: 1, 1: 1})],
+    ),
+}
 
 
 def _check_grasp(hand, center, eta, penetration=0.0) -> np.ndarray:
@@ -71,6 +97,68 @@ def test_example1_is_inside_the_workspace(fraction: float) -> None:
     rolled[0, 1] += fraction * np.deg2rad(15.0)
     rolled[2, 1] -= fraction * np.deg2rad(15.0)
     _check_grasp(hand, center, rolled)
+
+
+@pytest.mark.parametrize('fraction', np.linspace(0.0, 1.0, 4))
+def test_the_ball_is_the_sphere_surface_of_its_radius(fraction: float) -> None:
+    """The general path (surface_kinematics on the ball's Sphere) gives the closed-form
+    ball closure of contact_kinematics, and a radius and its Sphere give the same grasp."""
+    hand = models.hand()
+    ball = models.ball_pose(models.SECTION5_BALL_START + [0.0, 0.0, 0.05 * fraction])
+    eta = models.SECTION5_INITIAL_ETA + fraction * (
+        models.SECTION5_FINAL_ETA - models.SECTION5_INITIAL_ETA
+    )
+    eta[:, 0] += 0.2 * fraction  # off the equator too
+    depth = np.array([0.0, 0.5e-3, 1e-3])
+    poses = grasp_tip_poses(hand, ball, RADIUS, eta, depth)
+    for i, pose in enumerate(poses):
+        closed = contact_kinematics.tip_pose_from_contact(
+            ball, eta[i], RADIUS, hand.tip_radius[i], -depth[i]
+        )
+        np.testing.assert_allclose(pose.homogeneous, closed.homogeneous, rtol=0.0, atol=1e-15)
+    q = grasp_configuration(hand, ball, RADIUS, eta, depth)
+    np.testing.assert_array_equal(grasp_configuration(hand, ball, Sphere(RADIUS), eta, depth), q)
+
+
+@pytest.mark.parametrize('name', sorted(SHAPE_GRASPS))
+def test_a_grasp_of_any_shape_meets_its_chart(name: str) -> None:
+    """The tip centres land on the object's normal at c(α_o), the tip radius less the
+    penetration out, on the patch named; the contact the tips make has that α_o."""
+    from cosam_core.surface_kinematics import contact_coordinates as surface_contact
+
+    hand = models.hand()
+    surface, eta, patches = SHAPE_GRASPS[name]
+    pose = models.ball_pose(models.SECTION5_BALL_START)
+    depth = 1e-3
+    q = grasp_configuration(hand, pose, surface, eta, depth, object_patches=patches)
+    assert np.all(q >= hand.q_lower) and np.all(q <= hand.q_upper)
+    tip_surface = Sphere(hand.tip_radius[0])
+    for i, tip in enumerate(fingertip_poses(hand, q)):
+        g = surface.patches[patches[i]].geometry(eta[i, 0:2])
+        wanted = pose.act(g.point + (hand.tip_radius[i] - depth) * g.frame[:, 2])
+        np.testing.assert_allclose(tip.translation, wanted, atol=1e-10)
+        contact = surface_contact(pose, tip, surface, tip_surface)
+        assert contact.object_patch == patches[i]
+        np.testing.assert_allclose(contact.eta[0:2], eta[i, 0:2], atol=1e-8)
+        assert contact.gap == pytest.approx(-depth, abs=1e-9)
+
+
+def test_a_grasp_off_the_surface_or_on_an_unknown_patch_is_refused() -> None:
+    hand = models.hand()
+    surface, eta, patches = SHAPE_GRASPS['rounded_box']
+    pose = models.ball_pose(models.SECTION5_BALL_START)
+    off = eta.copy()
+    off[1, 0] = 0.05  # 50 mm along face −y: beyond its 22 mm flat part
+    with pytest.raises(InvalidInputError, match=r'contact 2: α_o .* is off the face -y'):
+        grasp_tip_poses(hand, pose, surface, off, object_patches=patches)
+    with pytest.raises(InvalidInputError, match='contact 3: object patch 26 is unknown'):
+        grasp_tip_poses(hand, pose, surface, eta, object_patches=[1, 3, 26])
+    with pytest.raises(InvalidInputError, match='object_patches must be 3 patch indices'):
+        grasp_tip_poses(hand, pose, surface, eta, object_patches=[1.0, 3.0, 14.0])
+    pole = models.SECTION5_INITIAL_ETA.copy()
+    pole[0, 0] = np.pi / 2  # the ball's chart pole
+    with pytest.raises(InvalidInputError, match='contact 1: .*pole'):
+        grasp_tip_poses(hand, pose, RADIUS, pole)
 
 
 def test_unreachable_grasp_raises_with_the_target() -> None:

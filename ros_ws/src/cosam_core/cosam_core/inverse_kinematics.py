@@ -1,7 +1,8 @@
 """Inverse kinematics of the hand on Pinocchio, within the joint limits of eq. (7).
 
-* grasp_configuration: joint positions that put every tip sphere on the ball at given contact
-  coordinates η (the simulator's reset and the MJCF's ``home`` keyframe).
+* grasp_configuration: joint positions that put every tip sphere on the object at given
+  contact coordinates η in the object's chart (the simulator's reset and the MJCF's ``home``
+  keyframe); any `cosam_core.surfaces.Surface`, the ball being a `Sphere`.
 * joint_velocities_for_tip_twists: velocity-level IK, θ̇ from desired tip twists V_pf
   (the output of eq. (9) / (15)), bounded by speed limits and by the position limits one
   control period ahead.
@@ -18,9 +19,10 @@ import numpy as np
 import pinocchio as pin
 import qpsolvers
 
-from cosam_core.contact_kinematics import tip_pose_from_contact
 from cosam_core.exceptions import InvalidInputError, KinematicsError, SolverError
 from cosam_core.hand_model import HandModel, checked_configuration
+from cosam_core.surface_kinematics import tip_pose_from_contact
+from cosam_core.surfaces import SEAM_TOLERANCE, Sphere, Surface
 
 # Initial flexion angles [rad] for the Newton iterations: elbow outward, below the ball.
 _PROXIMAL_GUESS = 0.3
@@ -38,28 +40,63 @@ class GraspTarget:
     position_error: tuple[float, ...]
 
 
+def object_surface_of(object_surface: Surface | float) -> Surface:
+    """The object's Surface: `object_surface` itself, or for a radius [m] the ball `Sphere`."""
+    return object_surface if isinstance(object_surface, Surface) else Sphere(object_surface)
+
+
 def grasp_tip_poses(
     hand: HandModel,
     T_world_object: pin.SE3,
-    object_radius: float,
+    object_surface: Surface | float,
     contact_coords: np.ndarray,
     penetration: float | np.ndarray = 0.0,
+    object_patches: np.ndarray | None = None,
 ) -> list[pin.SE3]:
-    """Tip-site poses T_world_tip of a grasp at contact coordinates η (closure (8) solved).
+    """Tip-site poses T_world_tip of a grasp at contact coordinates η (closure (8) solved,
+    `surface_kinematics.tip_pose_from_contact`, each tip the Sphere of its radius).
 
-    T_world_object: object frame (ball centre); object_radius [m]; contact_coords: (k, 5) η per
-    finger [rad]; penetration: tip-sphere depth into the ball [m], scalar or (k,).
+    T_world_object: object frame; object_surface: the object's Surface in that frame, or the
+    ball's radius [m]; contact_coords: (k, 5) η per finger, α_o in the chart of its patch
+    [chart units, rad]; penetration: tip-sphere depth into the object along its normal [m],
+    scalar or (k,); object_patches: (k,) patch index of each α_o (default 0, the ball's one).
+    Raises InvalidInputError naming the contact for an unknown patch or an α_o off its patch
+    (outside the patch's domain, or at a chart singularity).
     """
+    surface = object_surface_of(object_surface)
+    k = hand.num_fingers
     eta = np.asarray(contact_coords, dtype=float)
-    if eta.shape != (hand.num_fingers, 5):
-        raise InvalidInputError(f'contact_coords must be ({hand.num_fingers}, 5), got {eta.shape}')
-    depth = np.broadcast_to(np.asarray(penetration, dtype=float), (hand.num_fingers,))
+    if eta.shape != (k, 5):
+        raise InvalidInputError(f'contact_coords must be ({k}, 5), got {eta.shape}')
+    if not np.isfinite(eta).all():
+        raise InvalidInputError('contact_coords must be finite', eta)
+    depth = np.broadcast_to(np.asarray(penetration, dtype=float), (k,))
     if not np.isfinite(depth).all():
         raise InvalidInputError('penetration must be finite [m]', penetration)
-    return [
-        tip_pose_from_contact(T_world_object, eta[i], object_radius, hand.tip_radius[i], -depth[i])
-        for i in range(hand.num_fingers)
-    ]
+    patches = np.zeros(k, dtype=int) if object_patches is None else np.asarray(object_patches)
+    if patches.shape != (k,) or not np.issubdtype(patches.dtype, np.integer):
+        raise InvalidInputError(f'object_patches must be {k} patch indices', object_patches)
+    poses = []
+    for i in range(k):
+        if not 0 <= patches[i] < len(surface.patches):
+            raise InvalidInputError(
+                f'contact {i + 1}: object patch {patches[i]} is unknown (the surface has '
+                f'{len(surface.patches)})',
+                patches[i],
+            )
+        patch, tip = surface.patches[patches[i]], Sphere(hand.tip_radius[i]).patches[0]
+        try:
+            poses.append(tip_pose_from_contact(T_world_object, eta[i], patch, tip, -depth[i]))
+        except InvalidInputError as error:  # a chart singularity
+            raise InvalidInputError(f'contact {i + 1}: {error}', eta[i]) from None
+        excess = patch.excess(eta[i, 0:2])
+        if excess > SEAM_TOLERANCE:
+            raise InvalidInputError(
+                f'contact {i + 1}: α_o {eta[i, 0:2].tolist()} is off the {patch.name} '
+                f'(outside its domain by {excess * 1e3:.3g} mm)',
+                eta[i],
+            )
+    return poses
 
 
 def _damped_pinv(J: np.ndarray, damping: float) -> np.ndarray:
@@ -80,26 +117,31 @@ def _initial_finger_guess(hand: HandModel, finger: int, p_world_tip: np.ndarray)
 def grasp_configuration(
     hand: HandModel,
     T_world_object: pin.SE3,
-    object_radius: float,
+    object_surface: Surface | float,
     contact_coords: np.ndarray,
     penetration: float | np.ndarray = 0.0,
     q_init: np.ndarray | None = None,
     tol: float = 1e-10,
     max_iterations: int = 200,
     damping: float = 1e-6,
+    object_patches: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Joint positions q [rad] (nq,) grasping the ball at contact coordinates η.
+    """Joint positions q [rad] (nq,) grasping the object at contact coordinates η.
 
-    T_world_object: ball pose (object frame at the ball centre, palm = world frame);
-    object_radius [m]; contact_coords: (3, 5) η per finger [rad] (see contact_kinematics);
-    penetration: depth of each tip sphere into the ball [m] (positive squeezes under position
-    servos), scalar or (3,); q_init: start of the iterations (default: a nominal pose);
+    T_world_object: object pose (palm = world frame); object_surface: its Surface in the
+    object frame, or the ball's radius [m]; contact_coords: (3, 5) η per finger in the
+    object's chart (see grasp_tip_poses, surface_kinematics); object_patches: (3,) patch of
+    each α_o (default 0); penetration: depth of each tip sphere into the object along its
+    normal [m] (positive squeezes under position servos), scalar or (3,); q_init: start of
+    the iterations (default: a nominal pose);
     tol: accepted tip-centre position error [m]; damping: of the least-squares steps [m].
     The tip-centre position is met to tol within the joint limits; the tip orientation given by
     (ψ, α_f) is then approached as closely as the remaining spin freedom allows.
     Raises KinematicsError (problem: GraspTarget) if a tip cannot be placed.
     """
-    targets = grasp_tip_poses(hand, T_world_object, object_radius, contact_coords, penetration)
+    targets = grasp_tip_poses(
+        hand, T_world_object, object_surface, contact_coords, penetration, object_patches
+    )
     model, data = hand.model, hand.data
     if q_init is None:
         q = np.zeros(hand.nq)
