@@ -4,6 +4,8 @@ Each batched form (one numpy call for the three fingers) is checked against a re
 computed here, finger by finger, from the Pinocchio API or the paper's formulas directly.
 """
 
+import dataclasses
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -30,6 +32,7 @@ from cosam_core.contact_kinematics import (
     wrap_angle,
 )
 from cosam_core.contact_models import ContactModel
+from cosam_core.exceptions import InvalidInputError
 from cosam_core.grasp_map import contact_frame, contact_frames, grasp_map, wrench_transform
 from cosam_core.grasp_model import (
     contact_rotations,
@@ -404,3 +407,55 @@ def test_measured_grasp_shares_one_kinematics_with_every_block() -> None:
     target = cmc.step(grasp, twist, rates, forces, efforts)
     cmc.reset(q)
     np.testing.assert_array_equal(cmc.step(bare, twist, rates, forces, efforts), target)
+
+
+def test_problem_of_the_next_grasp_keeps_the_constant_data() -> None:
+    hand = models.hand()
+    ball, radius, q = _grasp(hand)
+    friction, limits = models.MODEL.object.friction, models.MODEL.grasp
+    wrench = object_weight_wrench(ball, models.MODEL.object.mass, hand.gravity)
+
+    def problem(q, floors=None, previous=None, limits=limits):
+        grasp = MeasuredGrasp.from_measurements(
+            hand, q, ball, radius, np.zeros((3, 3)), np.ones(3, bool)
+        )
+        return grasp_force_problem(
+            hand,
+            grasp.q,
+            ball,
+            grasp.contact_points,
+            grasp.contact_rotations_world(),
+            wrench,
+            friction,
+            limits,
+            floors,
+            previous=previous,
+        )
+
+    first = problem(q)
+    q_next = q + 1e-3
+    floors = np.array([1.0, 1.5, 2.0])
+    kept, alone = problem(q_next, floors, previous=first), problem(q_next, floors)
+    for name in ('F', 'G', 'J', 'g_ext', 'tau_lower', 'tau_upper', 'mu', 'min_normal_force'):
+        np.testing.assert_array_equal(getattr(kept, name), getattr(alone, name))
+    assert kept.models == alone.models and kept.max_normal_force == alone.max_normal_force
+    # The constant data are the first problem's own (read-only) arrays; the grasp is new.
+    for name in ('tau_lower', 'tau_upper', 'mu', 'torsional_friction', 'force_weights'):
+        assert getattr(kept, name) is getattr(first, name)
+    assert not np.array_equal(kept.J, first.J)
+    assert not kept.G.flags.writeable and not kept.min_normal_force.flags.writeable
+    # Other limits: built again, not kept.
+    other = dataclasses.replace(limits, effort_margin=0.5 * limits.effort_margin)
+    rebuilt = problem(q_next, previous=first, limits=other)
+    np.testing.assert_allclose(rebuilt.tau_upper, 0.5 * first.tau_upper)
+    # The new data are validated as the constructor validates them.
+    with pytest.raises(InvalidInputError, match='min_normal_force exceeds max_normal_force'):
+        first.with_grasp(first.F, first.G, first.J, first.g_ext, 2.0 * limits.max_normal_force)
+    with pytest.raises(InvalidInputError, match='min_normal_force must be finite'):
+        first.with_grasp(first.F, first.G, first.J, first.g_ext, -1.0)
+    bad = first.F.copy()
+    bad[2] = np.nan
+    with pytest.raises(InvalidInputError, match='F contains NaN'):
+        first.with_grasp(bad, first.G, first.J, first.g_ext, 1.0)
+    with pytest.raises(InvalidInputError, match='J must have shape'):
+        first.with_grasp(first.F, first.G, first.J[:, :4], first.g_ext, 1.0)

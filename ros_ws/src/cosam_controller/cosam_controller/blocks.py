@@ -434,6 +434,8 @@ class GraspForceOptimizer:
     slip_guard: bool = True
     tolerances: SolverTolerances = field(default_factory=SolverTolerances)
     last_feasible: Optional[GraspForceResult] = field(default=None, repr=False)
+    # The last problem built: the next one keeps its constant data (grasp_force_problem).
+    _problem: Optional[GraspForceProblem] = field(default=None, repr=False)
 
     def problem(
         self, grasp: MeasuredGrasp, wrench: np.ndarray, guarded: bool = True
@@ -447,7 +449,7 @@ class GraspForceOptimizer:
             if self.slip_guard and guarded
             else None
         )
-        return grasp_force_problem(
+        self._problem = grasp_force_problem(
             self.hand,
             grasp.q,
             grasp.T_world_object,
@@ -458,7 +460,9 @@ class GraspForceOptimizer:
             self.model.grasp,
             floors,
             kinematics=grasp.kinematics_of(self.hand),
+            previous=self._problem,
         )
+        return self._problem
 
     def step(self, grasp: MeasuredGrasp, wrench: np.ndarray) -> tuple:
         """(result, held): the solution for F^d(k+1); held=True when the last one is kept.

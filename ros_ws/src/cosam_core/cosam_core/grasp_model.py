@@ -125,6 +125,7 @@ def grasp_force_problem(
     limits: GraspLimits,
     min_normal_forces: np.ndarray | None = None,
     kinematics: Optional[FingertipKinematics] = None,
+    previous: Optional[GraspForceProblem] = None,
 ) -> GraspForceProblem:
     """The grasp force problem of eq. (1)–(4) for the object wrench F = `wrench`.
 
@@ -136,20 +137,28 @@ def grasp_force_problem(
     friction: the model's μ [-]; limits: the shared model's grasp limits; min_normal_forces:
     (k,) per-contact floors [N] that replace limits.min_normal_force (`slip_guard_floors`);
     kinematics: the `fingertip_kinematics` of q when the caller has them (J and g_ext are
-    read from them; computed here otherwise).
+    read from them; computed here otherwise); previous: a problem this function built for the
+    same hand, friction and limits (the last sample's), whose constant data (effort limits, μ,
+    contact models, weights) the new problem keeps (`GraspForceProblem.with_grasp`).
     """
     if kinematics is None:
         kinematics = fingertip_kinematics(hand, q)
     matrices = grasp_matrices(
         hand, q, T_world_object, contact_points_world, R_world_contact, kinematics=kinematics
     )
+    floors = limits.min_normal_force if min_normal_forces is None else min_normal_forces
+    origin = (hand, friction, limits)
+    if previous is not None and _same_origin(previous.origin, origin):
+        return previous.with_grasp(
+            wrench, matrices.G, matrices.J, kinematics.gravity, np.asarray(floors, dtype=float)
+        )
     tau_upper = limits.effort_margin * hand.effort_limit
     tau_lower = -tau_upper
     mu = np.full(hand.num_fingers, limits.design_friction(friction))
     # Read-only, so that the problem keeps these arrays instead of copying them.
     for array in (matrices.G, matrices.J, tau_lower, tau_upper, mu):
         array.setflags(write=False)
-    return GraspForceProblem(
+    problem = GraspForceProblem(
         F=np.asarray(wrench, dtype=float),
         G=matrices.G,
         models=matrices.models,
@@ -158,12 +167,20 @@ def grasp_force_problem(
         g_ext=kinematics.gravity,
         tau_lower=tau_lower,
         tau_upper=tau_upper,
-        min_normal_force=(
-            limits.min_normal_force
-            if min_normal_forces is None
-            else np.asarray(min_normal_forces, dtype=float)
-        ),
+        min_normal_force=np.asarray(floors, dtype=float),
         max_normal_force=limits.max_normal_force,
+    )
+    problem.origin = origin
+    return problem
+
+
+def _same_origin(recorded: object, origin: tuple) -> bool:
+    """Whether a problem's recorded (hand, friction, limits) are `origin`'s."""
+    return (
+        isinstance(recorded, tuple)
+        and recorded[0] is origin[0]
+        and recorded[1] == origin[1]
+        and recorded[2] == origin[2]
     )
 
 

@@ -46,6 +46,27 @@ def _finite_array(
     return value
 
 
+def _normal_force_floors(value: object, k: int, maximum: Optional[float]) -> np.ndarray:
+    """min_normal_force as a read-only (k,) array [N] from a scalar or (k,): finite, >= 0 and
+    at most max_normal_force (`maximum`, checked already, or None)."""
+    if isinstance(value, (float, int)) and not isinstance(value, bool):
+        value = np.full(k, float(value))
+    elif not (isinstance(value, np.ndarray) and value.shape == (k,)):
+        try:
+            value = np.broadcast_to(np.asarray(value, dtype=float), (k,)).copy()
+        except (TypeError, ValueError) as error:
+            raise InvalidInputError(
+                f'min_normal_force must be a scalar or ({k},) [N]: {error}', value
+            ) from None
+    minimum = _finite_array(value, 'min_normal_force', (k,), True)
+    low, high = float(np.minimum.reduce(minimum)), float(np.maximum.reduce(minimum))
+    if not (math.isfinite(high) and low >= 0.0):
+        raise InvalidInputError('min_normal_force must be finite and >= 0 [N]', minimum)
+    if maximum is not None and high > maximum:
+        raise InvalidInputError('min_normal_force exceeds max_normal_force', minimum)
+    return minimum
+
+
 @dataclass
 class GraspForceProblem:
     """One grasp force problem, Problems 1-2 of the paper; validated on construction.
@@ -74,6 +95,9 @@ class GraspForceProblem:
     min_normal_force: object = 0.0
     max_normal_force: Optional[float] = None
     force_weights: Optional[np.ndarray] = None
+    # What built the constant data, if a builder records it (`grasp_model.grasp_force_problem`:
+    # its hand, μ and limits), so that it can keep them for a new grasp (`with_grasp`).
+    origin: object = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         models = self.models
@@ -120,27 +144,14 @@ class GraspForceProblem:
             )
             if (self.tau_lower > self.tau_upper).any():
                 raise InvalidInputError('tau_lower must be <= tau_upper', self.tau_lower)
-        minimum = self.min_normal_force
-        if isinstance(minimum, (float, int)) and not isinstance(minimum, bool):
-            minimum = np.full(k, float(minimum))
-        elif not (isinstance(minimum, np.ndarray) and minimum.shape == (k,)):
-            try:
-                minimum = np.broadcast_to(np.asarray(minimum, dtype=float), (k,)).copy()
-            except (TypeError, ValueError) as error:
-                raise InvalidInputError(
-                    f'min_normal_force must be a scalar or ({k},) [N]: {error}', minimum
-                ) from None
-        minimum = _finite_array(minimum, 'min_normal_force', (k,), True)
-        if not np.isfinite(minimum).all() or (minimum < 0.0).any():
-            raise InvalidInputError('min_normal_force must be finite and >= 0 [N]', minimum)
-        self.min_normal_force = minimum
         if self.max_normal_force is not None:
             maximum = float(self.max_normal_force)
             if not (math.isfinite(maximum) and maximum > 0.0):
                 raise InvalidInputError('max_normal_force must be finite and > 0 [N]', maximum)
-            if (minimum > maximum).any():
-                raise InvalidInputError('min_normal_force exceeds max_normal_force', minimum)
             self.max_normal_force = maximum
+        self.min_normal_force = _normal_force_floors(
+            self.min_normal_force, k, self.max_normal_force
+        )
         if self.force_weights is None:
             self.force_weights = np.ones(m)
         else:
@@ -164,6 +175,38 @@ class GraspForceProblem:
             value = getattr(self, name)
             if isinstance(value, np.ndarray) and value.flags.writeable:
                 value.setflags(write=False)
+
+    def with_grasp(
+        self,
+        F: np.ndarray,
+        G: np.ndarray,
+        J: Optional[np.ndarray],
+        g_ext: Optional[np.ndarray],
+        min_normal_force: object,
+    ) -> 'GraspForceProblem':
+        """The problem of a new grasp of the same contacts and hand: F (6,), G (6, m), J (m, n)
+        and g_ext (n,) (None, None when this problem has no J) and the normal force floors
+        (scalar or (k,)) [N] replaced, validated as the constructor validates them; the
+        contact models, μ, torsional friction, effort limits, largest normal force and weights
+        are this problem's (validated when it was built) and shared with it, read-only.
+
+        What a controller building the problem of every sample calls: the constant data are
+        neither built nor checked again, and a warm-started solve recognises them.
+        """
+        problem = object.__new__(GraspForceProblem)
+        problem.__dict__.update(self.__dict__)
+        problem.F = _finite_array(F, 'F', (6,))
+        problem.G = _finite_array(G, 'G', self.G.shape)
+        if self.J is None:
+            if J is not None or g_ext is not None:
+                raise InvalidInputError('J and g_ext given to a problem without J', J)
+        else:
+            problem.J = _finite_array(J, 'J', self.J.shape)
+            problem.g_ext = _finite_array(g_ext, 'g_ext', self.g_ext.shape)
+        problem.min_normal_force = _normal_force_floors(
+            min_normal_force, len(self.models), self.max_normal_force
+        )
+        return problem
 
     @property
     def force_dimension(self) -> int:
