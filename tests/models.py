@@ -30,6 +30,36 @@ SECTION5_LIFT = 0.1
 # Example 1: the 120° grasp at mid-lift height, moved 60 mm along +y (away from Finger Two).
 EXAMPLE1_BALL_START = np.array([0.0, 0.0, 0.14])
 EXAMPLE1_SHIFT = np.array([0.0, 0.06, 0.0])
+# Grasps of the other shapes in their own charts, the object upright at SECTION5_BALL_START:
+# (the model's object section, η (3, 5), the patch of each α_o). The egg (semi-axes) and the
+# capsule standing on end at the §5 longitudes (the capsule 10 mm above its middle); the
+# rounded box on its faces −x (patch 1) and −y (3) and its vertical edge +x+y (14).
+SHAPE_GRASPS = {
+    'egg': (
+        {'shape': 'ellipsoid', 'semi_axes': [0.03, 0.03, 0.042]},
+        SECTION5_INITIAL_ETA,
+        (0,) * 3,
+    ),
+    'capsule': (
+        {'shape': 'capsule', 'radius': 0.025, 'half_length': 0.03},
+        SECTION5_INITIAL_ETA + [0.01, 0.0, 0.0, 0.0, 0.0],
+        (0,) * 3,
+    ),
+    'rounded_box': (
+        {'shape': 'rounded_box', 'half_extents': [0.03, 0.025, 0.035], 'edge_radius': 0.008},
+        np.array(
+            [
+                [0.0, 0.0, np.pi, 0.0, 0.0],
+                [0.005, 0.0, np.pi, 0.0, 0.0],
+                [0.0, 0.8, np.pi, 0.0, 0.0],
+            ]
+        ),
+        (1, 3, 14),
+    ),
+}
+# A settled initial grasp's tactile α_o is this near the commanded one on the surface [m]: the
+# object settles ~1 mm and ~1° under the squeeze and its weight, the tips rolling with it.
+SHAPE_GRASP_CHART_TOLERANCE = 0.3e-3
 # The home keyframe squeezes with this total normal force [N]; friction carries the weight.
 HOME_TOTAL_NORMAL_FORCE = 3.0
 

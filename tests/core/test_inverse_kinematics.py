@@ -15,33 +15,16 @@ from cosam_core.inverse_kinematics import (
     joint_velocities_for_tip_twists,
     velocity_bounds,
 )
-from cosam_core.surfaces import Capsule, Ellipsoid, RoundedBox, Sphere
+from cosam_core.surfaces import Sphere
 import models
 
 RADIUS = 0.035
-# Grasps of each shape in its own chart, centred where the §5 ball starts: (surface, η (3, 5),
-# patches). The egg and the capsule (standing on end) at the §5 longitudes; the rounded box
-# on faces −x and −y and the vertical edge +x+y.
-BOX = RoundedBox([0.03, 0.025, 0.035], 0.008)
-SHAPE_GRASPS = {
-    'egg': (
-        Ellipsoid([0.03, 0.03, 0.042]),
-        models.SECTION5_INITIAL_ETA,
-        [0, 0, 0],
-    ),
-    'capsule': (
-        Capsule(0.025, 0.03),
-        models.SECTION5_INITIAL_ETA + np.array([0.01, 0.0, 0.0, 0.0, 0.0]),
-        [Capsule.SIDE] * 3,
-    ),
-    'rounded_box': (
-        BOX,
-        np.array(
-            [[0.0, 0.0, np.pi, 0.0, 0.0], [0.005, 0.0, np.pi, 0.0, 0.0], [0.0, 0.8, np.pi, 0, 0]]
-        ),
-        [BOX.patch_index({0: -1}), BOX.patch_index({1: -1}), BOX.patch_index({0: 1, 1: 1})],
-    ),
-}
+
+
+def shape_grasp(name: str) -> tuple:
+    """(the object's Surface, η, patches) of models.SHAPE_GRASPS[name]."""
+    values, eta, patches = models.SHAPE_GRASPS[name]
+    return models.MODEL.with_overrides({'object': values}).object.surface(), eta, patches
 
 
 def _check_grasp(hand, center, eta, penetration=0.0) -> np.ndarray:
@@ -120,14 +103,14 @@ def test_the_ball_is_the_sphere_surface_of_its_radius(fraction: float) -> None:
     np.testing.assert_array_equal(grasp_configuration(hand, ball, Sphere(RADIUS), eta, depth), q)
 
 
-@pytest.mark.parametrize('name', sorted(SHAPE_GRASPS))
+@pytest.mark.parametrize('name', sorted(models.SHAPE_GRASPS))
 def test_a_grasp_of_any_shape_meets_its_chart(name: str) -> None:
     """The tip centres land on the object's normal at c(α_o), the tip radius less the
     penetration out, on the patch named; the contact the tips make has that α_o."""
     from cosam_core.surface_kinematics import contact_coordinates as surface_contact
 
     hand = models.hand()
-    surface, eta, patches = SHAPE_GRASPS[name]
+    surface, eta, patches = shape_grasp(name)
     pose = models.ball_pose(models.SECTION5_BALL_START)
     depth = 1e-3
     q = grasp_configuration(hand, pose, surface, eta, depth, object_patches=patches)
@@ -145,7 +128,8 @@ def test_a_grasp_of_any_shape_meets_its_chart(name: str) -> None:
 
 def test_a_grasp_off_the_surface_or_on_an_unknown_patch_is_refused() -> None:
     hand = models.hand()
-    surface, eta, patches = SHAPE_GRASPS['rounded_box']
+    surface, eta, patches = shape_grasp('rounded_box')
+    assert [surface.patches[p].name for p in patches] == ['face -x', 'face -y', 'edge +x+y']
     pose = models.ball_pose(models.SECTION5_BALL_START)
     off = eta.copy()
     off[1, 0] = 0.05  # 50 mm along face −y: beyond its 22 mm flat part

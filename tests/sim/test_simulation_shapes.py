@@ -1,6 +1,7 @@
 """The simulated object made from the model's shape: MuJoCo geoms of the right surface, the
 mass and inertia of `cosam_core.solid_inertia`, each shape's scene stepped without warnings,
-and the ball's scene exactly the MJCF's."""
+the ball's scene exactly the MJCF's, and each shape's initial grasp placed and held in its
+own chart."""
 
 from dataclasses import replace
 
@@ -9,7 +10,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from cosam_core.exceptions import InvalidInputError
+from cosam_core.exceptions import InvalidInputError, KinematicsError
 from cosam_core.model import load_model
 from cosam_core.solid_inertia import solid_inertia
 from cosam_core.surface_kinematics import tip_pose_from_contact
@@ -22,6 +23,7 @@ from cosam_sim.simulation import (
     SimulationConfig,
     object_geoms,
 )
+import models
 
 BALL = load_model()
 # Shapes whose equator is the ball's (semi-axes / radius 35 mm at z = 0), so the scene's home
@@ -35,6 +37,9 @@ BOX = {'shape': 'rounded_box', 'half_extents': [0.03, 0.03, 0.04], 'edge_radius'
 SHAPES = {**HELD, 'rounded_box': BOX}
 STEPS = 1000  # physics steps of 1 ms from the home keyframe
 HOLD_TOLERANCE = 1e-3  # [m] a held object moves less than this while settling
+HOLD_TIME = 3.0  # [s] simulated, an initial grasp is held
+# A settled initial grasp's tactile normal is the chart's at the commanded α_o within [rad].
+NORMAL_TOLERANCE = np.deg2rad(0.5)
 RAYS = 400  # rays cast at the object alone to compare MuJoCo's surface with the model's
 SURFACE_TOLERANCE = 1e-9  # [m]
 
@@ -144,10 +149,60 @@ def test_the_rounded_box_falls_and_rests_on_a_face_without_warnings() -> None:
     assert sim.ball_dropped()
 
 
-def test_the_initial_grasp_of_a_shape_other_than_the_ball_is_refused() -> None:
-    sim = HandSimulation(SimulationConfig(object=shape(HELD['ellipsoid'])))
-    with pytest.raises(InvalidInputError, match='object is a ellipsoid'):
-        sim.reset_grasp()
+@pytest.fixture(scope='module', params=sorted(models.SHAPE_GRASPS))
+def grasped(request) -> tuple:
+    """(name, simulation, the object's surface, η, patches, the object's pose) just after the
+    initial grasp in the object's own chart was placed and settled."""
+    values, eta, patches = models.SHAPE_GRASPS[request.param]
+    obj = shape(values)
+    sim = HandSimulation(SimulationConfig(object=obj))
+    sim.reset_grasp(eta, object_patches=patches)
+    return request.param, sim, obj.surface(), eta, patches, sim.object_pose(noisy=False)
+
+
+def _check_contacts_on_the_chart(sim, surface, eta, patches) -> None:
+    """Each tactile contact is on the commanded patch, its α_o within
+    SHAPE_GRASP_CHART_TOLERANCE of the commanded one on the surface, its normal the chart's
+    there within NORMAL_TOLERANCE."""
+    position, quat = sim.object_pose(noisy=False)
+    T_world_object = pin.XYZQUATToSE3(np.concatenate([position, quat]))
+    for i, c in enumerate(sim.contacts(noisy=False)):
+        assert c.in_contact and c.object_patch == patches[i]
+        commanded = surface.patches[patches[i]].geometry(eta[i, 0:2])
+        read = surface.patches[c.object_patch].point(c.contact_coordinates[0:2])
+        assert np.linalg.norm(read - commanded.point) < models.SHAPE_GRASP_CHART_TOLERANCE
+        inward = -(T_world_object.rotation @ commanded.frame[:, 2])
+        assert np.arccos(min(1.0, inward @ c.normal_world)) < NORMAL_TOLERANCE
+
+
+def test_the_initial_grasp_of_each_shape_is_where_its_chart_says(grasped) -> None:
+    _, sim, surface, eta, patches, _ = grasped
+    assert sim.warnings() == {} and sim.non_tip_ball_contacts() == []
+    _check_contacts_on_the_chart(sim, surface, eta, patches)
+
+
+def test_each_shape_is_held_in_its_initial_grasp(grasped) -> None:
+    """The fingers servo at the IK targets with the initial squeeze: the object stays put for
+    HOLD_TIME, in contact with every tip and no other part of the hand, on its chart."""
+    _, sim, surface, eta, patches, (start, _) = grasped
+    sim.step(int(round(HOLD_TIME / sim.config.timestep)))
+    end, _ = sim.object_pose(noisy=False)
+    assert np.linalg.norm(end - start) < HOLD_TOLERANCE
+    assert not sim.ball_dropped() and sim.warnings() == {} and sim.non_tip_ball_contacts() == []
+    _check_contacts_on_the_chart(sim, surface, eta, patches)
+
+
+def test_bad_initial_grasps_of_a_shape_are_refused_in_one_line() -> None:
+    values, eta, patches = models.SHAPE_GRASPS['rounded_box']
+    sim = HandSimulation(SimulationConfig(object=shape(values)))
+    off = eta.copy()
+    off[0, 1] = 0.04  # 40 mm along face −x: past its flat part
+    with pytest.raises(InvalidInputError, match=r'contact 1: α_o .* is off the face -x'):
+        sim.reset_grasp(off, object_patches=patches)
+    with pytest.raises(InvalidInputError, match='contact 2: object patch 30 is unknown'):
+        sim.reset_grasp(eta, object_patches=(1, 30, 14))
+    with pytest.raises(KinematicsError, match='cannot reach its grasp point'):
+        sim.reset_grasp(eta, np.array([0.0, 0.0, 0.4]), object_patches=patches)
 
 
 def test_the_object_must_be_a_model_object() -> None:

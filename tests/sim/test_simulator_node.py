@@ -13,6 +13,7 @@ from cosam_msgs.srv import ResetGrasp
 from cosam_ros import topics
 from cosam_ros.conversions import array3, nanoseconds
 from graphutil import CONFIG_DIRS, log_text, node_command, running_nodes
+import models
 from msgfill import messages_equal
 
 pytestmark = pytest.mark.ros
@@ -173,25 +174,78 @@ def test_bad_parameter_is_refused_at_start(tmp_path):
     assert 'tactile_force_noise' in result.stdout + result.stderr
 
 
-def test_a_shape_without_an_initial_grasp_is_one_line_at_start(tmp_path):
-    """The simulator builds a non-ball object from the model, but places initial grasps on
-    the ball only: started with an egg it says so in one line and does not run."""
+def shape_model_file(tmp_path, name: str) -> str:
+    """A model file of models.SHAPE_GRASPS[name]'s object (the shared model otherwise)."""
+    from cosam_core.model import dump_model
+
+    values = models.SHAPE_GRASPS[name][0]
+    return str(dump_model(models.MODEL.with_overrides({'object': values}), tmp_path / 'm.yaml'))
+
+
+def grasp_parameters(name: str) -> dict:
+    """The simulator's initial grasp parameters of models.SHAPE_GRASPS[name]."""
+    _, eta, patches = models.SHAPE_GRASPS[name]
+    # An integer array override is written out (parameter_args writes lists as floats).
+    patch_list = '[' + ','.join(str(p) for p in patches) + ']'
+    return {
+        'initial_contact_coordinates': eta.ravel().tolist(),
+        'initial_object_patches': patch_list,
+    }
+
+
+def test_an_egg_starts_in_its_own_chart(tmp_path):
+    """Started with an egg and a grasp in its chart, the simulator places it, holds it in
+    lockstep and reports tactile η in the egg's chart where it was placed."""
+    values, eta, _ = models.SHAPE_GRASPS['egg']
+    egg = models.MODEL.with_overrides({'object': values}).object.surface().patches[0]
+    driver = run_hold(
+        tmp_path, 0.2, model_file=shape_model_file(tmp_path, 'egg'), **grasp_parameters('egg')
+    )
+    last = driver.contacts[driver.samples]
+    assert all(c.in_contact for c in last.contacts)
+    for i, c in enumerate(last.contacts):
+        read = egg.point(np.array(c.contact_coordinates[0:2]))
+        assert np.linalg.norm(read - egg.point(eta[i, 0:2])) < models.SHAPE_GRASP_CHART_TOLERANCE
+
+
+def _off_face_minus_x() -> list:
+    """The rounded box's grasp with Finger One's α_o 40 mm along face −x: past its flat
+    part."""
+    eta = models.SHAPE_GRASPS['rounded_box'][1].copy()
+    eta[0, 1] = 0.04
+    return eta.ravel().tolist()
+
+
+BAD_GRASPS = {
+    'off the surface': (
+        'rounded_box',
+        {'initial_contact_coordinates': _off_face_minus_x()},
+        'contact 1: α_o [0.0, 0.04] is off the face -x',
+    ),
+    'unknown patch': ('capsule', {'initial_object_patches': '[0,5,0]'}, 'patch 5 is unknown'),
+    'unreachable': ('egg', {'initial_object_position': [0.0, 0.0, 0.4]}, 'cannot reach'),
+}
+
+
+@pytest.mark.parametrize('case', sorted(BAD_GRASPS))
+def test_a_bad_initial_grasp_of_a_shape_is_one_line_at_start(tmp_path, case):
+    """An initial grasp off the object's surface, on a patch it does not have or out of reach:
+    the simulator says so in one line naming the parameters and does not run."""
     import subprocess
 
-    from cosam_core.model import dump_model, load_model
     from rosutil import isolated_env, next_domain_id
 
-    egg = load_model().with_overrides(
-        {'object': {'shape': 'ellipsoid', 'semi_axes': [0.03, 0.03, 0.042]}}
-    )
-    model_file = dump_model(egg, tmp_path / 'egg.yaml')
-    command = simulator(model_file=str(model_file))[1]
+    name, change, reason = BAD_GRASPS[case]
+    parameters = {**grasp_parameters(name), **change}
+    command = simulator(model_file=shape_model_file(tmp_path, name), **parameters)[1]
     result = subprocess.run(
         command, env=isolated_env(next_domain_id()), capture_output=True, text=True, timeout=120
     )
     lines = (result.stdout + result.stderr).strip().splitlines()
     assert result.returncode != 0, lines
-    assert 'initial grasp of a ball only' in lines[-1] and 'ellipsoid' in lines[-1], lines
+    assert 'cannot start: initial grasp of the' in lines[-1], lines
+    assert 'initial_contact_coordinates, initial_object_patches' in lines[-1], lines
+    assert reason in lines[-1], lines
 
 
 LOCKSTEP_TIMEOUT = 0.2  # [s] wall: the simulator advances alone this soon without a command

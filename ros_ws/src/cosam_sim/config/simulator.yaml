@@ -24,11 +24,13 @@ simulator:
     true_friction: 0.0             # [-] simulated μ when it differs from the model; 0: same
     lock_spin_joints: false
     seed: 0
-    # η = (latitude, longitude on the ball, ψ, latitude, longitude on the tip) per finger [rad]:
-    # the paper's §5 grasp η1 = (0, 170°, 180°, 0, 0), η2 = (0, -50°, ...), η3 = (0, 20°, ...).
+    # η = (α_o in the object's chart, ψ, latitude, longitude on the tip) per finger; on the
+    # ball α_o = (latitude, longitude) [rad]: the paper's §5 grasp η1 = (0, 170°, 180°, 0, 0),
+    # η2 = (0, -50°, ...), η3 = (0, 20°, ...). Other shapes: docs/surfaces.md (charts).
     initial_contact_coordinates: [0.0, 2.9670597283903604, 3.141592653589793, 0.0, 0.0,
                                   0.0, -0.8726646259971648, 3.141592653589793, 0.0, 0.0,
                                   0.0, 0.3490658503988659, 3.141592653589793, 0.0, 0.0]
+    initial_object_patches: [0, 0, 0]  # patch of each α_o on the object's surface (ball: 0)
     initial_object_position: [0.0, 0.0, 0.0]   # all zero: the scene's home keyframe
     grasp_normal_force: 1.5        # [N]
     settle_time: 0.3               # [s]

@@ -266,40 +266,47 @@ class HandSimulation:
         ball_center: Optional[np.ndarray] = None,
         normal_force: float = 1.5,
         settle_time: float = 0.3,
+        object_patches: Optional[np.ndarray] = None,
     ) -> np.ndarray:
-        """Place the hand in a grasp of the ball at contact coordinates η and squeeze.
+        """Place the hand in a grasp of the object at contact coordinates η and squeeze.
 
-        contact_coordinates: (3, 5) η per finger [rad]; ball_center: (3,) [m], world frame
-        (default: the scene's keyframe `home`); normal_force: squeeze per contact [N], realised
-        by aiming each servo target a depth f_n / k_n inside the ball, with k_n the tip's
+        contact_coordinates: (3, 5) η per finger, α_o in the chart of the object's surface
+        (`ObjectModel.surface()`, the patch `object_patches` names) [chart units], ψ and α_f
+        on the tip [rad]; object_patches: (3,) patch indices (default 0: the ball's one
+        patch); ball_center: (3,) object centre [m], world frame, the object upright (default:
+        the scene's keyframe `home`); normal_force: squeeze per contact [N], realised by
+        aiming each servo target a depth f_n / k_n inside the object, with k_n the tip's
         stiffness along the normal from the servo gains; settle_time: physics run holding the
         targets before returning [s]. Returns the joint targets [rad].
-        Raises KinematicsError when the grasp is out of reach.
+        Raises InvalidInputError for an unknown patch or an α_o off its patch and
+        KinematicsError when the grasp is out of reach.
         """
         eta = np.asarray(contact_coordinates, dtype=float).reshape(len(FINGERS), 5)
         if not np.all(np.isfinite(eta)):
             raise InvalidInputError('contact coordinates must be finite', eta)
         if not (0.0 < normal_force <= 20.0):
             raise InvalidInputError(f'normal force {normal_force} N out of (0, 20]', normal_force)
-        if self._surfaces is not None:
-            raise InvalidInputError(
-                'reset_grasp places the initial grasp of a ball only (simulation parameter '
-                f'object is a {self.config.object.shape})',
-                self.config.object,
-            )
         key = self.model.key('home').id
         mujoco.mj_resetDataKeyframe(self.model, self.data, key)
         if ball_center is None:
             ball_center = self.data.qpos[self._ball_qpos : self._ball_qpos + 3].copy()
         ball_center = np.asarray(ball_center, dtype=float)
         if ball_center.shape != (3,) or not np.all(np.isfinite(ball_center)):
-            raise InvalidInputError('ball centre must be 3 finite values [m]', ball_center)
-        R = self.config.object.radius
+            raise InvalidInputError('object centre must be 3 finite values [m]', ball_center)
+        surface = self.config.object.surface()
         T_world_object = pin.SE3(np.eye(3), ball_center)
-        q_touch = grasp_configuration(self.hand, T_world_object, R, eta, penetration=0.0)
-        depth = self._squeeze_depth(q_touch, ball_center, normal_force)
+        q_touch = grasp_configuration(
+            self.hand, T_world_object, surface, eta, 0.0, object_patches=object_patches
+        )
+        depth = self._squeeze_depth(q_touch, T_world_object, normal_force)
         q_target = grasp_configuration(
-            self.hand, T_world_object, R, eta, penetration=depth, q_init=q_touch
+            self.hand,
+            T_world_object,
+            surface,
+            eta,
+            penetration=depth,
+            q_init=q_touch,
+            object_patches=object_patches,
         )
         self.data.qpos[self._qpos_adr] = q_touch
         self.data.qvel[:] = 0.0
@@ -313,18 +320,22 @@ class HandSimulation:
         self.step(int(round(settle_time / self.config.timestep)))
         if not all(c.in_contact for c in self.contacts(noisy=False)):
             raise KinematicsError(
-                'a fingertip lost the ball while settling the initial grasp', eta
+                f'a fingertip lost the {self.config.object.shape} while settling the initial '
+                'grasp',
+                eta,
             )
         return self.targets.copy()
 
-    def _squeeze_depth(self, q: np.ndarray, ball_center: np.ndarray, force: float) -> float:
-        """Depth [m] to aim inside the ball so that each servo pushes about `force` [N].
+    def _squeeze_depth(self, q: np.ndarray, T_world_object: pin.SE3, force: float) -> float:
+        """Depth [m] to aim inside the object so that each servo pushes about `force` [N].
 
-        The tip's stiffness along the normal n is k = 1 / (nᵀ J K_p⁻¹ Jᵀ n), with J the
-        tip-centre Jacobian of the finger and K_p the servo gains [N·m/rad]; the smallest k
-        over the fingers decides, so no finger pushes more than asked.
+        The tip's stiffness along the inward normal n (at the object's point nearest the tip
+        centre) is k = 1 / (nᵀ J K_p⁻¹ Jᵀ n), with J the tip-centre Jacobian of the finger
+        and K_p the servo gains [N·m/rad]; the smallest k over the fingers decides, so no
+        finger pushes more than asked.
         """
         kp = self.model.actuator_gainprm[self._actuator_ids, 0]
+        surface = self.config.object.surface()
         depths = []
         data = mujoco.MjData(self.model)
         data.qpos[self._qpos_adr] = q
@@ -333,8 +344,8 @@ class HandSimulation:
             jacp = np.zeros((3, self.model.nv))
             mujoco.mj_jacSite(self.model, data, jacp, None, site)
             J = jacp[:, self._qvel_adr[4 * i : 4 * i + 4]]
-            n = ball_center - data.site_xpos[site]
-            n /= np.linalg.norm(n)
+            nearest = surface.closest_point(T_world_object.actInv(data.site_xpos[site]))
+            n = -(T_world_object.rotation @ nearest.normal)
             compliance = n @ J @ np.diag(1.0 / kp[4 * i : 4 * i + 4]) @ J.T @ n
             depths.append(force * compliance)
         return float(max(depths))

@@ -24,9 +24,12 @@ Faults to test with: `vision_blackout`, `vision_loss` (camera frames lost at ran
 `command_loss` (joint commands lost at random: the servos keep the previous targets) and
 `tactile_dropout`; the losses draw from their own seeded stream.
 
-The object is the shared model's (`model_file`, cosam_ros.model): its radius, mass and
-friction; `true_object_mass` and `true_friction` make the simulated world differ from the model
-the planner and controller use (model error), and the published model stays the shared one.
+The object is the shared model's (`model_file`, cosam_ros.model): its shape and sizes, mass
+and friction. The initial grasp is given in the object's own chart
+(`initial_contact_coordinates` on the patches `initial_object_patches`), and tactile η is in
+that chart. `true_object_mass` and `true_friction` make the simulated world differ from the
+model the planner and controller use (model error), and the published model stays the shared
+one.
 Once a node with another model is heard, joint commands are ignored (the servos hold the last
 targets; a lockstep run stops advancing).
 """
@@ -177,10 +180,23 @@ PARAMETERS = [
             0.0,
             0.0,
         ],
-        'η of the initial grasp, 5 per finger [rad] (default: the paper §5)',
+        'η of the initial grasp, 5 per finger: α_o in the chart of the object patch '
+        'initial_object_patches names [chart units: rad, or m on a flat or cylinder patch], '
+        'ψ [rad], α_f on the tip [rad] (default: the paper §5 on the ball)',
         -7.0,
         7.0,
         length=15,
+    ),
+    ParameterSpec(
+        'initial_object_patches',
+        [0, 0, 0],
+        "patch of the object's surface each initial α_o is on, one per finger (also for "
+        'ResetGrasp requests); indices of cosam_core.surfaces: sphere, ellipsoid 0; capsule 0 '
+        'side, 1 top, 2 bottom cap; rounded box 0-5 faces +x -x +y -y +z -z, 6-17 edges, '
+        '18-25 corners',
+        0,
+        25,
+        length=3,
     ),
     ParameterSpec(
         'initial_object_position',
@@ -268,7 +284,13 @@ class SimulatorNode(Node):
         self.model_agreement = ModelAgreement(self, self.model)
         self._joint_index = {n: i for i, n in enumerate(self.sim.joint_names)}
         self._contacts_writer = ContactArrayWriter(topics.WORLD_FRAME)
-        self._reset_to_default_grasp()
+        try:
+            self._reset_to_default_grasp()
+        except CosamError as error:
+            raise ParameterError(
+                f'initial grasp of the {shared.shape} refused (initial_contact_coordinates, '
+                f'initial_object_patches, initial_object_position): {error}'
+            ) from None
 
         self.sample = 0
         self._last_command_wall = time.monotonic()
@@ -510,6 +532,7 @@ class SimulatorNode(Node):
             None if not np.any(center) else center,
             normal_force=p['grasp_normal_force'],
             settle_time=p['settle_time'],
+            object_patches=np.array(p['initial_object_patches']),
         )
 
     def _on_reset(self, request: ResetGrasp.Request, response: ResetGrasp.Response):
@@ -533,6 +556,7 @@ class SimulatorNode(Node):
                 center,
                 normal_force=p['grasp_normal_force'],
                 settle_time=p['settle_time'],
+                object_patches=np.array(p['initial_object_patches']),
             )
         except (CosamError, ValueError) as error:
             response.success = False
