@@ -33,6 +33,7 @@ from cosam_core.contact_kinematics import (
 )
 from cosam_core.contact_models import ContactModel
 from cosam_core.exceptions import InvalidInputError
+from cosam_core.grasp_forces import solve_grasp_forces
 from cosam_core.grasp_map import contact_frame, contact_frames, grasp_map, wrench_transform
 from cosam_core.grasp_model import (
     contact_rotations,
@@ -459,3 +460,10 @@ def test_problem_of_the_next_grasp_keeps_the_constant_data() -> None:
         first.with_grasp(bad, first.G, first.J, first.g_ext, 1.0)
     with pytest.raises(InvalidInputError, match='J must have shape'):
         first.with_grasp(first.F, first.G, first.J[:, :4], first.g_ext, 1.0)
+    # Solved warm from the first problem's solution (its structure reused, the effort limits'
+    # part kept), the next grasp's forces are those of the problems built from scratch.
+    warm = solve_grasp_forces(kept, warm_start=solve_grasp_forces(first))
+    scratch = solve_grasp_forces(alone, warm_start=solve_grasp_forces(problem(q)))
+    assert warm.feasible and warm.status == scratch.status == 'optimal'
+    np.testing.assert_array_equal(warm.x, scratch.x)
+    np.testing.assert_array_equal(warm.tau, scratch.tau)

@@ -64,10 +64,14 @@ def _kinematics(
 
 
 def _contact_point_jacobians(
-    kinematics: FingertipKinematics, points: np.ndarray, rotations: np.ndarray
+    kinematics: FingertipKinematics,
+    points: np.ndarray,
+    rotations: np.ndarray,
+    angular: bool = True,
 ) -> np.ndarray:
     """(k, 6, nv): per finger, the twist of the tip's material point at the contact point,
-    expressed in C_i, for checked points (k, 3) [m] and rotations (k, 3, 3)."""
+    expressed in C_i, for checked points (k, 3) [m] and rotations (k, 3, 3); angular=False:
+    its velocity rows alone, (k, 3, nv)."""
     J = kinematics.jacobians
     J_omega = J[:, 3:6]
     # Velocity of the tip's material point at the contact: v_tip + ω × (p_c − p_tip), i.e.
@@ -77,8 +81,11 @@ def _contact_point_jacobians(
     skew[:, 0, 1], skew[:, 0, 2], skew[:, 1, 2] = -d[:, 2], d[:, 1], -d[:, 0]
     skew[:, 1, 0], skew[:, 2, 0], skew[:, 2, 1] = d[:, 2], -d[:, 1], d[:, 0]
     R_T = rotations.mT
+    linear = R_T @ (J[:, 0:3] - skew @ J_omega)
+    if not angular:
+        return linear
     blocks = np.empty(J.shape)
-    blocks[:, 0:3] = R_T @ (J[:, 0:3] - skew @ J_omega)
+    blocks[:, 0:3] = linear
     blocks[:, 3:6] = R_T @ J_omega
     return blocks
 
@@ -139,8 +146,14 @@ def _hand_jacobian(
 ) -> np.ndarray:
     """`hand_jacobian` of checked contacts: points (k, 3) [m], rotations (k, 3, 3), k wrench
     bases (6, m_i)."""
+    B = bases[0]
+    if all(other is B or np.array_equal(other, B) for other in bases):
+        # One contact model for all: B_iᵀ for the whole stack in one product; without torque
+        # rows in B (point contacts) only the contact points' velocities are needed.
+        if not B[3:].any():
+            linear = _contact_point_jacobians(kinematics, points, rotations, angular=False)
+            return (B[:3].T @ linear).reshape(-1, linear.shape[-1])
+        blocks = _contact_point_jacobians(kinematics, points, rotations)
+        return (B.T @ blocks).reshape(-1, blocks.shape[-1])
     blocks = _contact_point_jacobians(kinematics, points, rotations)
-    if all(B is bases[0] or np.array_equal(B, bases[0]) for B in bases):
-        # One contact model for all: B_iᵀ for the whole stack in one product.
-        return (bases[0].T @ blocks).reshape(-1, blocks.shape[-1])
     return np.vstack([B.T @ J for B, J in zip(bases, blocks, strict=True)])

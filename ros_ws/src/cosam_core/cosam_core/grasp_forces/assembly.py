@@ -219,12 +219,21 @@ class _Structure:
             and previous.settings == self.settings
             and previous.contact_key == self.contact_key
         )
+        # The same effort limits (the read-only arrays of GraspForceProblem.with_grasp):
+        # whether there are any, and their part of the force scale, are the previous ones.
+        same_limits = (
+            reuse
+            and problem.tau_lower is previous.work.problem.tau_lower
+            and problem.tau_upper is previous.work.problem.tau_upper
+            and (problem.J is None) == (previous.work.problem.J is None)
+        )
         if reuse:
             # Same contacts, mu and bounds: only the J-dependent parts are new.
             work = object.__new__(_Workspace)
             work.__dict__.update(previous.work.__dict__)
             work.problem = problem
-            work.has_limits = _has_limits(problem)
+            if not same_limits:
+                work.has_limits = _has_limits(problem)
             work.n = problem.J.shape[1] if problem.J is not None else 0
             self.work = work
         else:
@@ -242,14 +251,24 @@ class _Structure:
         self.d0 = np.concatenate([limit_bounds, contact_bounds])
         # The largest finite |value| of the fixed data [N], [N·m]: with max |F| it is the
         # force scale that normalises the QP to O(1) numbers (see solve_grasp_forces).
-        fixed = [problem.min_normal_force]
-        if problem.max_normal_force is not None:
-            fixed.append(np.array([problem.max_normal_force]))
-        if problem.J is not None:
-            fixed += [problem.g_ext, problem.tau_lower, problem.tau_upper]
-        fixed = np.abs(np.concatenate(fixed))
-        fixed = fixed[np.isfinite(fixed)]
-        self.fixed_scale = float(fixed.max()) if fixed.size else 0.0
+        if same_limits:
+            self.limit_scale = previous.limit_scale
+        else:
+            fixed = [np.zeros(1)]
+            if problem.max_normal_force is not None:
+                fixed.append(np.array([problem.max_normal_force]))
+            if problem.J is not None:
+                fixed += [problem.tau_lower, problem.tau_upper]
+            fixed = np.abs(np.concatenate(fixed))
+            self.limit_scale = float(fixed[np.isfinite(fixed)].max())
+        # min_normal_force is finite and >= 0 (validated).
+        self.fixed_scale = max(
+            self.limit_scale, float(np.maximum.reduce(problem.min_normal_force))
+        )
+        if problem.J is not None and problem.g_ext.size:
+            self.fixed_scale = max(
+                self.fixed_scale, float(np.maximum.reduce(np.abs(problem.g_ext)))
+            )
         # The main QP family's fixed parts (objective 'min_force': all but b and d0).
         if reuse and objective == 'min_force':
             self.P_diagonal, self.P = previous.P_diagonal, previous.P
