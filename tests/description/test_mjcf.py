@@ -1,4 +1,5 @@
-"""The hand and scene MJCF: MuJoCo holds the ball at home, Pinocchio agrees with MuJoCo."""
+"""The hand and scene MJCF: MuJoCo holds the ball at home, Pinocchio agrees with MuJoCo, and
+every scene steps with every object shape in its initial grasp without MuJoCo warnings."""
 
 import mujoco
 import numpy as np
@@ -9,6 +10,7 @@ from cosam_core.contact_kinematics import tip_pose_from_contact
 from cosam_core.hand_model import FINGER_JOINTS, FINGER_NAMES, load_hand_model
 from cosam_core.inverse_kinematics import grasp_configuration
 from cosam_description import HAND_MJCF, scene_path
+from cosam_sim.simulation import HandSimulation, SimulationConfig
 import models
 
 SCENES = ('scene', 'scene_obstacle')
@@ -272,3 +274,35 @@ def test_the_scenes_ball_is_the_default_models(name: str) -> None:
     assert model.geom('ball_geom').friction[0] == pytest.approx(ball.friction, abs=1e-12)
     hand = load_hand_model()
     np.testing.assert_allclose(hand.gravity, model.opt.gravity, atol=1e-12)
+
+
+@pytest.mark.parametrize('shape', sorted(models.SHAPE_GRASPS))
+@pytest.mark.parametrize('name', SCENES)
+def test_every_scene_steps_each_shape_without_warnings(name: str, shape: str) -> None:
+    """Each scene with each shape (cosam_sim's object_geoms) in its initial grasp, held
+    HOLD_STEPS: no MuJoCo warning, held, and the hand touches the object with its tips only.
+    In scene_obstacle the rounded box's top edges rest against the obstacle (its top is at
+    125 mm, the obstacle's bottom at 120 mm); the other shapes clear it."""
+    values, eta, patches = models.SHAPE_GRASPS[shape]
+    sim = HandSimulation(
+        SimulationConfig(scene=name, object=models.MODEL.with_overrides({'object': values}).object)
+    )
+    sim.reset_grasp(eta, object_patches=patches)
+    sim.step(HOLD_STEPS)
+    assert sim.warnings() == {}
+    assert not sim.ball_dropped() and sim.non_tip_ball_contacts() == []
+    model, data = sim.model, sim.data
+    hand = set(_hand_geoms(model))
+    touching = {
+        frozenset((model.geom(c.geom1).name, model.geom(c.geom2).name))
+        for c in data.contact[: data.ncon]
+        if c.geom1 in hand or c.geom2 in hand
+    }
+    tips = {f'{finger}_tip_collision' for finger in FINGER_NAMES}
+    assert all(len(pair & tips) == 1 and any('ball_geom' in g for g in pair) for pair in touching)
+    assert len(touching) == len(tips)
+    on_obstacle = any(
+        'obstacle' in (model.geom(c.geom1).name, model.geom(c.geom2).name)
+        for c in data.contact[: data.ncon]
+    )
+    assert on_obstacle == (name == 'scene_obstacle' and shape == 'rounded_box')
