@@ -123,6 +123,32 @@ def test_section5_lift_is_the_direct_screw_with_contacts_to_the_optimum():
     assert abs(path.states[-1].joint_positions[spin] - start.joint_positions[spin]) > 1.0
 
 
+def test_a_start_pose_off_by_camera_noise_is_planned_at_the_graphs_sample_period():
+    """Camera noise on the start pose (0.7 mm, 0.3°) makes the measured squeeze a gap on one
+    finger and a deeper squeeze on another; the path takes the squeeze to its own along the
+    way (squeeze_depths), so at T0 = 2 ms the joints stay within their limits. A step to the
+    path's depth at the first knot kept them 4.6× over the limit however slow the path."""
+    planner = make_planner(verify_stride=4)
+    home = models.ball_pose(models.SECTION5_BALL_START)
+    noisy = pin.SE3(
+        home.rotation @ pin.exp3(np.array([0.004, -0.003, 0.002])),
+        home.translation + np.array([0.5e-3, 0.4e-3, -0.3e-3]),
+    )
+    start = measured_state(planner.checker, noisy, home_state(planner).joint_positions)
+    assert start.penetration.min() < 0.0  # a gap, clipped to 0 for the path
+    result = planner.plan(start, LIFT_GOAL, 0.002)
+    assert result.status == PLANNED, result.reason
+    path = result.path
+    assert path.states[0] is start
+    assert path.max_joint_speed_ratio <= 1.0
+    assert_within_limits(planner, path)
+    depths = np.array([s.penetration for s in path.states])
+    np.testing.assert_allclose(depths[-1], np.clip(start.penetration, 0.0, None), atol=1e-12)
+    # Monotonic from the measured depth to the path's.
+    step = np.diff(depths, axis=0) * np.sign(depths[-1] - depths[0])
+    assert np.all(step >= -1e-15)
+
+
 def test_duration_and_speed_requests():
     planner = make_planner()
     # From the equilateral contacts: only the object moves, so its speed limit decides.

@@ -5,6 +5,7 @@
   velocity limits (7), the dense sampling at T0 (eq. (11)) with θ by IK at knots and the tips
   rolled along, the joint-speed ratio that slows a path down, and the final check of every
   sample (Definition 1).
+- `squeeze_depths`: the squeeze of every sample, from the measured start's to the path's.
 - `rolled_contact_coordinates`: (ψ, α_f) of tips that roll without slip and without spin about
   the normal as the contacts move (cosam_core.contact_kinematics.rolling_contact_rates).
 - `PlannedPath`: the result, a feasible path sampled at T0.
@@ -117,6 +118,23 @@ class SpeedProfile:
         if self.length <= 0.0:
             return 1.0
         return min(max(self._distance(t) / self.length, 0.0), 1.0)
+
+
+def squeeze_depths(
+    start_depth: np.ndarray, path_depth: np.ndarray, progress: np.ndarray
+) -> np.ndarray:
+    """Squeeze depth of every sample (K, k) [m]: from the start's measured depth to the
+    path's depth along the path's progress (0 at the start, 1 at the goal, [-]).
+
+    A noisy start pose measures a depth (a gap, or a squeeze past max_penetration) that the
+    path's depth then corrects; spread over the path, that correction slows down with it,
+    where a step at the first knot would keep the joints too fast however slow the path.
+    start_depth, path_depth: (k,) [m]; progress: (K,) [-], non-decreasing.
+    """
+    start_depth = np.asarray(start_depth, dtype=float)
+    path_depth = np.asarray(path_depth, dtype=float)
+    weight = np.clip(np.asarray(progress, dtype=float), 0.0, 1.0)[:, None]
+    return path_depth + (1.0 - weight) * (start_depth - path_depth)
 
 
 def rolled_contact_coordinates(
@@ -281,7 +299,8 @@ class PathTiming:
         and η then read off the fingertip poses; between knots θ and η are interpolated (joint
         space, angles unwrapped), which meets the closure (8) to second order in the knot
         spacing (refined where it does not: _fill); g_po is always on the screw and F the
-        gravity compensation of its pose.
+        gravity compensation of its pose; the squeeze goes from the start's measured depth to
+        `depth` along the path (squeeze_depths).
         """
         boundaries = np.concatenate([[0.0], np.cumsum(segment)])
         total = boundaries[-1]
@@ -315,11 +334,12 @@ class PathTiming:
             ):
                 knots.append(k)
                 last = k
+        depths = squeeze_depths(start.penetration, depth, tau / total if total > 0.0 else tau)
         states: list[Optional[GraspState]] = [None] * K
         states[0] = start
         for a, b in zip(knots[:-1], knots[1:], strict=True):
-            states[b] = self._knot(states[a], poses[b], alphas[b], depth, extra_wrench, budget)
-            self._fill(states, a, b, tau, poses, alphas, depth, extra_wrench, budget)
+            states[b] = self._knot(states[a], poses[b], alphas[b], depths[b], extra_wrench, budget)
+            self._fill(states, a, b, tau, poses, alphas, depths, extra_wrench, budget)
         return states
 
     def _knot(
@@ -353,12 +373,13 @@ class PathTiming:
         tau: np.ndarray,
         poses: list,
         alphas: list,
-        depth: np.ndarray,
+        depths: np.ndarray,
         extra_wrench,
         budget: Optional[SearchBudget] = None,
     ) -> None:
         """Interpolate θ and η between the knots a and b; where the middle sample misses the
-        closure (8) by more than a quarter of its tolerance, make it a knot and recurse."""
+        closure (8) by more than a quarter of its tolerance, make it a knot and recurse.
+        depths: (K, k) squeeze depth of every sample [m] (squeeze_depths)."""
         if b - a <= 1:
             return
         qa, qb = states[a].joint_positions, states[b].joint_positions
@@ -373,7 +394,7 @@ class PathTiming:
                 wrap_angle(ea + w * de),
                 qa + w * (qb - qa),
                 self.checker.object_wrench(poses[k], extra_wrench),
-                depth.copy(),
+                depths[k].copy(),
             )
 
         m = (a + b) // 2
@@ -387,9 +408,9 @@ class PathTiming:
             for k in range(a + 1, b):
                 states[k] = middle if k == m else interpolated(k)
             return
-        states[m] = self._knot(states[a], poses[m], alphas[m], depth, extra_wrench, budget)
-        self._fill(states, a, m, tau, poses, alphas, depth, extra_wrench, budget)
-        self._fill(states, m, b, tau, poses, alphas, depth, extra_wrench, budget)
+        states[m] = self._knot(states[a], poses[m], alphas[m], depths[m], extra_wrench, budget)
+        self._fill(states, a, m, tau, poses, alphas, depths, extra_wrench, budget)
+        self._fill(states, m, b, tau, poses, alphas, depths, extra_wrench, budget)
 
     def _rolled(self, state: GraspState, alpha: np.ndarray) -> np.ndarray:
         """η of state's tips rolled to the contacts alpha (k, 2) [rad]:
