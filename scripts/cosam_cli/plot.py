@@ -401,23 +401,11 @@ class Plotter:
             index = np.clip(np.searchsorted(t_truth, times), 0, len(t_truth) - 1)
             return p_truth[index], q_truth[index]
 
-        t = estimate.times
-        p_est = np.array([_xyz(m.pose.pose.position) for m in estimate.messages])
-        q_est = np.array([_xyzw(m.pose.pose.orientation) for m in estimate.messages])
-        sigma = np.sqrt(
-            np.maximum(
-                np.array(
-                    [np.diag(np.reshape(m.pose.covariance, (6, 6))) for m in estimate.messages]
-                ),
-                0.0,
-            )
-        )
-        p_true, q_true = truth_at(t)
-        position_error = p_est - p_true
-        # The orientation error as a rotation vector in world axes: R_est R_trueᵀ.
-        orientation_error = np.array(
-            [_rotation_vector(a, b) for a, b in zip(q_est, q_true, strict=True)]
-        )
+        errors = rec.estimate_errors(estimate, self.decoded[rec.TRUTH_POSE])
+        if errors is None:
+            return self.skip('estimate error', 'no /object/pose_estimate messages')
+        t, sigma = errors.times, errors.sigma
+        position_error, orientation_error = errors.position, errors.orientation
         plt = _pyplot()
         fig, (ax_p, ax_o) = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
         camera = self.decoded.get(rec.OBJECT_POSE)
@@ -495,23 +483,6 @@ class Plotter:
             return None
         data = np.array(rows)
         return data[:, 0], data[:, 1], data[:, 2]
-
-
-def _xyz(v) -> tuple:
-    return (v.x, v.y, v.z)
-
-
-def _xyzw(q) -> tuple:
-    return (q.x, q.y, q.z, q.w)
-
-
-def _rotation_vector(q_a, q_b) -> np.ndarray:
-    """The rotation vector [rad] of R_a R_bᵀ (world axes) for quaternions (x, y, z, w)."""
-    import pinocchio as pin
-
-    R_a = pin.Quaternion(q_a[3], q_a[0], q_a[1], q_a[2]).normalized().matrix()
-    R_b = pin.Quaternion(q_b[3], q_b[0], q_b[1], q_b[2]).normalized().matrix()
-    return pin.log3(R_a @ R_b.T)
 
 
 def plot_recording(

@@ -220,6 +220,59 @@ def pose_series(decoded: Decoded) -> tuple:
     return decoded.times, positions, quats
 
 
+@dataclass
+class EstimateErrors:
+    """The object state estimate against the ground truth at the estimate's samples."""
+
+    times: np.ndarray  # (N,) [s]
+    position: np.ndarray  # (N, 3) estimate - truth, world frame [m]
+    orientation: np.ndarray  # (N, 3) rotation vector of R_est R_trueᵀ, world axes [rad]
+    sigma: np.ndarray  # (N, 6) the estimate's standard deviations (covariance diagonal)
+
+    def summary(self) -> dict:
+        """Median and max of the position [m] and orientation [rad] error sizes."""
+        position = np.linalg.norm(self.position, axis=1)
+        angle = np.linalg.norm(self.orientation, axis=1)
+        return {
+            'position_median': float(np.median(position)),
+            'position_max': float(np.max(position)),
+            'orientation_median': float(np.median(angle)),
+            'orientation_max': float(np.max(angle)),
+        }
+
+
+def estimate_errors(estimate: Decoded, truth: Decoded) -> Optional[EstimateErrors]:
+    """The errors of /object/pose_estimate (PoseWithCovarianceStamped) against the ground
+    truth pose at the same (or the next recorded) time; None if either is empty."""
+    if not len(estimate) or not len(truth):
+        return None
+    import pinocchio as pin
+
+    t_truth, p_truth, q_truth = pose_series(truth)
+    index = np.clip(np.searchsorted(t_truth, estimate.times), 0, len(t_truth) - 1)
+    poses = [m.pose.pose for m in estimate.messages]
+    p_est = np.array([[p.position.x, p.position.y, p.position.z] for p in poses])
+
+    def rotation(x, y, z, w) -> np.ndarray:
+        return pin.Quaternion(w, x, y, z).normalized().matrix()
+
+    orientation = np.array(
+        [
+            pin.log3(
+                rotation(p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w)
+                @ rotation(*q_truth[i]).T
+            )
+            for p, i in zip(poses, index, strict=True)
+        ]
+    )
+    variances = np.array(
+        [np.diag(np.reshape(m.pose.covariance, (6, 6))) for m in estimate.messages]
+    )
+    return EstimateErrors(
+        estimate.times, p_est - p_truth[index], orientation, np.sqrt(np.maximum(variances, 0.0))
+    )
+
+
 def desired_forces(decoded: Decoded) -> tuple:
     """(times (N,) [s], normal (N, 3) [N], tangential (N, 3) [N]) of GraspForces, per contact;
     NaN where a message does not hold three contacts."""

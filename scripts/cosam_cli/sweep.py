@@ -7,8 +7,9 @@ simulator (the world: sensor noise, losses, latency, and a model error as `true_
 controller nodes. The scenario's `model:` section is kept. Each (level, seed) is one
 lockstep run of the run script in its own run folder (`OUT/<level>/seed<N>/`, with the
 scenario as run, logs, recording and `summary.json`). The table gives per level the success
-rate, the final errors, the largest slip and friction use of any contact (ground truth), and
-every failure by name: the goal's reason, a drop, or the run's own error. Nothing hangs: every
+rate, the final errors, the largest slip and friction use of any contact (ground truth), the
+object state estimate's error against the ground truth (median and max), and every failure by
+name: the goal's reason, a drop, or the run's own error. Nothing hangs: every
 run has the run script's ready timeout and a simulated-time cap.
 """
 
@@ -22,6 +23,7 @@ from pathlib import Path
 import re
 import shutil
 import signal
+import statistics
 import subprocess
 import sys
 from typing import Optional
@@ -84,6 +86,9 @@ class Outcome:
     slip: Optional[float]
     friction_use: Optional[float]
     failure: str = ''
+    # The object state estimate against the ground truth (EstimateErrors.summary: median and
+    # max position [m] and orientation [rad] error); None without an estimate recorded.
+    estimate_error: Optional[dict] = None
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -340,19 +345,26 @@ def stop_run(proc: subprocess.Popen) -> None:
             signal.signal(s, handler)
 
 
-def contact_extremes(mcap: Path) -> tuple:
-    """(largest slip distance of any contact [m], largest friction use [-]) from the ground
-    truth contacts: slip = ∫ slip_speed dt per finger."""
-    raw = rec.read_raw(mcap, (rec.TRUTH_CONTACTS,))
+def recording_metrics(mcap: Path) -> tuple:
+    """From a run's recording: (largest slip distance of any contact [m], largest friction use
+    [-]) from the ground-truth contacts, slip = ∫ slip_speed dt per finger (None, None without
+    them); and the estimate's error summary (EstimateErrors.summary, or None)."""
+    raw = rec.read_raw(mcap, (rec.TRUTH_CONTACTS, rec.TRUTH_POSE, rec.OBJECT_POSE_ESTIMATE))
     notes: list = []
-    decoded = rec.Decoded(raw.messages.get(rec.TRUTH_CONTACTS, []), notes, rec.TRUTH_CONTACTS)
-    if len(decoded) < 2:
-        return None, None
-    speeds = np.array([[c.slip_speed for c in m.contacts] for m in decoded.messages])
-    uses = np.array([[c.friction_use for c in m.contacts] for m in decoded.messages])
-    dt = np.diff(decoded.times)[:, None]
-    slip = np.sum(0.5 * (speeds[1:] + speeds[:-1]) * dt, axis=0)
-    return float(np.max(slip)), float(np.max(uses))
+
+    def decoded(topic: str) -> rec.Decoded:
+        return rec.Decoded(raw.messages.get(topic, []), notes, topic)
+
+    contacts = decoded(rec.TRUTH_CONTACTS)
+    slip = friction_use = None
+    if len(contacts) >= 2:
+        speeds = np.array([[c.slip_speed for c in m.contacts] for m in contacts.messages])
+        uses = np.array([[c.friction_use for c in m.contacts] for m in contacts.messages])
+        dt = np.diff(contacts.times)[:, None]
+        slip = float(np.max(np.sum(0.5 * (speeds[1:] + speeds[:-1]) * dt, axis=0)))
+        friction_use = float(np.max(uses))
+    errors = rec.estimate_errors(decoded(rec.OBJECT_POSE_ESTIMATE), decoded(rec.TRUTH_POSE))
+    return slip, friction_use, (errors.summary() if errors is not None else None)
 
 
 def outcome(sweep: Sweep, level: Level, seed: int, summary: dict, run_dir: Path) -> Outcome:
@@ -362,11 +374,11 @@ def outcome(sweep: Sweep, level: Level, seed: int, summary: dict, run_dir: Path)
     moved = result.get('code') in ('SUCCEEDED', 'ABORTED', 'CANCELED')
     position = result.get('position_error') if moved else None
     orientation = result.get('orientation_error') if moved else None
-    slip = friction_use = None
+    slip = friction_use = estimate = None
     mcap = run_dir / 'recording.mcap'
     if mcap.exists():
         try:
-            slip, friction_use = contact_extremes(mcap)
+            slip, friction_use, estimate = recording_metrics(mcap)
         except CliError:
             pass
     failure = ''
@@ -383,7 +395,7 @@ def outcome(sweep: Sweep, level: Level, seed: int, summary: dict, run_dir: Path)
     elif orientation is None or orientation > sweep.orientation_tolerance:
         failure = f'orientation error {math.degrees(orientation or math.nan):.2f} deg'
     return Outcome(
-        level.name, seed, not failure, position, orientation, slip, friction_use, failure
+        level.name, seed, not failure, position, orientation, slip, friction_use, failure, estimate
     )
 
 
@@ -392,12 +404,21 @@ def _fmt(values: list, scale: float, digits: int, how=max) -> str:
     return f'{scale * how(values):.{digits}f}' if values else '–'
 
 
+def _estimate_cell(estimates: list, quantity: str, scale: float) -> str:
+    """'median / max' of the estimate's error over a level's runs: the median of the runs'
+    medians, the largest of their maxima."""
+    median = [e[f'{quantity}_median'] for e in estimates]
+    largest = [e[f'{quantity}_max'] for e in estimates]
+    return f'{_fmt(median, scale, 3, statistics.median)} / {_fmt(largest, scale, 3)}'
+
+
 def table(outcomes: list, levels: list) -> list:
     """Markdown rows: one per level."""
     rows = [
         '| level | success | position error mm (mean / max) | orientation error ° (max) '
-        '| largest slip mm | largest friction use | failures |',
-        '| --- | ---: | ---: | ---: | ---: | ---: | --- |',
+        '| largest slip mm | largest friction use '
+        '| estimate error mm (median / max) | estimate error ° (median / max) | failures |',
+        '| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- |',
     ]
     for level in levels:
         runs = [o for o in outcomes if o.level == level.name]
@@ -407,11 +428,14 @@ def table(outcomes: list, levels: list) -> list:
         positions = [o.position_error for o in runs]
         mean = _fmt(positions, 1e3, 2, lambda v: sum(v) / len(v))
         failures = '; '.join(f'seed {o.seed}: {o.failure}' for o in runs if o.failure) or '–'
+        estimates = [o.estimate_error for o in runs if o.estimate_error]
         rows.append(
             f'| {level.name} | {ok}/{len(runs)} | {mean} / {_fmt(positions, 1e3, 2)} '
             f'| {_fmt([o.orientation_error for o in runs], 180 / math.pi, 2)} '
             f'| {_fmt([o.slip for o in runs], 1e3, 2)} '
-            f'| {_fmt([o.friction_use for o in runs], 1.0, 2)} | {failures} |'
+            f'| {_fmt([o.friction_use for o in runs], 1.0, 2)} '
+            f'| {_estimate_cell(estimates, "position", 1e3)} '
+            f'| {_estimate_cell(estimates, "orientation", 180 / math.pi)} | {failures} |'
         )
     return rows
 

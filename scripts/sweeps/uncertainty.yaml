@@ -60,8 +60,9 @@ levels:
     controller: {vision_latency: 0.004}
   # The controllers and the planner on the object state estimate (object_pose_source estimate,
   # the default): harder camera faults.
-  - name: vision σ 5 mm, 3°
+  - name: vision σ 5 mm, 3°   # the estimator told the camera's noise (its default: 2 mm, 1°)
     simulator: {vision_position_noise: 0.005, vision_orientation_noise: 0.05236}
+    controller: {vision_position_sigma: 0.005, vision_orientation_sigma: 0.05236}
   - name: vision latency 50 ms
     simulator: {vision_latency: 0.05}
     controller: {vision_latency: 0.05}

@@ -7,6 +7,7 @@ import math
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from matplotlib import image
 import numpy as np
+from pytest import approx
 from rclpy.serialization import serialize_message
 
 from cosam_cli.mcap_storage import McapStorage
@@ -71,3 +72,19 @@ def test_without_an_estimate_the_figure_is_skipped_with_a_note(tmp_path):
     written, notes = plot_recording(recording, tmp_path)
     assert tmp_path / 'object_estimate.png' not in written
     assert any('estimate error skipped' in note for note in notes)
+
+
+def test_the_sweep_reads_the_estimate_error_of_a_recording(tmp_path):
+    """`cosam sweep`'s per-run metrics: the estimate's error size against the ground truth
+    (1 mm along x at every sample, no rotation), and no slip without ground-truth contacts."""
+    from cosam_cli.sweep import recording_metrics
+
+    path = tmp_path / 'recording.mcap'
+    write_recording(path)
+    slip, friction_use, estimate = recording_metrics(path)
+    assert slip is None and friction_use is None
+    assert estimate['position_median'] == estimate['position_max'] == approx(1e-3, abs=1e-12)
+    assert estimate['orientation_max'] == approx(0.0, abs=1e-9)
+    without = tmp_path / 'without.mcap'
+    write_recording(without, estimate=False)
+    assert recording_metrics(without)[2] is None
