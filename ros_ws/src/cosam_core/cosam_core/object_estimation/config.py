@@ -84,7 +84,7 @@ class EstimatorConfig:
     contact_offset: float = 0.0
     camera_position_sigma: float = 1e-3
     camera_orientation_sigma: float = 0.01
-    contact_slip_density: float = 1e-3
+    contact_slip_density: float = 2.5e-4
     translation_walk_density: float = 1e-4
     rotation_walk_density: float = 1e-3
     unobserved_speed: float = 0.2
