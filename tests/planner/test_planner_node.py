@@ -263,6 +263,21 @@ def test_cancel_publishes_a_hold_path(graph):
     np.testing.assert_allclose(hold.configurations[0].joint_positions, world.q, atol=1e-12)
 
 
+def test_a_cancel_while_planning_stops_the_search(graph):
+    """A goal canceled at once, while its 100 mm lift is still being planned (seconds at
+    T0 = 10 ms): the search stops at its next configuration, the goal ends CANCELED with the
+    reason, and no path is published."""
+    world = graph.world
+    count = len(world.paths)
+    handle, result_future, _ = send(graph, goal_at(LIFT + np.array([0.0, 0.0, 0.09])))
+    cancel = handle.cancel_goal_async()
+    assert graph.ctx.spin_until(cancel.done, 30.0)
+    result = result_of(graph, result_future)
+    assert result.code == Result.CANCELED and not result.success
+    assert result.reason == 'canceled while planning'
+    assert len(world.paths) == count
+
+
 SENSORS = (topics.OBJECT_POSE, topics.JOINT_STATES, topics.CONTACTS)
 
 

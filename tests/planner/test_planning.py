@@ -23,6 +23,7 @@ from cosam_planner.feasibility import CollisionScene, FeasibilityChecker, GraspS
 from cosam_planner.planning import (
     PLANNED,
     SAMPLING_BUDGETS,
+    STOPPED,
     UNREACHABLE,
     ManipulationPlanner,
     PlannerConfig,
@@ -147,6 +148,33 @@ def test_a_start_pose_off_by_camera_noise_is_planned_at_the_graphs_sample_period
     # Monotonic from the measured depth to the path's.
     step = np.diff(depths, axis=0) * np.sign(depths[-1] - depths[0])
     assert np.all(step >= -1e-15)
+
+
+class StopAfter:
+    """A stop hook that says `reason` from its (n + 1)-th question on."""
+
+    def __init__(self, n: int, reason: str):
+        self.n, self.reason, self.asked = n, reason, 0
+
+    def __call__(self) -> str:
+        self.asked += 1
+        return self.reason if self.asked > self.n else ''
+
+
+def test_a_plan_asked_to_stop_ends_stopped_with_the_reason_at_the_next_check():
+    """The node's stop hook (a cancel, a shutdown): asked between configurations, in the
+    search and in the sampling alike; the plan ends STOPPED with the hook's reason."""
+    planner = make_planner(verify_stride=4)
+    start = home_state(planner)
+    count = StopAfter(10**9, '')
+    assert planner.plan(start, LIFT_GOAL, T0, stop=count).status == PLANNED
+    # At the first question (the goal's contacts) and at the last (sampling the path).
+    for asked_after in (0, count.asked - 1):
+        stop = StopAfter(asked_after, 'canceled while planning')
+        result = planner.plan(start, LIFT_GOAL, T0, stop=stop)
+        assert result.status == STOPPED and result.reason == 'canceled while planning'
+        assert result.path is None
+        assert stop.asked == asked_after + 1
 
 
 def test_duration_and_speed_requests():

@@ -89,6 +89,7 @@ from cosam_planner.feasibility import (
 )
 from cosam_planner.planning import (
     INVALID_GOAL,
+    STOPPED,
     ManipulationPlanner,
     PlannedPath,
     PlannerConfig,
@@ -787,7 +788,19 @@ class PlannerNode(Node):
             request.duration,
             request.max_linear_speed,
             request.max_angular_speed,
+            stop=lambda: self._stop_reason(execution),
         ), ''
+
+    def _stop_reason(self, execution: _Execution) -> str:
+        """Why a plan under way is to stop ('' to go on): a shutdown (Ctrl-C), a cancel, a newer
+        goal; asked by the search between configurations, so none waits for the search."""
+        if not rclpy.ok(context=self.context):
+            return 'planner shutting down'
+        if execution.goal_handle.is_cancel_requested:
+            return 'canceled while planning'
+        if execution.preempted:
+            return 'preempted by a newer goal'
+        return ''
 
     def _run(self, execution: _Execution) -> Manipulate.Result:
         request = execution.goal_handle.request
@@ -813,6 +826,11 @@ class PlannerNode(Node):
         plan, why = self._plan(execution, goal_pose, request)
         if plan is None:
             return self._end(execution, Result.ABORTED, why)
+        if plan.status == STOPPED:
+            canceled = execution.goal_handle.is_cancel_requested
+            return self._end(
+                execution, Result.CANCELED if canceled else Result.ABORTED, plan.reason
+            )
         if not plan.success:
             code = Result.INVALID_GOAL if plan.status == INVALID_GOAL else Result.UNREACHABLE
             return self._end(execution, code, plan.reason)

@@ -59,6 +59,7 @@ from cosam_planner.search import (
     IterationBudgetError,
     Node,
     PathSearch,
+    PlanStoppedError,
     SafetyCapError,
     SearchBudget,
 )
@@ -83,6 +84,7 @@ __all__ = [
 INVALID_GOAL = 'invalid_goal'
 UNREACHABLE = 'unreachable'
 PLANNED = 'planned'
+STOPPED = 'stopped'  # asked to stop while planning (a canceled goal, a shutdown)
 
 
 @dataclass(frozen=True)
@@ -408,6 +410,7 @@ class ManipulationPlanner(PathSearch, PathTiming):
         max_angular_speed: float = 0.0,
         extra_wrench: Optional[np.ndarray] = None,
         time_budget: Optional[float] = None,
+        stop: Optional[Callable[[], str]] = None,
     ) -> PlanResult:
         """Problem 3 from c⁰ = start to the goal object pose, sampled at T0 = sample_period.
 
@@ -417,11 +420,15 @@ class ManipulationPlanner(PathSearch, PathTiming):
         configured limits, else the smaller one applies; extra_wrench: added to F along the
         path, object frame [N, N·m]; time_budget: the wall-time safety cap [s] (default
         config.time_budget). The path depends only on the inputs and config.seed; reaching the
-        cap aborts the plan (UNREACHABLE, the reason naming the cap).
+        cap aborts the plan (UNREACHABLE, the reason naming the cap). stop: asked throughout the
+        search and the sampling, '' to go on, else why to stop: the plan ends STOPPED with that
+        reason.
         """
         cfg = self.config
         cap = cfg.time_budget if time_budget is None else float(time_budget)
         budget = SearchBudget(cap, SAMPLING_BUDGETS * cap, clock=self.clock)
+        if stop is not None:
+            budget.stop = stop
         rng = np.random.default_rng(cfg.seed)
         if not (math.isfinite(sample_period) and sample_period > 0.0):
             raise InvalidInputError(f'sample_period must be positive [s], got {sample_period}')
@@ -466,6 +473,8 @@ class ManipulationPlanner(PathSearch, PathTiming):
                 waypoints = self._rrt(root, goal_node, depth, extra_wrench, budget, rng)
                 waypoints = self._shortcut(waypoints, depth, extra_wrench, budget, rng)
                 path = self._try_sample(waypoints, 'rrt', budget, *sampling)
+        except PlanStoppedError as error:
+            return PlanResult(STOPPED, str(error), planning_time=budget.elapsed())
         except (SafetyCapError, IterationBudgetError) as error:
             return PlanResult(
                 UNREACHABLE,

@@ -44,6 +44,14 @@ class SafetyCapError(Exception):
     reason, naming the cap)."""
 
 
+class PlanStoppedError(Exception):
+    """The plan was stopped from outside (its message is why: a canceled goal, a shutdown)."""
+
+
+def _go_on() -> str:
+    return ''
+
+
 class IterationBudgetError(Exception):
     """The iteration budget (max_iterations) ran out without a path; iterations: done."""
 
@@ -59,7 +67,8 @@ class SearchBudget:
     cap: wall time the search may take [s]; sampling_cap: wall time of the whole plan including
     sampling a found path (IK at every knot) [s], so a path found late is still delivered but a
     pathological one (IK failing knot after knot) is not waited for forever; clock: the wall
-    clock [s] (time.perf_counter); start: its reading when the plan began [s]. checks:
+    clock [s] (time.perf_counter); stop: asked at every tick, '' to go on, else why the plan
+    is to stop (PlanStoppedError); start: the clock's reading when the plan began [s]. checks:
     configurations checked; iterations: RRT iterations; failures: count per violated
     constraint kind; last_failure: the last one; sampling_time: spent sampling [s].
     """
@@ -67,6 +76,7 @@ class SearchBudget:
     cap: float
     sampling_cap: float = math.inf
     clock: Callable[[], float] = time.perf_counter
+    stop: Callable[[], str] = _go_on
     last_failure: str = ''
     checks: int = 0
     iterations: int = 0
@@ -81,8 +91,15 @@ class SearchBudget:
         """Wall time since the plan began [s]."""
         return self.clock() - self.start
 
+    def _stop_if_asked(self) -> None:
+        why = self.stop()
+        if why:
+            raise PlanStoppedError(why)
+
     def tick(self) -> None:
-        """Abort (SafetyCapError) if the search has run past its cap."""
+        """Abort (SafetyCapError) if the search has run past its cap; PlanStoppedError if
+        asked to stop."""
+        self._stop_if_asked()
         if self.elapsed() > self.cap:
             raise SafetyCapError(
                 self._cap_reason(
@@ -92,7 +109,9 @@ class SearchBudget:
             )
 
     def tick_sampling(self) -> None:
-        """Abort (SafetyCapError) if sampling the found path has run past its cap."""
+        """Abort (SafetyCapError) if sampling the found path has run past its cap;
+        PlanStoppedError if asked to stop."""
+        self._stop_if_asked()
         if self.elapsed() > self.sampling_cap:
             raise SafetyCapError(
                 self._cap_reason(
