@@ -297,7 +297,18 @@ def check_scene(decoded: dict) -> None:
         if a.markers[0].action != Marker.DELETEALL
     )
     assert all(m.header.frame_id == 'world' for a in arrays for m in a.markers)
-    for array in whole[-3:]:
+    # Every whole array whose inputs are in the recording: the first one can be made before
+    # the recorder's subscriptions are matched (on a loaded machine: at 14 ms, the first
+    # recorded joint state at 54 ms).
+    checkable = [
+        a
+        for a in whole
+        if near(decoded['/hand/joint_states'], stamp_ns(a.markers[0]))
+        and near(decoded['/sim/ground_truth/object_pose'], stamp_ns(a.markers[0]))
+        and near(decoded['/hand/contacts'], stamp_ns(a.markers[0]))
+    ]
+    assert len(checkable) >= len(whole) - 1 >= 2, (len(whole), len(checkable))
+    for array in checkable:
         got = {(m.ns, m.id): m for m in array.markers}
         stamp = stamp_ns(array.markers[0])
         errors = []
