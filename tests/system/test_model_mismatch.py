@@ -66,5 +66,8 @@ def test_nodes_given_different_models_refuse_with_the_difference_named(tmp_path,
             lambda: ctx.node.count_publishers(topics.MODEL) == publishers, HANG_GUARD
         ), ctx.node.count_publishers(topics.MODEL)
     simulator = log_text(tmp_path, 'simulator')
-    assert len(MISMATCH.findall(simulator)) == 1, simulator
+    # One line announces the mismatch; a command that came after it is refused with the reason
+    # repeated ('joint command ignored: model mismatch: ...', throttled), which is not counted.
+    announced = re.findall(r'\]: ' + MISMATCH.pattern, simulator)
+    assert len(announced) == 1, simulator
     assert f'object.mass {2 * default.object.mass}, here {default.object.mass}' in simulator
