@@ -263,7 +263,7 @@ class Plotter:
             return self.skip('figure 4 (top view)', 'no contacts in the recording')
         plt = _pyplot()
         instants = np.linspace(c.times[0], c.times[-1], SNAPSHOTS)
-        indexes = np.unique(np.clip(np.searchsorted(c.times, instants), 0, len(c.times) - 1))
+        indexes = np.unique(rec.index_at_or_after(c.times, instants))
         fig, axes = plt.subplots(1, len(indexes), figsize=(3.0 * len(indexes), 3.4), squeeze=False)
         centres = self.centres(c.times[indexes]) if self.pose is not None else None
         span = 1.6 * self.radius
@@ -395,12 +395,6 @@ class Plotter:
             return self.skip(
                 'estimate error', 'no /object/pose_estimate with a ground-truth pose to compare'
             )
-        t_truth, p_truth, q_truth = rec.pose_series(self.decoded[rec.TRUTH_POSE])
-
-        def truth_at(times: np.ndarray) -> tuple:
-            index = np.clip(np.searchsorted(t_truth, times), 0, len(t_truth) - 1)
-            return p_truth[index], q_truth[index]
-
         errors = rec.estimate_errors(estimate, self.decoded[rec.TRUTH_POSE])
         if errors is None:
             return self.skip('estimate error', 'no /object/pose_estimate messages')
@@ -411,7 +405,9 @@ class Plotter:
         camera = self.decoded.get(rec.OBJECT_POSE)
         if camera is not None:
             t_cam, p_cam, q_cam = rec.pose_series(camera)
-            p_ref, q_ref = truth_at(t_cam)
+            t_truth, p_truth, q_truth = rec.pose_series(self.decoded[rec.TRUTH_POSE])
+            at_camera = rec.index_at_or_after(t_truth, t_cam)
+            p_ref, q_ref = p_truth[at_camera], q_truth[at_camera]
             ax_p.plot(
                 *with_gaps(t_cam, 1e3 * np.linalg.norm(p_cam - p_ref, axis=1)),
                 color='0.6',

@@ -220,6 +220,13 @@ def pose_series(decoded: Decoded) -> tuple:
     return decoded.times, positions, quats
 
 
+def index_at_or_after(series_times: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """For each of times [s], the index of the first sample of series_times (sorted) at or
+    after it, the last sample where none is: the sample to compare a message of another topic
+    with (its own time, else the next recorded)."""
+    return np.clip(np.searchsorted(series_times, times), 0, len(series_times) - 1)
+
+
 @dataclass
 class EstimateErrors:
     """The object state estimate against the ground truth at the estimate's samples."""
@@ -249,7 +256,7 @@ def estimate_errors(estimate: Decoded, truth: Decoded) -> Optional[EstimateError
     import pinocchio as pin
 
     t_truth, p_truth, q_truth = pose_series(truth)
-    index = np.clip(np.searchsorted(t_truth, estimate.times), 0, len(t_truth) - 1)
+    index = index_at_or_after(t_truth, estimate.times)
     poses = [m.pose.pose for m in estimate.messages]
     p_est = np.array([[p.position.x, p.position.y, p.position.z] for p in poses])
 
