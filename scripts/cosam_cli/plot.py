@@ -1,11 +1,13 @@
-"""`cosam plot FILE.mcap`: the paper's figures 4, 7 and 8, grasp quality, tracking error and
-the object state estimate against the ground truth and the raw camera, from a recording, as
-PNG files (matplotlib, Agg backend).
+"""`cosam plot FILE.mcap`: the paper's figures 4, 7 and 8, grasp quality, the contact paths on
+the object's surface (any shape, `plot_surface`), tracking error and the object state estimate
+against the ground truth and the raw camera, from a recording, as PNG files (matplotlib, Agg
+backend).
 
-The grasp quality (cosam_core.grasp_quality.triangle_quality) needs the object's radius R: it
-is the model's that the recording carries (/cosam/model, which every node and the run script
-publish); a recording without it (made before the nodes published their model) takes the
-model of `--model FILE`, else the default model file (cosam_description), and says so.
+The object's shape and sizes (the ball's radius R of cosam_core.grasp_quality.triangle_quality,
+the surface of the contact paths and the squeeze balance) are the model's that the recording
+carries (/cosam/model, which every node and the run script publish); a recording without it
+(made before the nodes published their model) takes the model of `--model FILE`, else the
+default model file (cosam_description), and says so.
 """
 
 import argparse
@@ -23,11 +25,13 @@ from cosam_core.model import Model, load_model
 from . import recording as rec
 from .graph import CliError
 from .metrics import rotation_angle
+from .plot_surface import SurfacePaths, draw_surface_paths, squeeze_balance_series, surface_paths
 
 SNAPSHOTS = 6  # panels of the figure 4 sequence
 DPI = 110
 EXIT_BAD_MODEL = 2  # the exit status of a bad --model FILE (as `cosam run`'s)
 FINGER_COLOURS = ('tab:blue', 'tab:orange', 'tab:green')
+SURFACE_PATHS_FIGURE = 'contact_paths.png'
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -82,6 +86,17 @@ def min_span(ax, span: float) -> None:
     ax.ticklabel_format(axis='y', useOffset=False, style='plain')
 
 
+def _object_text(obj) -> str:
+    """The object's shape and sizes for a note: 'R = 35 mm' for the ball."""
+    if obj.shape == 'sphere':
+        return f'R = {1e3 * obj.radius:g} mm'
+    sizes = ', '.join(
+        f'{name} {np.round(1e3 * np.asarray(value), 3).tolist()} mm'
+        for name, value in obj.sizes.items()
+    )
+    return f'{obj.shape} {sizes}'
+
+
 def _finger_label(finger: int) -> str:
     return (
         f'Finger {("One", "Two", "Three")[finger - 1]}' if 1 <= finger <= 3 else f'finger {finger}'
@@ -112,28 +127,31 @@ class Plotter:
             rec.pose_series(self.decoded[pose_topic]) if pose_topic in self.decoded else None
         )
         self.model = self._model(model_file)
-        self.radius = self.model.object.radius  # R [m]
+        self.is_ball = self.model.object.shape == 'sphere'
+        self.radius = self.model.object.radius  # R [m]; None for other shapes
+        self._surface_paths = None
 
     def _model(self, model_file: Optional[Path]) -> Model:
         """The recording's model (the first node's), else `model_file`'s (None: the
-        default model file's); a note when the recorded ones disagree on R, or when
-        `model_file` was given but the recording's model is used and differs from it."""
+        default model file's); a note when the recorded ones disagree on the object's shape or
+        sizes, or when `model_file` was given but the recording's model is used and differs
+        from it."""
         recorded = rec.recorded_models(self.decoded.get(rec.MODEL), self.notes)
         if not recorded:
             model = load_model(model_file)
             self.notes.append(
-                f'no {rec.MODEL} in the recording: R = '
-                f'{1e3 * model.object.radius:g} mm from '
+                f'no {rec.MODEL} in the recording: {_object_text(model.object)} from '
                 + (str(model_file) if model_file else 'the default model file')
             )
             return model
         node, model = recorded[0]
-        radii = {n: m.object.radius for n, m in recorded}
-        if len(set(radii.values())) > 1:
+        objects = {n: m.object for n, m in recorded}
+        shape = (model.object.shape, model.object.sizes)
+        if any((o.shape, o.sizes) != shape for o in objects.values()):
             self.notes.append(
-                'the recorded models differ in object.radius ('
-                + ', '.join(f'{n} {1e3 * r:g} mm' for n, r in radii.items())
-                + f'): R of {node}'
+                'the recorded models differ in the object ('
+                + ', '.join(f'{n} {_object_text(o)}' for n, o in objects.items())
+                + f'): that of {node}'
             )
         if model_file is not None and load_model(model_file).differences(model):
             self.notes.append(
@@ -144,8 +162,7 @@ class Plotter:
     def centres(self, times: np.ndarray) -> np.ndarray:
         """Object centre [m] at `times` [s] (nearest earlier pose sample)."""
         t, positions, _ = self.pose
-        index = np.clip(np.searchsorted(t, times, side='right') - 1, 0, len(t) - 1)
-        return positions[index]
+        return positions[rec.index_at_or_before(t, times)]
 
     def save(self, fig, name: str) -> None:
         self.output.mkdir(parents=True, exist_ok=True)
@@ -167,6 +184,12 @@ class Plotter:
             return self.skip(
                 'figure 7 (contact trajectories)',
                 f'no {rec.CONTACTS} or {rec.TRUTH_CONTACTS} with three contacts in the recording',
+            )
+        if not self.is_ball:
+            return self.skip(
+                'figure 7 (contact trajectories)',
+                f'latitude and longitude on a ball; the object is a {self.model.object.shape} '
+                f'(its contact paths: {SURFACE_PATHS_FIGURE})',
             )
         plt = _pyplot()
         fig, (ax_lon, ax_lat, ax_top) = plt.subplots(1, 3, figsize=(15, 4.6))
@@ -266,11 +289,11 @@ class Plotter:
         indexes = np.unique(rec.index_at_or_after(c.times, instants))
         fig, axes = plt.subplots(1, len(indexes), figsize=(3.0 * len(indexes), 3.4), squeeze=False)
         centres = self.centres(c.times[indexes]) if self.pose is not None else None
-        span = 1.6 * self.radius
+        span = 1.6 * self.model.object.bounding_radius
         for panel, (ax, k) in enumerate(zip(axes[0], indexes, strict=True)):
             points = c.points[k]
             centre = centres[panel] if centres is not None else points.mean(axis=0)
-            if centres is not None:
+            if centres is not None and self.is_ball:
                 circle = np.linspace(0, 2 * np.pi, 200)
                 ax.plot(
                     centre[0] + self.radius * np.cos(circle),
@@ -291,8 +314,10 @@ class Plotter:
             ax.set_xlim(centre[0] - span, centre[0] + span)
             ax.set_ylim(centre[1] - span, centre[1] + span)
             ax.set_aspect('equal')
-            quality = triangle_quality(points, self.radius)
-            ax.set_title(f't = {c.times[k]:.2f} s\nquality {quality:.3f}', fontsize='small')
+            title = f't = {c.times[k]:.2f} s'
+            if self.is_ball:
+                title += f'\nquality {triangle_quality(points, self.radius):.3f}'
+            ax.set_title(title, fontsize='small')
             ax.set_xticks([])
             ax.set_yticks([])
         axes[0][0].legend(loc='lower left', fontsize='x-small')
@@ -303,19 +328,28 @@ class Plotter:
     # quality and tracking ------------------------------------------------------------
 
     def quality(self) -> None:
-        """Grasp quality over time: triangle area / optimum from the contacts, and the
-        controller's own figure from /cosam/status."""
+        """Grasp quality over time: on the ball footnote 1's triangle area / optimum from the
+        contacts; for every shape the squeeze balance (`grasp_quality.squeeze_balance`) of the
+        contacts on the model's surface; and the controller's own figure from /cosam/status."""
         status = self.decoded.get(rec.STATUS)
+        paths = self.surface_paths()
         if self.contacts is None and status is None:
             return self.skip('grasp quality', 'no contacts and no /cosam/status')
         plt = _pyplot()
         fig, ax = plt.subplots(figsize=(9, 4))
-        if self.contacts is not None:
+        if self.contacts is not None and self.is_ball:
             q = triangle_quality(self.contacts.points, self.radius)
             ax.plot(
                 *with_gaps(self.contacts.times, q),
                 color='tab:blue',
                 label=f'contact triangle area / (3√3/4 R²), R = {1e3 * self.radius:.1f} mm',
+            )
+        if paths is not None:
+            length = self.model.object.bounding_radius
+            ax.plot(
+                *with_gaps(paths.times, squeeze_balance_series(paths, length)),
+                color='tab:green',
+                label=f'squeeze balance 1 − ‖w‖²/k², ℓ = {1e3 * length:.1f} mm',
             )
         if status is not None:
             ax.plot(
@@ -327,11 +361,45 @@ class Plotter:
         ax.axhline(1.0, color='0.5', linewidth=1, linestyle=':', label='optimum')
         ax.set_xlabel('time [s]')
         ax.set_ylabel('grasp quality [-]')
-        ax.set_title('grasp quality (paper footnote 1)')
+        ax.set_title(f'grasp quality ({self.model.object.shape})')
         ax.grid(True, alpha=0.3)
         ax.legend(loc='best', fontsize='small')
         fig.tight_layout()
         self.save(fig, 'grasp_quality.png')
+
+    # the contacts on the object's surface --------------------------------------------
+
+    def surface_paths(self) -> Optional[SurfacePaths]:
+        """The contacts on the model's surface (`plot_surface.surface_paths`; computed once),
+        None without contacts or an object pose."""
+        if self._surface_paths is None and self.contacts is not None and self.pose is not None:
+            c = self.contacts
+            self._surface_paths = surface_paths(
+                self.model.object.surface(), c.times, c.points, c.in_contact, self.pose
+            )
+        return self._surface_paths
+
+    def contact_paths(self) -> None:
+        """The contact paths on the object's surface, any shape: a chart view per patch and a
+        3D view in the object frame (`plot_surface.draw_surface_paths`)."""
+        paths = self.surface_paths()
+        if paths is None or not paths.touching.any():
+            return self.skip(
+                'contact paths on the surface', 'no contacts in touch with an object pose'
+            )
+        plt = _pyplot()
+        fig = plt.figure(figsize=(15, 4.8))
+        draw_surface_paths(
+            fig,
+            self.model.object.surface(),
+            paths,
+            FINGER_COLOURS,
+            [_finger_label(f) for f in self.contacts.fingers],
+            f'contact paths on the {self.model.object.shape} ({self.contacts_topic}; '
+            'o start, ■ end)',
+        )
+        fig.tight_layout()
+        self.save(fig, SURFACE_PATHS_FIGURE)
 
     def tracking_error(self) -> None:
         """Object position and orientation error over time: from /cosam/status, and the
@@ -502,6 +570,7 @@ def plot_recording(
         plotter.grasp_forces,
         plotter.top_view,
         plotter.quality,
+        plotter.contact_paths,
         plotter.tracking_error,
         plotter.estimate_error,
     ):

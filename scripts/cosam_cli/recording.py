@@ -227,6 +227,13 @@ def index_at_or_after(series_times: np.ndarray, times: np.ndarray) -> np.ndarray
     return np.clip(np.searchsorted(series_times, times), 0, len(series_times) - 1)
 
 
+def index_at_or_before(series_times: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """For each of times [s], the index of the last sample of series_times (sorted) at or
+    before it, the first sample where none is: the state a series held at that time."""
+    index = np.searchsorted(series_times, times, side='right') - 1
+    return np.clip(index, 0, len(series_times) - 1)
+
+
 @dataclass
 class EstimateErrors:
     """The object state estimate against the ground truth at the estimate's samples."""
