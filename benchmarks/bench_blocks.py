@@ -34,32 +34,20 @@ Run: source /tmp/devenv.sh && python benchmarks/bench_blocks.py [--samples 3000]
 import argparse
 import cProfile
 import os
+import pathlib
 import pstats
 import sys
 import time
 
 import numpy as np
-import pinocchio as pin
 
-from cosam_controller.blocks import (
-    CompliantMotionControl,
-    ContactMotionGenerator,
-    DesiredPath,
-    GraspForceOptimizer,
-    MeasuredGrasp,
-    ObjectMotionGenerator,
-)
-from cosam_controller.servo import servo_gains
-from cosam_core.grasp_model import object_weight_wrench
-from cosam_core.grasp_quality import contact_triangle_quality
-from cosam_core.model import load_model
-from cosam_core.screws import screw_trajectory
-from cosam_sim.simulation import HandSimulation, SimulationConfig
+from cosam_core.contact_motion import contact_quality
 
-T0 = 0.002  # control period [s]
-LIFT = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])  # §5: a translation along the palm's z
-LIFT_HEIGHT = 0.1  # [m]
-LIFT_DURATION = 10.0  # [s]
+# The closed loop of the blocks is the tests' (tests/block_loop.py).
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / 'tests'))
+
+from block_loop import T0, BlockLoop, pose_of  # noqa: E402
+
 BLOCKS = (
     'measured grasp',
     'object motion generator',
@@ -67,89 +55,6 @@ BLOCKS = (
     'grasp force optimiser',
     'compliant motion control + IK',
 )
-
-
-def pose_of(sim: HandSimulation) -> pin.SE3:
-    """The camera frame of the ball (world frame), as the vision topic carries it."""
-    p, quat = sim.object_pose()
-    return pin.SE3(pin.Quaternion(quat[3], quat[0], quat[1], quat[2]).toRotationMatrix(), p)
-
-
-class BlockLoop:
-    """The simulated hand and the four blocks on the §5 lift (the composed process's work)."""
-
-    def __init__(
-        self, contacts_free: bool = True, duration: float = LIFT_DURATION, hold: bool = False
-    ):
-        self.sim = HandSimulation(SimulationConfig())
-        self.sim.reset_grasp()
-        self.hand = hand = self.sim.hand
-        self.model = model = load_model()
-        self.radius = model.object.radius
-        start = pose_of(self.sim)
-        _, poses = screw_trajectory(start, LIFT, LIFT_HEIGHT, duration, T0)
-        n = len(poses)
-        eta = np.array([c.contact_coordinates for c in self.sim.contacts()])
-        wrench = object_weight_wrench(start, model.object.mass, hand.gravity)
-        self.path = DesiredPath(
-            1,
-            0,
-            list(poses),
-            np.tile(eta, (n, 1, 1)),
-            np.tile(self.sim.joint_positions(), (n, 1)),
-            np.tile(wrench, (n, 1)),
-            contacts_free=contacts_free,
-        )
-        if hold:  # what the nodes do without a path: hold the object where it is
-            self.path = DesiredPath.hold(start, eta, self.sim.joint_positions(), wrench)
-        self.omg = ObjectMotionGenerator(T0)
-        self.cmg = ContactMotionGenerator(T0, self.radius, hand.tip_radius[0])
-        self.gfo = GraspForceOptimizer(hand, model)
-        self.cmc = CompliantMotionControl(hand, servo_gains(hand), T0, self.radius)
-        self.k = 0
-        self.last_grasp = None
-
-    def measure(self) -> tuple:
-        q, _, _ = self.sim.joint_state()
-        contacts = self.sim.contacts()
-        forces = np.array([c.force_contact for c in contacts])
-        in_contact = np.array([c.in_contact for c in contacts])
-        return q, pose_of(self.sim), forces, in_contact
-
-    def blocks(self, k: int, q, T_world_object, forces, in_contact, clock=time.perf_counter):
-        """The blocks of sample k; returns (joint targets, the five block times [s])."""
-        path = self.path
-        t0 = clock()
-        grasp = MeasuredGrasp.from_measurements(
-            self.hand, q, T_world_object, self.radius, forces, in_contact
-        )
-        t1 = clock()
-        twist = self.omg.step(k, grasp.T_world_object, path)
-        t2 = clock()
-        rates = self.cmg.step(k, grasp.eta_frames(), path, grasp.q, self.hand)
-        t3 = clock()
-        i = path.index(k + 1)  # F^d(k+1) carried into the measured object frame
-        R = grasp.T_world_object.rotation.T @ path.poses[i].rotation
-        planned = path.wrenches[i]
-        wrench = np.concatenate([R @ planned[:3], R @ planned[3:]])
-        result, _ = self.gfo.step(grasp, wrench)
-        t4 = clock()
-        target = self.cmc.step(grasp, twist, rates, result.x.reshape(3, 3), result.tau)
-        t5 = clock()
-        self.last_grasp = grasp
-        return target, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4)
-
-    def step(self, profile=None, clock=time.thread_time) -> tuple:
-        measurement = self.measure()
-        if profile is not None:
-            profile.enable()
-        target, times = self.blocks(self.k, *measurement, clock=clock)
-        if profile is not None:
-            profile.disable()
-        self.sim.set_joint_targets(target)
-        self.sim.step(int(round(T0 / self.sim.config.timestep)))
-        self.k += 1
-        return target, times
 
 
 class NodeLoop:
@@ -161,7 +66,6 @@ class NodeLoop:
 
         self.blocks = BlockLoop(contacts_free, hold=hold)
         self.sim, self.hand, self.path = self.blocks.sim, self.blocks.hand, self.blocks.path
-        self.radius = self.blocks.radius
         self.nodes = composed_nodes()
         self.bus = self.nodes[0].bus
         self.period_ns = self.nodes[0].period_ns
@@ -388,7 +292,11 @@ def main() -> int:
         args.hold,
     )
     print(table(times, args.nodes))
-    quality = contact_triangle_quality(loop.last_grasp.eta[:, 0:2], loop.radius)
+    grasp = loop.last_grasp
+    obj = (loop.blocks if args.nodes else loop).model.object
+    quality = contact_quality(
+        obj.surface(), grasp.contacts.object_patches, grasp.eta[:, 0:2], obj.bounding_radius
+    )
     task = 'holding' if args.hold else f'{"fixed" if args.fixed_contacts else "free"} contacts'
     print(
         f'\n{args.samples} samples ({task}), '

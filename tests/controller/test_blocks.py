@@ -1,5 +1,7 @@
 """Each CoSAM² block's computation against known answers, without ROS."""
 
+from dataclasses import replace
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -23,6 +25,8 @@ from cosam_core.grasp_quality import (
 )
 from cosam_core.hand_model import fingertip_jacobians
 from cosam_core.screws import screw_trajectory
+from cosam_core.surfaces import Ellipsoid
+from cosam_core.tip_contacts import TipContacts
 from cosam_sim.simulation import HandSimulation, SimulationConfig
 from models import MODEL, SECTION5_FINAL_ETA, SECTION5_INITIAL_ETA, hand
 
@@ -46,8 +50,13 @@ def measured():
     contacts = sim.contacts(noisy=False)
     forces = np.array([c.force_contact for c in contacts])
     return MeasuredGrasp.from_measurements(
-        hand(), q, T, R, forces, np.array([c.in_contact for c in contacts])
+        hand(), q, T, MODEL.object.surface(), forces, np.array([c.in_contact for c in contacts])
     )
+
+
+def on_ball(eta: np.ndarray) -> TipContacts:
+    """Contacts η (3, 5) of the hand's tips on the model's ball."""
+    return TipContacts.checked(MODEL.object.surface(), hand().tip_radii, eta)
 
 
 def lift_path(
@@ -125,9 +134,9 @@ def test_quality_gradient_in_coordinates_matches_finite_differences():
 
 
 def test_quality_ascent_moves_the_paper_contacts_towards_the_equilateral(measured):
-    cmg = ContactMotionGenerator(T0, R, hand().tip_radius[0])
+    cmg = ContactMotionGenerator(T0, MODEL.object)
     start = measured.T_world_object
-    rates = cmg.step(0, measured.eta, lift_path(start, free=True), measured.q, hand())
+    rates = cmg.step(0, measured.contacts, lift_path(start, free=True), measured.q, hand())
     # Finger Two (at -50°) moves to smaller longitudes, Finger Three (20°) to larger ones.
     assert rates[1, 1] < 0 < rates[2, 1]
     assert np.max(np.abs(rates[:, 1])) <= cmg.max_contact_rate + 1e-12
@@ -138,9 +147,9 @@ def test_quality_ascent_moves_the_paper_contacts_towards_the_equilateral(measure
 
 def test_equilateral_contacts_stay_put():
     eta = SECTION5_FINAL_ETA.copy()
-    cmg = ContactMotionGenerator(T0, R, 0.01)
+    cmg = ContactMotionGenerator(T0, MODEL.object)
     path = lift_path(pin.SE3(np.eye(3), np.zeros(3)), free=True, eta=eta)
-    np.testing.assert_allclose(cmg.step(0, eta, path), 0.0, atol=1e-12)
+    np.testing.assert_allclose(cmg.step(0, on_ball(eta), path), 0.0, atol=1e-12)
     assert contact_triangle_quality(eta[:, 0:2], R) == pytest.approx(1.0)
 
 
@@ -148,13 +157,16 @@ def test_fixed_contacts_are_driven_back_to_the_path_eq_13():
     eta_path = SECTION5_INITIAL_ETA.copy()
     eta_measured = eta_path.copy()
     eta_measured[1, 1] += np.deg2rad(2.0)
-    cmg = ContactMotionGenerator(T0, R, 0.01, time_constant=0.5)
+    cmg = ContactMotionGenerator(T0, MODEL.object, time_constant=0.5)
     path = lift_path(pin.SE3(np.eye(3), np.zeros(3)), eta=eta_path)
-    rates = cmg.step(0, eta_measured, path)
+    rates = cmg.step(0, on_ball(eta_measured), path)
     assert rates[1, 1] == pytest.approx(-np.deg2rad(2.0) / 0.5)
     np.testing.assert_allclose(rates[[0, 2], 1], 0.0, atol=1e-12)
     assert np.all(
-        ContactMotionGenerator(T0, R, 0.01, baseline=True).step(0, eta_measured, path) == 0.0
+        ContactMotionGenerator(T0, MODEL.object, baseline=True).step(
+            0, on_ball(eta_measured), path
+        )
+        == 0.0
     )
 
 
@@ -192,7 +204,7 @@ def test_infeasible_forces_hold_the_last_feasible_ones(measured):
 
 
 def test_tips_follow_a_translating_object_when_contacts_hold(measured):
-    cmc = CompliantMotionControl(hand(), servo_gains(hand()), T0, R)
+    cmc = CompliantMotionControl(hand(), servo_gains(hand()), T0)
     twist = np.array([0.0, 0.01, 0.0, 0.0, 0.0, 0.0])  # object frame ≈ world (upright ball)
     world_velocity = measured.T_world_object.rotation @ twist[:3]
     tips = cmc.kinematic_tip_velocities(measured, twist, np.zeros((3, 5)))
@@ -202,7 +214,7 @@ def test_tips_follow_a_translating_object_when_contacts_hold(measured):
 
 
 def test_compliance_pushes_along_the_normal_on_a_force_deficit(measured):
-    cmc = CompliantMotionControl(hand(), servo_gains(hand()), T0, R, compliance_normal=0.02)
+    cmc = CompliantMotionControl(hand(), servo_gains(hand()), T0, compliance_normal=0.02)
     desired = measured.forces.copy()
     desired[0, 2] += 0.5
     v = cmc.compliance_velocities(measured, desired)
@@ -211,7 +223,7 @@ def test_compliance_pushes_along_the_normal_on_a_force_deficit(measured):
 
 
 def test_inverse_kinematics_realises_the_tip_rows(measured):
-    cmc = CompliantMotionControl(hand(), servo_gains(hand()), T0, R, damping=0.0)
+    cmc = CompliantMotionControl(hand(), servo_gains(hand()), T0, damping=0.0)
     rng = np.random.default_rng(0)
     tips = rng.normal(scale=0.01, size=(3, 6))
     qdot = cmc.joint_velocities(measured.q, tips)
@@ -222,7 +234,7 @@ def test_inverse_kinematics_realises_the_tip_rows(measured):
 
 
 def test_baseline_is_eq_10(measured):
-    cmc = CompliantMotionControl(hand(), servo_gains(hand()), T0, R, baseline=True)
+    cmc = CompliantMotionControl(hand(), servo_gains(hand()), T0, baseline=True)
     twist = np.array([0.0, 0.01, 0.0, 0.0, 0.0, 0.0])
     qdot = cmc.baseline_joint_velocities(measured, twist)
     gfo = GraspForceOptimizer(hand(), MODEL)
@@ -233,7 +245,7 @@ def test_baseline_is_eq_10(measured):
 def test_servo_targets_add_the_efforts_over_the_gains(measured):
     gains = servo_gains(hand())
     assert gains[0] == pytest.approx(10.0) and gains[3] == pytest.approx(2.0)
-    cmc = CompliantMotionControl(hand(), gains, T0, R)
+    cmc = CompliantMotionControl(hand(), gains, T0)
     efforts = np.linspace(-0.1, 0.1, 12)
     target = cmc.step(measured, np.zeros(6), np.zeros((3, 5)), measured.forces, efforts)
     np.testing.assert_allclose(target, measured.q + efforts / gains, atol=1e-12)
@@ -258,7 +270,7 @@ def test_optimal_area_is_reached_only_by_equilateral_contacts():
 
 
 def test_no_compliance_for_a_finger_without_tactile_contact(measured):
-    cmc = CompliantMotionControl(hand(), servo_gains(hand()), T0, R, compliance_normal=0.02)
+    cmc = CompliantMotionControl(hand(), servo_gains(hand()), T0, compliance_normal=0.02)
     lost = MeasuredGrasp(
         **{
             **measured.__dict__,
@@ -270,3 +282,33 @@ def test_no_compliance_for_a_finger_without_tactile_contact(measured):
     v = cmc.compliance_velocities(lost, desired)
     np.testing.assert_allclose(v[1], 0.0)
     assert np.linalg.norm(v[0, :3]) > 0.0 and np.linalg.norm(v[2, :3]) > 0.0
+
+
+def test_the_balls_blocks_are_the_general_surface_kinematics(measured):
+    """The measured grasp, the contact motion generator and compliant motion control on the
+    ball (`Sphere`, closed forms) equal those on an ellipsoid of equal axes (the general
+    surface kinematics, Newton's method) to rounding."""
+    egg_like = Ellipsoid([R, R, R])
+    T, q = measured.T_world_object, measured.q
+    general = MeasuredGrasp.from_measurements(
+        hand(), q, T, egg_like, measured.forces, measured.in_contact
+    )
+    assert measured.contacts.closed_form and not general.contacts.closed_form
+    np.testing.assert_allclose(general.eta, measured.eta, atol=1e-12)
+    np.testing.assert_allclose(general.gaps, measured.gaps, atol=1e-15)
+    np.testing.assert_allclose(general.contact_points, measured.contact_points, atol=1e-15)
+    np.testing.assert_allclose(general.normals, measured.normals, atol=1e-12)
+    ball = replace(MODEL.object, shape='ellipsoid', radius=None, semi_axes=(R, R, R))
+    path = lift_path(T, eta=measured.eta + [0.0, 0.01, 0.0, 0.0, 0.0])
+    rates = ContactMotionGenerator(T0, MODEL.object).step(3, measured.contacts, path)
+    np.testing.assert_allclose(
+        ContactMotionGenerator(T0, ball).step(3, general.contacts, path), rates, atol=1e-12
+    )
+    twist = np.array([0.001, -0.002, 0.01, 0.01, 0.02, -0.01])
+    args = (twist, rates, measured.forces + 0.1, np.zeros(12))
+    targets = CompliantMotionControl(hand(), servo_gains(hand()), T0).step(measured, *args)
+    np.testing.assert_allclose(
+        CompliantMotionControl(hand(), servo_gains(hand()), T0).step(general, *args),
+        targets,
+        atol=1e-12,
+    )

@@ -48,6 +48,8 @@ from cosam_core.grasp_quality import (
 from cosam_core.hand_jacobian import contact_point_jacobians, hand_jacobian
 from cosam_core.hand_model import fingertip_kinematics
 from cosam_core.inverse_kinematics import grasp_configuration
+from cosam_core.surfaces import Sphere
+from cosam_core.tip_contacts import TipContacts
 import models
 
 R, r = 0.035, 0.01
@@ -331,14 +333,10 @@ def test_compliant_motion_of_all_fingers_equals_each_finger() -> None:
         2
     ]
     V_po, rates = rng.normal(size=6) * 0.01, rng.normal(size=(3, 5)) * 0.01
-    world = kinematic_tip_velocities(
-        kinematics.rotations, eta, V_po, rates, radius, hand.tip_radii, gaps
-    )
+    contacts = TipContacts.checked(Sphere(radius), hand.tip_radii, eta, gaps=gaps)
+    world = kinematic_tip_velocities(kinematics.rotations, contacts, V_po, rates)
     np.testing.assert_array_equal(
-        world,
-        kinematic_tip_velocities(
-            kinematics.poses(), eta, V_po, rates, radius, hand.tip_radii, gaps
-        ),
+        world, kinematic_tip_velocities(kinematics.poses(), contacts, V_po, rates)
     )
     for i, T_world_tip in enumerate(kinematics.poses()):
         V = fingertip_twist(eta[i], V_po, rates[i], radius, hand.tip_radius[i], gaps[i])
@@ -378,7 +376,9 @@ def test_measured_grasp_shares_one_kinematics_with_every_block() -> None:
     hand = models.hand()
     ball, radius, q = _grasp(hand)
     forces = np.tile([0.0, 0.0, 1.0], (3, 1))
-    grasp = MeasuredGrasp.from_measurements(hand, q, ball, radius, forces, np.ones(3, bool))
+    grasp = MeasuredGrasp.from_measurements(
+        hand, q, ball, Sphere(radius), forces, np.ones(3, bool)
+    )
     np.testing.assert_array_equal(grasp.kinematics.q, q)
     for i, tip in enumerate(grasp.kinematics.poses()):
         np.testing.assert_allclose(
@@ -401,7 +401,7 @@ def test_measured_grasp_shares_one_kinematics_with_every_block() -> None:
     for name in ('F', 'G', 'J', 'g_ext', 'tau_lower', 'tau_upper', 'mu', 'min_normal_force'):
         np.testing.assert_array_equal(getattr(shared, name), getattr(alone, name))
     # Compliant motion control: the same joint targets with the kinematics given or not.
-    cmc = CompliantMotionControl(hand, servo_gains(hand), 0.002, radius)
+    cmc = CompliantMotionControl(hand, servo_gains(hand), 0.002)
     bare = MeasuredGrasp(**{**grasp.__dict__, 'kinematics': None, '_rotations': None})
     twist, rates = np.array([0.0, 0.0, 0.01, 0.0, 0.0, 0.0]), np.zeros((3, 5))
     efforts = np.zeros(12)
@@ -418,7 +418,7 @@ def test_problem_of_the_next_grasp_keeps_the_constant_data() -> None:
 
     def problem(q, floors=None, previous=None, limits=limits):
         grasp = MeasuredGrasp.from_measurements(
-            hand, q, ball, radius, np.zeros((3, 3)), np.ones(3, bool)
+            hand, q, ball, Sphere(radius), np.zeros((3, 3)), np.ones(3, bool)
         )
         return grasp_force_problem(
             hand,

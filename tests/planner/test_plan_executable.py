@@ -9,6 +9,7 @@ from cosam_controller.blocks import GraspForceOptimizer, MeasuredGrasp
 from cosam_core.grasp_model import grasp_force_problem, slip_guard_floors
 from cosam_core.inverse_kinematics import grasp_configuration
 from cosam_core.model import GraspLimits
+from cosam_core.surfaces import Sphere
 from cosam_planner.feasibility import (
     CollisionScene,
     FeasibilityChecker,
@@ -60,7 +61,7 @@ def measured_grasp(hand, state: GraspState, radius: float) -> MeasuredGrasp:
         hand,
         state.joint_positions,
         state.object_pose,
-        radius,
+        Sphere(radius),
         np.zeros((3, 3)),
         np.ones(3, dtype=bool),
     )

@@ -36,13 +36,7 @@ from cosam_core.compliant_motion import (
     kinematic_tip_velocities,
     tip_velocity_joint_rates,
 )
-from cosam_core.contact_kinematics import (
-    GaussFrames,
-    contact_coordinates_of_tips,
-    contact_points_of_tips,
-    gauss_frames,
-)
-from cosam_core.contact_motion import contact_rate_command, quality_ascent_rate, rolling_rates
+from cosam_core.contact_motion import contact_rate_command, quality_ascent_rate
 from cosam_core.exceptions import InvalidInputError
 from cosam_core.grasp_forces import (
     DEFAULT_SOLVER,
@@ -66,7 +60,7 @@ from cosam_core.hand_model import (
     fingertip_kinematics,
     integrate_configuration,
 )
-from cosam_core.model import Model
+from cosam_core.model import Model, ObjectModel
 from cosam_core.object_estimation import (
     CameraFrame,
     EstimatorConfig,
@@ -75,6 +69,8 @@ from cosam_core.object_estimation import (
     TactileContacts,
 )
 from cosam_core.screws import clamp_twist, object_twist
+from cosam_core.surfaces import Surface
+from cosam_core.tip_contacts import TipContacts, closed_form, measure_tip_contacts, rolling_rates
 
 
 @dataclass
@@ -180,24 +176,30 @@ class ObjectMotionGenerator:
 class ContactMotionGenerator:
     """Eq. (13): desired contact velocities η̇^d(k) from the planned and measured contacts.
 
-    The controlled contact coordinates η̃ are the contact longitudes on the object: a
-    four-joint finger has one degree of freedom left once its three no-slip constraints and
-    the object twist are met (12 joints + 6 object DOF − 9 constraints = 6 + 3), and it is
-    spent rolling the contact along the ball (the spin joint). The latitude then follows from
-    the fingers' kinematics; with `control_latitude` (for hands with more joints) it is
-    controlled too. The other rates follow from pure rolling (`rolling_contact_rates`, no spin
-    about the normal).
+    The controlled contact coordinates η̃ are the second coordinates of the contacts' α_o on
+    the object (on the ball and the egg the longitudes, on a capsule's side the angle round
+    it, on a rounded box's face the horizontal one): a four-joint finger has one degree of
+    freedom left once its three no-slip constraints and the object twist are met (12 joints +
+    6 object DOF − 9 constraints = 6 + 3), and it is spent rolling the contact along the
+    object (the spin joint). The first coordinate (the latitude) then follows from the
+    fingers' kinematics; with `control_latitude` (for hands with more joints) it is
+    controlled too. The other rates follow from pure rolling
+    (`cosam_core.tip_contacts.rolling_rates`, no spin about the normal) on the object's
+    surface.
     With a path that fixes the contacts, η̃^d(k+1) comes from the path. With free contacts
-    (§5) the generator keeps its own η̃^d and moves it up the gradient of the contact
-    triangle's area, at most `max_contact_rate`, and stops a finger whose joints are within
-    `joint_limit_margin` of a limit or whose contact would leave the latitude band.
-    As in eq. (12), the correction η̃^d(k) − η̃^m(k) acts with a time constant T_c ≥ T0.
+    (§5) the generator keeps its own η̃^d and moves it up the gradient of the grasp quality
+    (`contact_motion.quality_ascent_rate`: on the ball the contact triangle's area of
+    footnote 1, on any other shape the squeeze balance), at most `max_contact_rate`, and stops
+    a finger whose joints are within `joint_limit_margin` of a limit or whose contact would
+    leave the latitude band.
+    As in eq. (12), the correction η̃^d(k) − η̃^m(k) acts with a time constant T_c ≥ T0; a
+    desired contact on another patch than the measured one is compared in the measured
+    patch's (extended) chart.
     `baseline=True` switches contact motion off (η̇ from eq. (10) alone, Example 1).
     """
 
     control_period: float  # T0 [s]
-    object_radius: float  # R [m]
-    tip_radius: float  # r [m]
+    object: ObjectModel  # the shared model's object: its surface and length
     time_constant: float = 0.5  # T_c of the correction [s]
     max_contact_rate: float = 0.06  # [rad/s] on the object
     quality_gain: float = 2.0  # α̇ = gain · ∂q/∂α, q = A / A* [1/s]
@@ -206,30 +208,29 @@ class ContactMotionGenerator:
     control_latitude: bool = False
     baseline: bool = False
     desired_alpha: Optional[np.ndarray] = field(default=None, repr=False)
+    desired_patches: Optional[tuple] = field(default=None, repr=False)
 
     def step(
         self,
         k: int,
-        eta_measured: np.ndarray | GaussFrames,
+        contacts: TipContacts,
         path: DesiredPath,
         q: Optional[np.ndarray] = None,
         hand: Optional[HandModel] = None,
     ) -> np.ndarray:
-        """η̇^d(k) (3, 5) [rad/s] for measured contact coordinates η^m(k) (3, 5), or their
-        Gauss frames (`MeasuredGrasp.eta_frames`, computed once for the sample)."""
-        frames = eta_measured if isinstance(eta_measured, GaussFrames) else None
-        eta_measured = frames.eta if frames is not None else np.asarray(eta_measured, float)
+        """η̇^d(k) (3, 5) [chart units/s, rad/s] for the measured contacts η^m(k)
+        (`MeasuredGrasp.contacts`)."""
         if self.baseline:
             return np.zeros((3, 5))
-        alpha_measured = eta_measured[:, 0:2]
+        alpha_measured = contacts.eta[:, 0:2]
         if path.contacts_free:
             if self.desired_alpha is None:
                 self.desired_alpha = alpha_measured.copy()
-            alpha_desired = self.desired_alpha
-            alpha_next = alpha_desired + self.control_period * self.quality_rate(
-                alpha_desired, q, hand
-            )
-            self.desired_alpha = alpha_next
+                self.desired_patches = contacts.object_patches
+            moved = self.desired_alpha + self.control_period * self.quality_rate(q, hand)
+            alpha_desired = self._in_measured_charts(self.desired_alpha, contacts)
+            alpha_next = self._in_measured_charts(moved, contacts)
+            self._advance(moved)
         else:
             alpha_desired = path.contact_coordinates[path.index(k), :, 0:2]
             alpha_next = path.contact_coordinates[path.index(k + 1), :, 0:2]
@@ -239,21 +240,47 @@ class ContactMotionGenerator:
         )
         if not self.control_latitude:
             alpha_rate[:, 0] = 0.0
-        return rolling_rates(
-            eta_measured if frames is None else frames,
-            alpha_rate,
-            self.object_radius,
-            self.tip_radius,
-        )
+        return rolling_rates(contacts, alpha_rate, 0.0)
 
-    def quality_rate(
-        self, alpha: np.ndarray, q: Optional[np.ndarray], hand: Optional[HandModel]
-    ) -> np.ndarray:
-        """α̇ (3, 2) [rad/s] up the quality gradient (`quality_ascent_rate`), stopped for a
-        finger near a joint limit or leaving the latitude band."""
+    def _advance(self, alpha: np.ndarray) -> None:
+        """Move the desired contacts to α (k, 2) on their patches: on a surface of patches
+        continued across its seams (`Surface.continue_contact`)."""
+        surface = self.object.surface()
+        if closed_form(surface):
+            self.desired_alpha = alpha
+            return
+        moved = [
+            surface.continue_contact(patch, a)
+            for patch, a in zip(self.desired_patches, alpha, strict=True)
+        ]
+        self.desired_alpha = np.array([m.alpha for m in moved])
+        self.desired_patches = tuple(m.patch for m in moved)
+
+    def _in_measured_charts(self, alpha: np.ndarray, contacts: TipContacts) -> np.ndarray:
+        """The desired α (k, 2) on `desired_patches`, each in the chart of the measured
+        contact's patch (its extended chart: the point's coordinates there)."""
+        if self.desired_patches == contacts.object_patches:
+            return alpha
+        surface = self.object.surface()
+        result = np.array(alpha, dtype=float)
+        for i, (mine, theirs) in enumerate(
+            zip(self.desired_patches, contacts.object_patches, strict=True)
+        ):
+            if mine != theirs:
+                point = surface.patches[mine].point(alpha[i])
+                result[i] = surface.patches[theirs].coordinates(point)
+        return result
+
+    def quality_rate(self, q: Optional[np.ndarray], hand: Optional[HandModel]) -> np.ndarray:
+        """α̇ (3, 2) [chart units/s] of the desired contacts up the quality gradient
+        (`quality_ascent_rate`), stopped for a finger near a joint limit or leaving the
+        latitude band."""
+        alpha = self.desired_alpha
         rate = quality_ascent_rate(
+            self.object.surface(),
+            self.desired_patches,
             alpha,
-            self.object_radius,
+            self.object.bounding_radius,
             self.quality_gain,
             self.max_contact_rate,
             self.control_latitude,
@@ -278,8 +305,11 @@ class MeasuredGrasp:
 
     q: joint positions [rad]; T_world_object: object pose (vision); contact_points, normals:
     (3, 3) world frame [m] / unit inward; forces: (3, 3) measured contact forces [N] in the
-    contact frames; in_contact: (3,) bools; eta: (3, 5) contact coordinates [rad] from the
-    fingertip poses (forward kinematics of q) and the object pose; gaps: (3,) [m];
+    contact frames; in_contact: (3,) bools; eta: (3, 5) contact coordinates (α_o in the
+    chart of the object's surface, ψ and α_f [rad]) from the fingertip poses (forward
+    kinematics of q) and the object pose; gaps: (3,) [m]; contacts: the same contacts with
+    their patches and surfaces (`cosam_core.tip_contacts.TipContacts`), which the rolling
+    rates and eq. (9) work on;
     kinematics: the fingertips' forward kinematics of q (poses, Jacobians, g_ext), computed
     once for every block of the sample (`cosam_core.hand_model.fingertip_kinematics`);
     covariance: (6, 6) of T_world_object when it is an estimate (`ObjectPoseTracker`), else
@@ -297,8 +327,8 @@ class MeasuredGrasp:
     gaps: np.ndarray
     kinematics: Optional[FingertipKinematics] = field(default=None, repr=False)
     covariance: Optional[np.ndarray] = field(default=None, repr=False)
+    contacts: Optional[TipContacts] = field(default=None, repr=False)
     _rotations: Optional[np.ndarray] = field(default=None, repr=False)
-    _eta_frames: Optional[GaussFrames] = field(default=None, repr=False)
 
     @classmethod
     def from_measurements(
@@ -306,40 +336,42 @@ class MeasuredGrasp:
         hand: HandModel,
         q: np.ndarray,
         T_world_object: pin.SE3,
-        object_radius: float,
+        object_surface: Surface,
         forces: np.ndarray,
         in_contact: np.ndarray,
         kinematics: Optional[FingertipKinematics] = None,
         covariance: Optional[np.ndarray] = None,
+        previous: Optional[TipContacts] = None,
     ) -> 'MeasuredGrasp':
         """Contact geometry from forward kinematics and the object pose (the camera's or the
         estimate of `ObjectPoseTracker`, with its covariance); forces from the tactile sensors.
 
-        The contact point lies on the line of centres of ball and tip sphere, midway between
-        the surfaces (`contact_points_of_tips`); the fingertips' forward kinematics are
-        computed once for all blocks (`kinematics`; here unless given).
+        object_surface: the object's `Surface` (the shared model's `object.surface()`). Each
+        tip sphere's contact on it is the inverse of eq. (8)
+        (`cosam_core.tip_contacts.measure_tip_contacts`: the ball's closed forms, or Newton's
+        method on any surface from `previous`, the last sample's `contacts`); the contact point
+        lies midway between the surfaces along the normal. The fingertips' forward kinematics
+        are computed once for all blocks (`kinematics`; here unless given).
         """
         q = np.array(q, dtype=float)
         q.setflags(write=False)
         if kinematics is None:
             kinematics = fingertip_kinematics(hand, q)
-        points, normals, gaps = contact_points_of_tips(
-            T_world_object.translation, kinematics.positions, object_radius, hand.tip_radii
-        )
-        etas = contact_coordinates_of_tips(
+        contacts, points, normals = measure_tip_contacts(
             T_world_object,
             kinematics.rotations,
             kinematics.positions,
-            object_radius,
+            object_surface,
             hand.tip_radii,
+            previous,
         )
         arrays = [
             points,
             normals,
             np.array(forces, dtype=float),
             np.array(in_contact, dtype=bool),
-            etas,
-            gaps,
+            contacts.eta,
+            contacts.gaps,
         ]
         for array in arrays:
             array.setflags(write=False)
@@ -355,6 +387,7 @@ class MeasuredGrasp:
             gaps,
             kinematics,
             covariance,
+            contacts=contacts,
         )
 
     def contact_rotations_world(self) -> np.ndarray:
@@ -362,13 +395,6 @@ class MeasuredGrasp:
         if self._rotations is None:
             self._rotations = contact_rotations(self.normals)
         return self._rotations
-
-    def eta_frames(self) -> GaussFrames:
-        """The Gauss frames of η (`cosam_core.contact_kinematics.gauss_frames`), computed
-        once for the blocks that work on the measured contacts (rolling, eq. (9))."""
-        if self._eta_frames is None:
-            self._eta_frames = gauss_frames(self.eta)
-        return self._eta_frames
 
     def kinematics_of(self, hand: HandModel) -> FingertipKinematics:
         """The fingertip kinematics of q (`kinematics`; computed if the grasp was built
@@ -512,7 +538,6 @@ class CompliantMotionControl:
     hand: HandModel
     servo_gains: np.ndarray  # K_p of the position servos [N·m/rad], (12,)
     control_period: float  # T0 [s]
-    object_radius: float  # R [m]
     compliance_normal: float = 0.02  # [m/(N·s)]
     compliance_tangential: float = 0.0  # [m/(N·s)]
     max_compliance_speed: float = 0.02  # [m/s]
@@ -531,13 +556,7 @@ class CompliantMotionControl:
     ) -> np.ndarray:
         """V_pf^K (3, 6): eq. (9) per finger, [v (tip centre); ω] in the world frame."""
         return kinematic_tip_velocities(
-            grasp.kinematics_of(self.hand).rotations,
-            grasp.eta_frames(),
-            object_twist,
-            eta_rates,
-            self.object_radius,
-            self.hand.tip_radii,
-            grasp.gaps,
+            grasp.kinematics_of(self.hand).rotations, grasp.contacts, object_twist, eta_rates
         )
 
     def compliance_velocities(

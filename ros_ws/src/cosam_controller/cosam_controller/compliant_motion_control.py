@@ -19,7 +19,7 @@ from cosam_controller.messages import contact_rates_of, grasp_forces_of, twist_o
 from cosam_controller.node_base import ControllerNode, run_node
 from cosam_controller.safety import GraspMonitor
 from cosam_controller.servo import servo_gains
-from cosam_core.grasp_quality import contact_triangle_quality
+from cosam_core.contact_motion import contact_quality
 from cosam_msgs.msg import ContactVelocities, GraspForces, ManipulationStatus
 from cosam_ros import topics
 from cosam_ros.parameters import ParameterSpec
@@ -66,7 +66,6 @@ class CompliantMotionControlNode(ControllerNode):
             self.hand,
             servo_gains(self.hand),
             p['control_period'],
-            self.object_radius,
             compliance_normal=p['compliance_normal'],
             compliance_tangential=p['compliance_tangential'],
             max_compliance_speed=p['max_compliance_speed'],
@@ -121,7 +120,12 @@ class CompliantMotionControlNode(ControllerNode):
         status.header.frame_id = topics.WORLD_FRAME
         status.position_error = position_error
         status.orientation_error = orientation_error
-        status.grasp_quality = contact_triangle_quality(grasp.eta[:, 0:2], self.object_radius)
+        status.grasp_quality = contact_quality(
+            self.object_surface,
+            grasp.contacts.object_patches,
+            grasp.eta[:, 0:2],
+            self.model.object.bounding_radius,
+        )
         status.friction_margin = forces.friction_margin
         if fault is not None:
             status.state = (

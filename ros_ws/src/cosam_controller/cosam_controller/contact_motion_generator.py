@@ -56,8 +56,7 @@ class ContactMotionGeneratorNode(ControllerNode):
             )
         self.block = ContactMotionGenerator(
             p['control_period'],
-            self.object_radius,
-            self.hand.tip_radius[0],
+            self.model.object,
             time_constant=p['time_constant'],
             max_contact_rate=p['max_contact_rate'],
             quality_gain=p['quality_gain'],
@@ -74,7 +73,7 @@ class ContactMotionGeneratorNode(ControllerNode):
         self.block.desired_alpha = None
 
     def compute(self, k, inputs, grasp, path):
-        rates = np.asarray(self.block.step(k, grasp.eta_frames(), path, grasp.q, self.hand))
+        rates = np.asarray(self.block.step(k, grasp.contacts, path, grasp.q, self.hand))
         self.publish_output(
             self.publisher,
             ContactRatesOutput(k, rates),

@@ -127,7 +127,8 @@ class ControllerNode(Node):
         self.bus = bus
         self.params = declare_parameters(self, COMMON_PARAMETERS + parameters)
         self.model = declare_model(self)
-        self.object_radius = self.model.object.radius
+        self.object_surface = self.model.object.surface()
+        self._last_contacts = None  # the last measured contacts: the next one's warm start
         T0 = self.params['control_period']
         self.period_ns = int(round(T0 * 1e9))
         frame_period = max(1, _samples(self.params['vision_period'], T0, 'vision_period'))
@@ -343,7 +344,7 @@ class ControllerNode(Node):
                 else:  # the camera frame as it came, the same message for every node
                     refs = (inputs['joint_states'], inputs['contacts'], inputs['pose'])
                     frame = id(refs[2])
-                key = ('measured_grasp', id(refs[0]), id(refs[1]), frame, self.object_radius)
+                key = ('measured_grasp', id(refs[0]), id(refs[1]), frame, self.model.object)
                 grasp = self.bus.shared(key, refs, lambda: self.measured_grasp(inputs))
         except EstimatorNotReadyError:
             self._waiting = (k, inputs)  # computed when the first camera frame comes
@@ -389,9 +390,17 @@ class ControllerNode(Node):
                 f'object pose in frame {pose.header.frame_id!r}, expected {topics.WORLD_FRAME!r}'
             )
         T_world_object = se3_from_pose(pose.pose)
-        return MeasuredGrasp.from_measurements(
-            self.hand, q, T_world_object, self.object_radius, forces, in_contact
+        grasp = MeasuredGrasp.from_measurements(
+            self.hand,
+            q,
+            T_world_object,
+            self.object_surface,
+            forces,
+            in_contact,
+            previous=self._last_contacts,
         )
+        self._last_contacts = grasp.contacts
+        return grasp
 
     def _estimated_grasp(self, inputs: dict, q, forces, in_contact) -> MeasuredGrasp:
         """The grasp of sample k on the object state estimate (one estimator step a sample:
@@ -404,16 +413,19 @@ class ControllerNode(Node):
         estimate = self.tracker.step(
             k, kinematics, readings.points, readings.normals, in_contact, self._frames_for(k)
         )
-        return MeasuredGrasp.from_measurements(
+        grasp = MeasuredGrasp.from_measurements(
             self.hand,
             q,
             estimate.T_world_object,
-            self.object_radius,
+            self.object_surface,
             forces,
             in_contact,
             kinematics=kinematics,
             covariance=estimate.covariance,
+            previous=self._last_contacts,
         )
+        self._last_contacts = grasp.contacts
+        return grasp
 
     def stamp(self, k: int):
         return time_from_sample(k, self.period_ns)

@@ -13,7 +13,7 @@ from typing import Optional
 import numpy as np
 import pinocchio as pin
 
-from cosam_core.contact_kinematics import GaussFrames, fingertip_twist, matvec
+from cosam_core.contact_kinematics import matvec
 from cosam_core.exceptions import InvalidInputError
 from cosam_core.hand_model import (
     FINGER_JOINTS,
@@ -22,6 +22,7 @@ from cosam_core.hand_model import (
     HandModel,
     fingertip_kinematics,
 )
+from cosam_core.tip_contacts import TipContacts, fingertip_twists
 
 VERTICAL = np.array([0.0, 0.0, 1.0])  # world z: the axis the tips roll about on the equator
 # The joints of a finger that stay when its spin joint is locked (positions within the finger).
@@ -30,24 +31,20 @@ _UNLOCKED = np.array([j for j, name in enumerate(FINGER_JOINTS) if name != SPIN_
 
 def kinematic_tip_velocities(
     R_world_tips: np.ndarray | Sequence[pin.SE3],
-    eta: np.ndarray | GaussFrames,
+    contacts: TipContacts,
     object_twist: np.ndarray,
     eta_rates: np.ndarray,
-    object_radius: float,
-    tip_radii: Sequence[float] | np.ndarray,
-    gaps: np.ndarray,
 ) -> np.ndarray:
-    """V_pf^K (k, 6): eq. (9) solved for each fingertip (`fingertip_twist`), in the world frame.
+    """V_pf^K (k, 6): eq. (9) solved for each fingertip (`tip_contacts.fingertip_twists`, on
+    the object's surface), in the world frame.
 
-    R_world_tips: (k, 3, 3) fingertip rotations (or the fingertip poses, pin.SE3);
-    eta: (k, 5) measured contact coordinates [rad] (or their `GaussFrames`); object_twist:
-    V_po^d, body twist [m/s, rad/s]; eta_rates: (k, 5) η̇^d [rad/s]; radii and gaps (k,) [m].
+    R_world_tips: (k, 3, 3) fingertip rotations (or the fingertip poses, pin.SE3); contacts:
+    the measured contacts (η, patches, gaps; `TipContacts`); object_twist: V_po^d, body twist
+    [m/s, rad/s]; eta_rates: (k, 5) η̇^d [chart units/s, rad/s].
     """
     if not isinstance(R_world_tips, np.ndarray):
         R_world_tips = np.array([T.rotation for T in R_world_tips])
-    V_tip = fingertip_twist(
-        eta, object_twist, eta_rates, object_radius, np.asarray(tip_radii, dtype=float), gaps
-    )
+    V_tip = fingertip_twists(contacts, object_twist, eta_rates)
     velocities = np.empty(V_tip.shape)
     velocities[:, :3] = matvec(R_world_tips, V_tip[:, :3])
     velocities[:, 3:] = matvec(R_world_tips, V_tip[:, 3:])
