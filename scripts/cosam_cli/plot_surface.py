@@ -21,8 +21,9 @@ from .recording import index_at_or_before
 
 MAX_PATH_SAMPLES = 600  # samples of a recording whose contacts are charted, evenly spaced
 MAX_CHART_PANELS = 4  # the patches most visited get a chart panel each
-GRID_LATITUDES, GRID_LONGITUDES = 13, 25  # the 3D view's wireframe of the surface
-RAY_ITERATIONS = 12  # Newton steps along each wireframe ray
+GRID_LATITUDES, GRID_LONGITUDES = 13, 25  # the 3D view's wireframe: rays of directions
+NEWTON_STEPS = 12  # at most, along each wireframe ray
+RAY_TOLERANCE = 1e-10  # [m] |signed distance| at which a ray's point is taken
 # Chart units as plotted: radians in degrees, metres in millimetres.
 UNIT_SCALE = {'rad': (math.degrees(1.0), 'deg'), 'm': (1e3, 'mm'), '1': (1.0, '-')}
 
@@ -95,22 +96,20 @@ def squeeze_balance_series(paths: SurfacePaths, length: float) -> np.ndarray:
 
 
 def surface_grid(surface: Surface) -> np.ndarray:
-    """Points (GRID_LATITUDES, GRID_LONGITUDES, 3) [m] of a convex surface about the body
-    origin, on rays of a latitude/longitude grid of directions: each ray's length r solves
-    signed_distance(r d) = 0 by Newton's method from the support point's projection, an upper
-    bound (for a convex surface the distance along the ray is convex, so the steps fall to
-    the root from above)."""
-    latitudes = np.linspace(-math.pi / 2, math.pi / 2, GRID_LATITUDES)
-    longitudes = np.linspace(-math.pi, math.pi, GRID_LONGITUDES)
+    """Points (GRID_LATITUDES, GRID_LONGITUDES, 3) [m, body frame] of a convex surface that
+    holds the body origin, on rays at latitudes −π/2…π/2 and longitudes −π…π: each ray's
+    length r solves signed_distance(r d) = 0 by Newton's method from support(d)·d, an upper
+    bound (along a ray from inside a convex surface the distance is convex and increasing, so
+    the steps fall to the root from above)."""
     grid = np.zeros((GRID_LATITUDES, GRID_LONGITUDES, 3))
-    for a, u in enumerate(latitudes):
-        for b, v in enumerate(longitudes):
+    for a, u in enumerate(np.linspace(-math.pi / 2, math.pi / 2, GRID_LATITUDES)):
+        for b, v in enumerate(np.linspace(-math.pi, math.pi, GRID_LONGITUDES)):
             d = np.array([math.cos(u) * math.cos(v), math.cos(u) * math.sin(v), math.sin(u)])
             r = float(surface.support(d) @ d)
-            for _ in range(RAY_ITERATIONS):
+            for _ in range(NEWTON_STEPS):
                 nearest = surface.closest_point(r * d)
                 slope = float(nearest.normal @ d)
-                if slope <= 0.0 or abs(nearest.distance) < 1e-9:
+                if abs(nearest.distance) <= RAY_TOLERANCE or slope <= 0.0:
                     break
                 r -= nearest.distance / slope
             grid[a, b] = r * d

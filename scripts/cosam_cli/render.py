@@ -3,8 +3,9 @@ into MuJoCo and rendered offscreen.
 
 Each frame at simulated time t places the hand at the newest /hand/joint_states at or before t
 and the object at the newest object pose (/sim/ground_truth/object_pose, else /object/pose) in
-the scene MJCF of cosam_description, with the ball's radius from the recording's /cosam/model
-(else the default model file), and renders it with mujoco.Renderer. Drawn into the scene as
+the scene MJCF of cosam_description, with the object of the recording's /cosam/model (else the
+default model file) made by the simulator's object_geoms (any shape), and renders it with
+mujoco.Renderer. Drawn into the scene as
 MuJoCo user geoms, as the scene node draws them (cosam_viz.scene): the contact points, the
 measured forces (/hand/contacts, cyan) and the desired ones (/cosam/grasp_forces, magenta) as
 arrows of `--force-scale` [m/N] pushing at the contacts, the friction cones (translucent, green
@@ -391,12 +392,20 @@ class SceneRenderer:
     """MuJoCo's scene MJCF with the recorded ball, a camera, and the scene's user geoms."""
 
     def __init__(self, mujoco, replay: Replay, size: tuple, args: argparse.Namespace):
-        from cosam_viz import scene as viz  # after MuJoCo took its backend
+        # After MuJoCo took its backend.
+        from cosam_sim.simulation import object_geoms
+        from cosam_viz import scene as viz
 
         self.mujoco, self.viz = mujoco, viz
         self.replay = replay
+        # Marker types drawn as a MuJoCo solid (a SPHERE marker may be scaled unequally).
+        self.solids = {
+            viz.SPHERE: mujoco.mjtGeom.mjGEOM_ELLIPSOID,
+            viz.CUBE: mujoco.mjtGeom.mjGEOM_BOX,
+            viz.CYLINDER: mujoco.mjtGeom.mjGEOM_CYLINDER,
+        }
         spec = mujoco.MjSpec.from_file(str(scene_path('scene')))
-        spec.geom(viz.OBJECT_GEOM).size[0] = replay.model.object.radius
+        object_geoms(spec, replay.model.object)
         self.model = spec.compile()
         self.model.vis.global_.offwidth = max(size[0], self.model.vis.global_.offwidth)
         self.model.vis.global_.offheight = max(size[1], self.model.vis.global_.offheight)
@@ -506,7 +515,7 @@ class SceneRenderer:
 
     def _add(self, spec) -> None:
         """The user geoms of one marker (cosam_viz.scene.MarkerSpec) in the renderer's scene:
-        arrows, line segments, spheres, triangles; text is the overlay's."""
+        arrows, line segments, spheres, cubes, cylinders, triangles; text is the overlay's."""
         viz, geom = self.viz, self.mujoco.mjtGeom
         if spec.action != viz.ADD:
             return
@@ -516,10 +525,11 @@ class SceneRenderer:
         elif spec.kind == viz.LINE_STRIP:
             for a, b in zip(spec.points[:-1], spec.points[1:], strict=True):
                 self._connector(geom.mjGEOM_LINE, LINE_WIDTH, a, b, rgba)
-        elif spec.kind == viz.SPHERE:
+        elif spec.kind in self.solids:
+            half = 0.5 * np.asarray(spec.scale, dtype=float)  # MuJoCo sizes are half sizes
             self._geom(
-                geom.mjGEOM_SPHERE,
-                0.5 * np.asarray(spec.scale, dtype=float),
+                self.solids[spec.kind],
+                np.array([half[0], half[2], 0.0]) if spec.kind == viz.CYLINDER else half,
                 spec.position,
                 viz.matrix_from_quaternion(spec.orientation),
                 rgba,

@@ -161,5 +161,4 @@ def test_the_contacts_are_found_on_their_patches_and_charted(tmp_path, name):
 def test_the_3d_view_grid_lies_on_the_surface(name):
     surface = load_model().with_overrides({'object': GRASPS[name][0]}).object.surface()
     grid = plot_surface.surface_grid(surface)
-    distances = [abs(surface.signed_distance(p)) for p in grid.reshape(-1, 3)]
-    assert max(distances) < 1e-8
+    assert max(abs(surface.signed_distance(p)) for p in grid.reshape(-1, 3)) < 1e-9

@@ -22,6 +22,7 @@ from cosam_viz.scene import (
     SceneStyle,
     StatusState,
 )
+from models import SHAPE_GRASPS
 
 MODEL = load_model()
 TOLERANCE = 1e-4  # [m] 0.1 mm
@@ -355,3 +356,52 @@ def test_the_object_has_the_model_radius_and_the_scene_colour():
     np.testing.assert_allclose(marker.scale, np.full(3, 2 * MODEL.object.radius))
     model = mujoco.MjModel.from_xml_path(str(scene_path('scene')))
     np.testing.assert_allclose(marker.rgba, model.mat_rgba[model.material('ball').id])
+
+
+def _part_distance(spec, point: np.ndarray) -> float:
+    """Signed distance [m] of `point` (world) from the solid a CUBE, CYLINDER or equal-scaled
+    SPHERE marker draws."""
+    R = scene.matrix_from_quaternion(spec.orientation)
+    p = R.T @ (point - spec.position)
+    half = 0.5 * np.asarray(spec.scale)
+    if spec.kind == scene.SPHERE:
+        assert half[0] == half[1] == half[2]
+        return float(np.linalg.norm(p) - half[0])
+    if spec.kind == scene.CUBE:
+        q = np.abs(p) - half
+        return float(np.linalg.norm(np.maximum(q, 0.0)) + min(q.max(), 0.0))
+    assert spec.kind == scene.CYLINDER
+    q = np.array([np.hypot(p[0], p[1]) - half[0], abs(p[2]) - half[2]])
+    return float(np.linalg.norm(np.maximum(q, 0.0)) + min(q.max(), 0.0))
+
+
+@pytest.mark.parametrize('name', ['capsule', 'rounded_box'])
+def test_an_object_of_several_parts_is_drawn_as_its_surface(name):
+    model = MODEL.with_overrides({'object': SHAPE_GRASPS[name][0]})
+    builder = SceneBuilder(model, STYLE, fingers=3)
+    position = np.array([0.01, -0.02, 0.1])
+    turn = math.radians(30.0) / 2  # 30° about (1, 1, 1)/√3
+    quaternion = np.array([*(math.sin(turn) * np.ones(3) / math.sqrt(3)), math.cos(turn)])
+    markers = builder.object_markers(position, quaternion)
+    assert [m.id for m in markers] == list(range({'capsule': 3, 'rounded_box': 39}[name]))
+    # The union of the parts is the model's surface: every surface point is on a part's
+    # boundary (distance 0) and inside none of them.
+    R = scene.matrix_from_quaternion(quaternion)
+    surface = model.object.surface()
+    directions = np.random.default_rng(3).normal(size=(300, 3))
+    for d in directions:
+        p = surface.closest_point(0.2 * d / np.linalg.norm(d)).point
+        assert min(_part_distance(m, position + R @ p) for m in markers) == pytest.approx(
+            0.0, abs=1e-9
+        )
+    deletes = builder.object_markers(None, None)
+    assert [(m.id, m.action) for m in deletes] == [(m.id, scene.DELETE) for m in markers]
+    # The goal: the same parts translucent (ids 0 and 4 on) and the axes (1-3).
+    path = PathState(np.array([position, position]), position, quaternion)
+    goal = {m.id: m for m in builder.path_markers(path) if m.ns == 'goal'}
+    assert sorted(goal) == list(range(len(markers) + 3))
+    assert [goal[i].kind for i in (1, 2, 3)] == [scene.ARROW] * 3
+    parts = [goal[0]] + [goal[i] for i in range(4, len(markers) + 3)]
+    for part, drawn in zip(parts, markers, strict=True):
+        np.testing.assert_allclose(part.position, drawn.position)
+        assert part.kind == drawn.kind and part.rgba[3] < drawn.rgba[3]

@@ -29,6 +29,7 @@ from cosam_core.grasp_map import contact_frame_rotations
 from cosam_core.hand_model import HandModel, load_hand_model
 from cosam_core.inverse_kinematics import grasp_configuration
 from cosam_core.model import ObjectModel, load_model
+from cosam_core.object_pieces import object_pieces
 from cosam_core.solid_inertia import solid_inertia
 from cosam_core.surface_kinematics import contact_coordinates as surface_contact_coordinates
 from cosam_core.surfaces import Sphere
@@ -113,51 +114,36 @@ class TactileContact:
     slip_speed: float = 0.0  # tangential speed of tip over object at the contact [m/s]
 
 
+MUJOCO_GEOM_TYPES = {
+    'sphere': mujoco.mjtGeom.mjGEOM_SPHERE,
+    'ellipsoid': mujoco.mjtGeom.mjGEOM_ELLIPSOID,
+    'capsule': mujoco.mjtGeom.mjGEOM_CAPSULE,
+    'box': mujoco.mjtGeom.mjGEOM_BOX,
+}
+
+
 def object_geoms(spec: mujoco.MjSpec, shape: ObjectModel) -> None:
     """Make the scene's ball (body BALL_BODY, geom BALL_GEOM) the solid of `shape`, of its mass
     [kg] and the inertia `cosam_core.solid_inertia` gives (set on the body, so the geoms only
     collide), keeping the ball geom's material and contact parameters.
 
-    Sphere, ellipsoid and capsule (axis z) are MuJoCo's own geoms. The rounded box is the union
-    of three boxes (the inner box grown by the edge radius ρ along one axis each) and twelve
-    capsules of radius ρ along its edges, whose caps fill the corners: the same surface exactly,
-    every piece a primitive with exact collision. Within about √(2 r d) of a seam (r the tip's
+    The geoms are `cosam_core.object_pieces.object_pieces`: MuJoCo's own sphere, ellipsoid and
+    capsule; the rounded box as three boxes and twelve capsules (its surface exactly, every
+    piece a primitive with exact collision). Within about √(2 r d) of a seam (r the tip's
     radius, d its penetration) a fingertip touches two pieces, and two contacts share its load.
     """
     ball = spec.geom(BALL_GEOM)
     body = spec.body(BALL_BODY)
-    geom = mujoco.mjtGeom
-    if shape.shape == 'sphere':
-        ball.size = [shape.radius, 0.0, 0.0]
-    elif shape.shape == 'ellipsoid':
-        ball.type, ball.size = geom.mjGEOM_ELLIPSOID, list(shape.semi_axes)
-    elif shape.shape == 'capsule':
-        ball.type, ball.size = geom.mjGEOM_CAPSULE, [shape.radius, shape.half_length, 0.0]
-    else:
-        rho = shape.edge_radius
-        inner = np.asarray(shape.half_extents) - rho
-        pieces = []
-        for k in range(3):
-            grown = inner.copy()
-            grown[k] += rho
-            pieces.append((geom.mjGEOM_BOX, list(grown), np.zeros(3), np.eye(3)))
-        for k in range(3):
-            i, j = (k + 1) % 3, (k + 2) % 3
-            # A capsule's axis is its z: turn z onto axis k.
-            axes = np.column_stack([np.eye(3)[i], np.eye(3)[j], np.eye(3)[k]])
-            for si in (1.0, -1.0):
-                for sj in (1.0, -1.0):
-                    centre = si * inner[i] * np.eye(3)[i] + sj * inner[j] * np.eye(3)[j]
-                    pieces.append((geom.mjGEOM_CAPSULE, [rho, inner[k], 0.0], centre, axes))
-        for n, (kind, size, centre, axes) in enumerate(pieces):
-            piece = ball if n == 0 else body.add_geom()
-            if n > 0:
-                piece.name = f'{BALL_GEOM}_{n}'
-                for name in ('material', 'condim', 'friction', 'solref', 'solimp', 'rgba'):
-                    setattr(piece, name, getattr(ball, name))
-            quaternion = np.zeros(4)
-            mujoco.mju_mat2Quat(quaternion, axes.ravel())
-            piece.type, piece.size, piece.pos, piece.quat = kind, size, centre, quaternion
+    for n, piece in enumerate(object_pieces(shape)):
+        geom = ball if n == 0 else body.add_geom()
+        if n > 0:
+            geom.name = f'{BALL_GEOM}_{n}'
+            for name in ('material', 'condim', 'friction', 'solref', 'solimp', 'rgba'):
+                setattr(geom, name, getattr(ball, name))
+        quaternion = np.zeros(4)
+        mujoco.mju_mat2Quat(quaternion, np.ascontiguousarray(piece.axes).ravel())
+        geom.type, geom.size = MUJOCO_GEOM_TYPES[piece.kind], list(piece.size)
+        geom.pos, geom.quat = piece.centre, quaternion
     body.explicitinertial = True
     body.mass = shape.mass
     body.ipos, body.iquat = [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]

@@ -12,7 +12,10 @@ Namespaces, each with ids stable from update to update:
 - 'hand': the visual geoms of the hand MJCF (group `VISUAL_GROUP` of cosam_description
   hand.xml), their sizes from MuJoCo's model and their poses from its forward kinematics
   (mj_kinematics) at the joint positions; a capsule is a cylinder and two spheres.
-- 'object': a sphere of the model's radius at the object pose.
+- 'object': the model's object at the object pose, one marker per part of its solid
+  (`cosam_core.object_pieces`, the simulator's collision geoms): a sphere for the ball, a scaled
+  sphere for an ellipsoid, a cylinder and two spheres for a capsule, three cubes and twelve
+  capsules for a rounded box.
 - 'contact_points', 'measured_forces', 'desired_forces', 'friction_cones': id = finger − 1. A
   force f of the fingertip on the object is an arrow of length force_scale ‖f‖ [m] whose head
   is at the contact point (it pushes on the object): the measured one translucent cyan, the
@@ -20,8 +23,9 @@ Namespaces, each with ids stable from update to update:
   contact point and opens away from the object with half-angle atan μ (the model's μ), so an
   arrow lies inside its cone exactly when its force lies inside the friction cone; its colour
   is the measured force's friction use u = ‖f_t‖ / (μ f_n), green at u = 0 to red at u ≥ 1.
-- 'path': the planned object positions as a line strip; 'goal': the path's last pose, a
-  translucent sphere (id 0) and its x, y, z axes as arrows (ids 1-3).
+- 'path': the planned object positions as a line strip; 'goal': the path's last pose, the
+  object translucent (its first part id 0, further parts ids 4 on) and its x, y, z axes as
+  arrows (ids 1-3).
 - 'status': the controller's status as text.
 
 An element without data (no joint states yet, a finger out of contact, no path) is a DELETE of
@@ -40,6 +44,7 @@ from cosam_core.contact_models import ContactModel
 from cosam_core.exceptions import InvalidInputError
 from cosam_core.grasp_map import contact_frame
 from cosam_core.model import Model
+from cosam_core.object_pieces import object_pieces
 from cosam_core.screws import checked_quaternion
 from cosam_description import HAND_MJCF, scene_path
 
@@ -50,6 +55,13 @@ ADD, DELETE, DELETEALL = 0, 2, 3
 VISUAL_GROUP = 2  # hand.xml: the geoms of class visual (no collision)
 TIP_SITE_SUFFIX = '_tip'  # hand.xml: one site finger<i>_tip per finger
 OBJECT_GEOM = 'ball_geom'  # the scene MJCF's object, whose colour the object marker takes
+MUJOCO_KINDS = {  # the MuJoCo geom types the scene draws, by `primitive_parts` kind
+    int(mujoco.mjtGeom.mjGEOM_SPHERE): 'sphere',
+    int(mujoco.mjtGeom.mjGEOM_ELLIPSOID): 'ellipsoid',
+    int(mujoco.mjtGeom.mjGEOM_CAPSULE): 'capsule',
+    int(mujoco.mjtGeom.mjGEOM_CYLINDER): 'cylinder',
+    int(mujoco.mjtGeom.mjGEOM_BOX): 'box',
+}
 
 # cosam_msgs/GraspForces contact_models codes and cosam_msgs/ManipulationStatus states.
 CONTACT_MODEL_CODES = {
@@ -66,10 +78,11 @@ CONTACT_RGBA = (1.0, 0.95, 0.2, 1.0)  # yellow: contact points
 PATH_RGBA = (1.0, 1.0, 1.0, 0.8)
 AXIS_RGBA = ((0.9, 0.1, 0.1, 1.0), (0.1, 0.8, 0.1, 1.0), (0.1, 0.3, 0.95, 1.0))
 TEXT_RGBA = (1.0, 1.0, 1.0, 1.0)
-GOAL_ALPHA = 0.3  # opacity of the goal sphere [-]
+GOAL_ALPHA = 0.3  # opacity of the object at the goal [-]
 HEAD_WIDTH = 2.0  # arrow head diameter / shaft diameter [-]
 HEAD_LENGTH = 3.0  # arrow head length / shaft diameter [-]
-GOAL_AXIS_LENGTH = 1.5  # goal axes' length / object radius [-]
+GOAL_AXIS_LENGTH = 1.5  # goal axes' length / the object's bounding radius [-]
+GOAL_AXIS_IDS = (1, 2, 3)  # the goal's x, y, z arrows
 IDENTITY_QUATERNION = (0.0, 0.0, 0.0, 1.0)
 
 NAMESPACES = (
@@ -191,6 +204,25 @@ def matrix_from_quaternion(q_xyzw: np.ndarray) -> np.ndarray:
     R = np.empty(9)
     mujoco.mju_quat2Mat(R, np.array([w, x, y, z]))
     return R.reshape(3, 3)
+
+
+def primitive_parts(kind: str, size: np.ndarray) -> list:
+    """The markers of a primitive solid of MuJoCo's size convention: [(marker type, scale (3,)
+    [m], offset [m] along the solid's z axis)]. A capsule is a cylinder and two spheres at ±
+    its half-length; an ellipsoid a scaled sphere; a box a cube."""
+    size = np.asarray(size, dtype=float)
+    if kind in ('capsule', 'cylinder'):
+        parts = [(CYLINDER, np.array([2 * size[0], 2 * size[0], 2 * size[1]]), 0.0)]
+        if kind == 'capsule':
+            parts += [(SPHERE, np.full(3, 2 * size[0]), sign * size[1]) for sign in (1.0, -1.0)]
+        return parts
+    if kind == 'box':
+        return [(CUBE, 2.0 * size, 0.0)]
+    if kind == 'sphere':
+        return [(SPHERE, np.full(3, 2.0 * size[0]), 0.0)]
+    if kind == 'ellipsoid':
+        return [(SPHERE, 2.0 * size, 0.0)]
+    raise InvalidInputError(f'no markers for a solid of kind {kind!r}', kind)
 
 
 def force_arrow(point: np.ndarray, force_world: np.ndarray, scale: float) -> np.ndarray:
@@ -431,8 +463,14 @@ class SceneBuilder:
         rgba: Optional[tuple] = None,
     ):
         self.style = style
-        self.radius = model.object.radius
+        self.size = model.object.bounding_radius  # [m] the object's scale (goal axes)
         self.friction = model.object.friction
+        # The object's markers in its body frame: (marker type, scale, offset (3,), axes).
+        self.object_parts = [
+            (marker, scale, piece.centre + offset * piece.axes[:, 2], piece.axes)
+            for piece in object_pieces(model.object)
+            for marker, scale, offset in primitive_parts(piece.kind, piece.size)
+        ]
         self.hand = hand
         self.fingers = fingers or (hand.finger_count if hand is not None else 3)
         self.object_rgba = rgba if rgba is not None else object_rgba()
@@ -464,34 +502,22 @@ class SceneBuilder:
 
     def _hand_layout(self) -> list:
         """The static part of each hand marker, computed once: [(geom index, marker type,
-        scale (3,) [m], rgba, offset [m] along the geom's z axis)]; a capsule is a cylinder
-        and two spheres at ± its half-length."""
+        scale (3,) [m], rgba, offset [m] along the geom's z axis)] (`primitive_parts`)."""
         model = self.hand.model
         parts = []
         for index, geom in enumerate(self.hand.geoms):
-            kind, size = model.geom_type[geom], model.geom_size[geom].copy()
-            rgba = geom_rgba(model, geom)
-            if kind in (mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_CYLINDER):
-                parts.append(
-                    (index, CYLINDER, np.array([2 * size[0], 2 * size[0], 2 * size[1]]), rgba, 0.0)
-                )
-                if kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
-                    parts += [
-                        (index, SPHERE, np.full(3, 2 * size[0]), rgba, sign * size[1])
-                        for sign in (1.0, -1.0)
-                    ]
-            elif kind == mujoco.mjtGeom.mjGEOM_BOX:
-                parts.append((index, CUBE, 2.0 * size, rgba, 0.0))
-            elif kind == mujoco.mjtGeom.mjGEOM_SPHERE:
-                parts.append((index, SPHERE, np.full(3, 2.0 * size[0]), rgba, 0.0))
-            elif kind == mujoco.mjtGeom.mjGEOM_ELLIPSOID:
-                parts.append((index, SPHERE, 2.0 * size, rgba, 0.0))
-            else:
+            kind = MUJOCO_KINDS.get(int(model.geom_type[geom]))
+            if kind is None:
                 raise InvalidInputError(
                     f'hand geom {model.geom(geom).name!r} has a type the '
-                    f'scene cannot draw ({kind})',
-                    int(kind),
+                    f'scene cannot draw ({model.geom_type[geom]})',
+                    int(model.geom_type[geom]),
                 )
+            rgba = geom_rgba(model, geom)
+            parts += [
+                (index, marker, scale, rgba, offset)
+                for marker, scale, offset in primitive_parts(kind, model.geom_size[geom])
+            ]
         return parts
 
     def hand_markers(self, names: Optional[tuple], positions: Optional[np.ndarray]) -> list:
@@ -527,19 +553,34 @@ class SceneBuilder:
     def object_markers(
         self, position: Optional[np.ndarray], quaternion: Optional[np.ndarray]
     ) -> list:
-        """The object: a sphere of the model's radius at its pose (None: DELETE)."""
+        """The object: its parts (`object_pieces`, `primitive_parts`; one sphere for the ball)
+        at its pose (None: DELETE)."""
         if position is None or quaternion is None:
-            return [MarkerSpec('object', 0, action=DELETE)]
+            return [MarkerSpec('object', i, action=DELETE) for i in range(len(self.object_parts))]
+        ids = range(len(self.object_parts))
+        return self._object_at('object', ids, position, quaternion, self.object_rgba)
+
+    def _object_at(
+        self, ns: str, ids, position: np.ndarray, quaternion: np.ndarray, rgba: tuple
+    ) -> list:
+        """The object's parts at a pose (position [m], quaternion xyzw, world), marker ids
+        `ids` (one per part), colour rgba."""
+        position = np.asarray(position, dtype=float)
+        quaternion = np.asarray(quaternion, dtype=float)
+        R = matrix_from_quaternion(quaternion)
         return [
             MarkerSpec(
-                'object',
-                0,
-                SPHERE,
-                position=np.asarray(position, dtype=float),
-                orientation=np.asarray(quaternion, dtype=float),
-                scale=np.full(3, 2.0 * self.radius),
-                rgba=self.object_rgba,
+                ns,
+                marker_id,
+                kind,
+                position=position + R @ offset,
+                orientation=quaternion
+                if len(self.object_parts) == 1
+                else quaternion_from_matrix(R @ axes),
+                scale=scale,
+                rgba=rgba,
             )
+            for marker_id, (kind, scale, offset, axes) in zip(ids, self.object_parts, strict=True)
         ]
 
     # -- contacts and forces ----------------------------------------------------------------
@@ -635,7 +676,7 @@ class SceneBuilder:
         same object."""
         if path is None:
             return [MarkerSpec('path', 0, action=DELETE)] + [
-                MarkerSpec('goal', i, action=DELETE) for i in range(4)
+                MarkerSpec('goal', i, action=DELETE) for i in self._goal_ids()
             ]
         if path is self._path_key:
             return self._path_markers
@@ -656,23 +697,16 @@ class SceneBuilder:
             if len(points) >= 2
             else MarkerSpec('path', 0, action=DELETE)
         ]
-        out.append(
-            MarkerSpec(
-                'goal',
-                0,
-                SPHERE,
-                position=goal,
-                orientation=quaternion,
-                scale=np.full(3, 2.0 * self.radius),
-                rgba=self.object_rgba[:3] + (GOAL_ALPHA,),
-            )
+        parts = [i for i in self._goal_ids() if i not in GOAL_AXIS_IDS]
+        out += self._object_at(
+            'goal', parts, goal, quaternion, self.object_rgba[:3] + (GOAL_ALPHA,)
         )
-        length = GOAL_AXIS_LENGTH * self.radius
+        length = GOAL_AXIS_LENGTH * self.size
         for axis in range(3):
             out.append(
                 MarkerSpec(
                     'goal',
-                    axis + 1,
+                    GOAL_AXIS_IDS[axis],
                     ARROW,
                     scale=style.arrow_width * np.array([1.0, HEAD_WIDTH, HEAD_LENGTH]),
                     rgba=AXIS_RGBA[axis],
@@ -681,6 +715,10 @@ class SceneBuilder:
             )
         self._path_key, self._path_markers = path, out
         return out
+
+    def _goal_ids(self) -> list:
+        """The goal's ids: the object's first part 0, the axes 1-3, its other parts 4 on."""
+        return [0, *GOAL_AXIS_IDS, *range(4, 3 + len(self.object_parts))]
 
     # -- status -----------------------------------------------------------------------------
 
