@@ -51,6 +51,8 @@ class FakeWorld:
         self.clock_ns = CLOCK_NS
         self.sensor_ns = CLOCK_NS
         self.stalled = False  # True: every publication re-sends the same sample
+        self.contacts_off = False  # True: no /hand/contacts (a measurement waits for them)
+        self.streaming = 0  # a path id: each publication sends its EXECUTING status too
         node = ctx.node
         self.clock_pub = node.create_publisher(Clock, topics.CLOCK, topics.CLOCK_QOS)
         self.pose_pub = node.create_publisher(PoseStamped, topics.OBJECT_POSE, topics.SENSOR_QOS)
@@ -83,7 +85,10 @@ class FakeWorld:
         self.joint_pub.publish(joints)
         contacts = ContactArray(contacts=[Contact(finger=i, in_contact=True) for i in (1, 2, 3)])
         contacts.header.stamp, contacts.header.frame_id = stamp, 'world'
-        self.contact_pub.publish(contacts)
+        if not self.contacts_off:
+            self.contact_pub.publish(contacts)
+        if self.streaming:
+            self.status(self.streaming, ManipulationStatus.EXECUTING, progress=0.3)
 
     def status(self, path_id: int, state: int, **fields) -> None:
         msg = ManipulationStatus(path_id=path_id, state=state, **fields)
@@ -332,6 +337,49 @@ def test_sensors_are_subscribed_only_to_measure_and_a_cancel_measures_afresh(gra
         world.pose, world.q = start_pose, start_q
     # The goal over, the planner subscribes to nothing of the 1/T0 streams.
     assert graph.ctx.spin_until(lambda: subscribed() == [0, 0, 0, 0], 30.0), subscribed()
+
+
+def test_clock_is_read_only_to_measure_or_while_the_controller_is_silent(graph):
+    """No reader of /clock while nothing is measured: a measurement (here one waiting for the
+    contacts) subscribes the sensors and /clock; while the path runs and the controller's
+    statuses come, only /cosam/status is subscribed (sim time from their stamps); a controller
+    silent for a second makes the goal read /clock until a status comes again."""
+    world, node = graph.world, graph.ctx.node
+    topics_seen = (*SENSORS, topics.CLOCK, topics.STATUS)
+
+    def subscribed() -> list:
+        return [node.count_subscribers(t) for t in topics_seen]
+
+    assert graph.ctx.spin_until(lambda: subscribed() == [0, 0, 0, 0, 0], 30.0), subscribed()
+    count = len(world.paths)
+    world.contacts_off = True
+    try:
+        handle, result_future, feedback = send(graph, goal_at(LIFT))
+        assert graph.ctx.spin_until(lambda: subscribed() == [1, 1, 1, 1, 1], 30.0), subscribed()
+        assert len(world.paths) == count
+    finally:
+        world.contacts_off = False
+    path = world.wait_for_paths(count + 1)
+    world.streaming = path.path_id
+    try:
+        assert graph.ctx.spin_until(lambda: subscribed() == [0, 0, 0, 0, 1] and feedback, 30.0), (
+            subscribed()
+        )
+        looks = []
+        graph.ctx.spin_until(lambda: looks.append(subscribed()) and False, 1.5)
+        assert len(looks) > 10 and all(look == [0, 0, 0, 0, 1] for look in looks), looks
+        world.streaming = 0
+        assert graph.ctx.spin_until(lambda: subscribed() == [0, 0, 0, 1, 1], 30.0), subscribed()
+        world.streaming = path.path_id
+        assert graph.ctx.spin_until(lambda: subscribed() == [0, 0, 0, 0, 1], 30.0), subscribed()
+    finally:
+        world.streaming = 0
+    assert feedback[-1].progress == pytest.approx(0.3)
+    cancel = handle.cancel_goal_async()
+    assert graph.ctx.spin_until(cancel.done, 30.0)
+    assert result_of(graph, result_future).code == Result.CANCELED
+    assert len(world.wait_for_paths(count + 2).configurations) == 1
+    assert graph.ctx.spin_until(lambda: subscribed() == [0, 0, 0, 0, 0], 30.0), subscribed()
 
 
 def test_a_stalled_simulator_still_gets_a_plan_and_a_hold_path(graph):

@@ -12,19 +12,19 @@
   controller's object state estimate, `estimate`) or /object/pose (vision, `camera`), the
   mean of the poses of pose_average_window (so camera noise does not enter the plan),
   /hand/joint_states, /hand/contacts (all fingers must touch); η is read off the fingertip
-  poses so that closure (8) holds exactly. The three are subscribed only while a plan, a
-  replan or a hold path needs them: subscribed, a measurement waits for a joint state,
-  contacts and object poses spanning pose_average_window (at most pose_window_timeout, then
-  it averages the poses that came: a stalled simulator), and up to measurement_timeout for
-  inputs that do not come at all.
-* Paths: a GraspPath, latched on topics.PATH, path_id increasing; start_time = now (sim time)
-  + start_lead rounded up to a sample; its first configuration is the measured one.
+  poses so that closure (8) holds exactly. The three and /clock are subscribed only while a
+  plan, a replan or a hold path needs them (cosam_planner.inputs: readers made after the
+  request, so the start is a sample at or after it; what a measurement waits for).
+* Paths: a GraspPath, latched on topics.PATH, path_id increasing; start_time = now (sim time,
+  /clock read since the measurement) + start_lead rounded up to a sample; its first
+  configuration is the measured one.
 * Execution: /cosam/status (ManipulationStatus from the controller) of the path is relayed as
   action feedback, the newest every feedback_period; every status since the last look is
   examined, so a final one is never missed (the first final one of the path ends the goal);
   SUCCEEDED ends the goal with success, ABORTED or SAFE_HOLD with ABORTED;
-  no final status status_timeout after the path's end (sim time) also aborts, and so does no
-  status at all for controller_silence_timeout (wall time: a hung node stalls a lockstep
+  no final status status_timeout after the path's end (sim time: the statuses' stamps, or
+  /clock once the controller has sent none for CLOCK_AFTER_SILENCE) also aborts, and so does
+  no status at all for controller_silence_timeout (wall time: a hung node stalls a lockstep
   simulation's clock too), after publishing a hold path.
 * Cancel (and preemption): a hold path (the current measured configuration) is published.
 * Obstacles: visualization_msgs/MarkerArray on topics.OBSTACLES (frame 'world'; CUBE, SPHERE,
@@ -34,33 +34,27 @@
 * Model: the object and the grasp limits of Definition 1 are the shared model (`model_file`,
   cosam_ros.model), the controller's own; a node heard with another model makes every goal
   end ABORTED with the mismatch as the reason.
-* Load: nothing of the 1/T0 streams reaches the executor. A message the executor takes costs
-  far more than its use here (measured with a bare node, 500 Hz of /clock alone: 85 % of a
-  core on this multi-threaded executor, 32 % single-threaded, 14 % on
-  FastSubscriptionExecutor), and the planner needs the sensors only to measure and the status
-  only a few times a second. So the sensors are subscribed only while measuring (above: no
-  DDS delivery at all in between); /cosam/status (subscribed while a goal runs) and rclpy's
-  /clock subscription (use_sim_time) sit in a callback group the executor never runs
-  (`OnDemandGroup`) and are read where used: the statuses by the goal every feedback_period
-  from a deep history (`_STATUS_HISTORY`), the clock before every reading of sim time (and
-  before a goal's acceptance is stamped). These readers carry no QoS event handler: one in
-  the executor's wait set wakes it at every message (rmw_fastrtps). A goal pose goes through
-  an action client made for it (a client kept would take every feedback of every goal). The
-  executor stays multi-threaded: a goal runs in the action's execute callback (planning, then
-  relaying its status until the end) while cancel requests, newer goals, obstacles and
-  parameter services are served; FastSubscriptionExecutor, which ignores callback groups,
-  would take the on-demand readers.
+* Load: nothing of the 1/T0 streams reaches the executor, and while a path runs the only one
+  delivered at all is /cosam/status. A message the executor takes costs far more than its use
+  here (measured with a bare node, 500 Hz of /clock alone: 85 % of a core on this
+  multi-threaded executor, 32 % single-threaded, 14 % on FastSubscriptionExecutor), and even
+  a reader the executor never runs costs its DDS delivery (/clock alone at 500 Hz: 2.4 % of a
+  core, benchmarks/bench_planner_idle.py). So the sensors and /clock are subscribed only to
+  measure, /cosam/status only while a goal runs, in a callback group the executor never runs
+  (cosam_planner.inputs). A goal pose goes through an action client made for it (a client
+  kept would take every feedback of every goal). The executor stays multi-threaded: a goal
+  runs in the action's execute callback (planning, then relaying its status until the end)
+  while cancel requests, newer goals, obstacles and parameter services are served;
+  FastSubscriptionExecutor, which ignores callback groups, would take the on-demand readers.
 """
 
-from collections import deque
 import contextlib
 from dataclasses import dataclass, field
-import math
 import threading
 import time
 from typing import Optional
 
-from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, Wrench
+from geometry_msgs.msg import PoseStamped, Wrench
 import numpy as np
 import rclpy
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
@@ -69,17 +63,13 @@ from rclpy.callback_groups import (
     ReentrantCallbackGroup,
 )
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
-from rclpy.serialization import deserialize_message
 from rclpy.time import Time
-from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker, MarkerArray
 
 from cosam_core.exceptions import CosamError, InvalidInputError
 from cosam_core.hand_model import load_hand_model
-from cosam_core.screws import mean_pose
 from cosam_msgs.action import Manipulate
-from cosam_msgs.msg import ContactArray, GraspConfiguration, GraspPath, ManipulationStatus
+from cosam_msgs.msg import GraspConfiguration, GraspPath, ManipulationStatus
 from cosam_planner.feasibility import (
     CollisionScene,
     FeasibilityChecker,
@@ -87,6 +77,7 @@ from cosam_planner.feasibility import (
     GraspState,
     Obstacle,
 )
+from cosam_planner.inputs import FINAL_STATES, PlannerInputs, status_of_path
 from cosam_planner.planning import (
     INVALID_GOAL,
     STOPPED,
@@ -94,15 +85,11 @@ from cosam_planner.planning import (
     PlannedPath,
     PlannerConfig,
     check_goal,
-    measured_state,
 )
 from cosam_ros import topics
-from cosam_ros.conversions import NANOSECONDS, nanoseconds, pose_from_se3, se3_from_pose
+from cosam_ros.conversions import NANOSECONDS, pose_from_se3, se3_from_pose
 from cosam_ros.main import DrainingMultiThreadedExecutor, run
 from cosam_ros.model import ModelAgreement, declare_model
-from cosam_ros.on_demand import NO_EVENTS as _NO_EVENTS
-from cosam_ros.on_demand import OnDemandGroup, move_clock_subscriptions, refresh_clock, take_all
-from cosam_ros.on_demand import unused as _unused
 from cosam_ros.parameters import ParameterError, ParameterSpec, declare_parameters
 
 PARAMETERS = [
@@ -287,42 +274,16 @@ PARAMETERS = [
     ),
 ]
 
-FINAL_STATES = (
-    ManipulationStatus.SUCCEEDED,
-    ManipulationStatus.ABORTED,
-    ManipulationStatus.SAFE_HOLD,
-)
-# How often a measurement looks for its sensor messages [s, wall].
-_POLL = 0.02
 # How long shutdown waits for callbacks already running [s, wall].
 _SHUTDOWN_DRAIN = 1.0
-# Camera frames kept for the start pose's mean (pose_average_window) at most.
-_MAX_AVERAGED_FRAMES = 1000
-# Statuses a running goal's reader keeps between two reads: 2 s at T0 = 2 ms, so that not even
-# a read delayed by a replan's check of the path ahead loses the final one.
-_STATUS_HISTORY = 1000
+# A running goal whose controller sent no status for this long reads sim time from /clock
+# (status_timeout) until a status comes again [s, wall].
+CLOCK_AFTER_SILENCE = 1.0
 # How long a goal pose's action client waits to see this node's action server [s, wall].
 _SELF_CLIENT_WAIT = 5.0
 # Executor threads: a running goal, a newer one waiting for it, the action's services and the
 # obstacles at once.
 _THREADS = 4
-
-
-def _deeper(profile: QoSProfile, depth: int) -> QoSProfile:
-    """`profile` keeping the last `depth` messages."""
-    return QoSProfile(
-        history=profile.history,
-        depth=depth,
-        reliability=profile.reliability,
-        durability=profile.durability,
-    )
-
-
-# The readers taken on demand (OnDemandGroup) keep what came since the last read: the camera
-# frames of a measurement (best effort, as the other sensors), the statuses of a goal
-# (reliable, as the controller publishes them).
-_FRAMES_QOS = _deeper(topics.SENSOR_DATA_QOS, _MAX_AVERAGED_FRAMES)
-_STATUS_QOS = _deeper(topics.SENSOR_QOS, _STATUS_HISTORY)
 
 
 @dataclass
@@ -346,9 +307,6 @@ class PlannerNode(Node):
         super().__init__('planner')
         p = declare_parameters(self, PARAMETERS)
         self.params = p
-        estimate = p['object_pose_source'] == 'estimate'
-        self._pose_type = PoseWithCovarianceStamped if estimate else PoseStamped
-        self._pose_topic = topics.OBJECT_POSE_ESTIMATE if estimate else topics.OBJECT_POSE
         self.model = declare_model(self)
         self.period_ns = int(round(p['control_period'] * NANOSECONDS))
         self.hand = load_hand_model()
@@ -390,22 +348,11 @@ class PlannerNode(Node):
         self.next_path_id = 1
         self.model_agreement = ModelAgreement(self, self.model)
         self._lock = threading.Lock()  # node state below
-        self._last_status_wall = -math.inf  # [s, monotonic] of the newest status
         # The planner, and the sensor and status readers (one plan, check or goal at a time).
         self._planning_lock = threading.Lock()
         self._active: Optional[_Execution] = None
-        # Read on demand (module docstring, Load): the sensors while a measurement needs them,
-        # the statuses while a goal runs, rclpy's /clock subscription at each sim-time reading.
-        self._on_demand = OnDemandGroup()
-        self._sensor_readers: list = []  # (frames, joints, contacts) while measuring
-        self._status_reader = None
-        self._clock_lock = threading.Lock()
-        self._clock_readers()
-        # The measurement's sensor messages as taken (serialised): deserialised only when the
-        # measured configuration is computed.
-        self._poses = deque(maxlen=_MAX_AVERAGED_FRAMES)  # newest camera frames, last newest
-        self._joints: Optional[bytes] = None
-        self._contacts: Optional[bytes] = None
+        # The 1/T0 streams, each read only while needed (cosam_planner.inputs).
+        self.inputs = PlannerInputs(self, p, self.hand)
 
         obstacles = MutuallyExclusiveCallbackGroup()
         goals = self._goals = ReentrantCallbackGroup()
@@ -441,75 +388,10 @@ class PlannerNode(Node):
 
     # -- inputs ------------------------------------------------------------------------------
 
-    @contextlib.contextmanager
-    def _sensors(self):
-        """Subscribe to the sensors for the block (a measurement, or a hold and a replan in
-        one); a nested block shares them. Call with the planning lock held."""
-        if self._sensor_readers:
-            yield
-            return
-        self._poses.clear()
-        self._joints = self._contacts = None
-        self._sensor_readers = [
-            self.create_subscription(
-                message_type,
-                topic,
-                _unused,
-                qos,
-                callback_group=self._on_demand,
-                raw=True,
-                event_callbacks=_NO_EVENTS,
-            )
-            for message_type, topic, qos in (
-                (self._pose_type, self._pose_topic, _FRAMES_QOS),
-                (JointState, topics.JOINT_STATES, topics.SENSOR_DATA_QOS),
-                (ContactArray, topics.CONTACTS, topics.SENSOR_DATA_QOS),
-            )
-        ]
-        try:
-            yield
-        finally:
-            for reader in self._sensor_readers:
-                self.destroy_subscription(reader)
-            self._sensor_readers = []
-
-    def _take_sensors(self) -> None:
-        """Take what the sensor readers got since the last take (inside `_sensors`)."""
-        frames, joints, contacts = (take_all(reader) for reader in self._sensor_readers)
-        self._poses.extend(frames)
-        if joints:
-            self._joints = joints[-1]
-        if contacts:
-            self._contacts = contacts[-1]
-
-    def _take_statuses(self, execution: _Execution) -> None:
-        """Take the statuses that came since the last take: any one is a sign of life (for
-        controller_silence_timeout); of the goal's path, the first final one, else the newest,
-        becomes `execution.status`."""
-        statuses = take_all(self._status_reader)
-        if not statuses:
-            return
-        with self._lock:
-            self._last_status_wall = time.monotonic()
-            pending = execution.status
-            if execution.path_id == 0 or (pending is not None and pending.state in FINAL_STATES):
-                return
-            ours = [s for s in statuses if s.path_id == execution.path_id]
-            final = [s for s in ours if s.state in FINAL_STATES]
-            if ours:
-                execution.status = final[0] if final else ours[-1]
-
-    def _clock_readers(self) -> list:
-        """rclpy's /clock subscription (use_sim_time) in the on-demand group."""
-        return move_clock_subscriptions(self, self._on_demand)
-
-    def _refresh_clock(self) -> None:
-        """Give the node's clock the newest /clock message (use_sim_time; else a no-op)."""
-        with self._clock_lock:
-            refresh_clock(self, self._on_demand)
-
     def _on_goal_request(self, _goal) -> GoalResponse:
-        self._refresh_clock()  # the action server stamps the goal's acceptance with it
+        # The action server stamps the acceptance with the node's clock: the newest sim time
+        # seen (no /clock reader while nothing is measured).
+        self.inputs.now_ns()
         return GoalResponse.ACCEPT
 
     def _on_goal_pose(self, msg: PoseStamped) -> None:
@@ -568,112 +450,6 @@ class PlannerNode(Node):
                 self._active.event.set()
         self.get_logger().info(f'{len(obstacles)} run-time obstacles')
 
-    # -- state -------------------------------------------------------------------------------
-
-    def _measured(self) -> tuple[Optional[GraspState], str]:
-        """The measured configuration c⁰, or (None, why not)."""
-        frames, joints, contacts = list(self._poses), self._joints, self._contacts
-        missing = [
-            name
-            for name, msg in (
-                (self._pose_topic, frames),
-                (topics.JOINT_STATES, joints),
-                (topics.CONTACTS, contacts),
-            )
-            if not msg
-        ]
-        if missing:
-            return None, f'no measured configuration yet (waiting for {", ".join(missing)})'
-        joints = deserialize_message(joints, JointState)
-        contacts = deserialize_message(contacts, ContactArray)
-        index = {name: i for i, name in enumerate(joints.name)}
-        try:
-            q = np.array([joints.position[index[n]] for n in self.hand.joint_names])
-        except (KeyError, IndexError):
-            return None, 'joint states do not name every joint of the hand'
-        lost = [c.finger for c in contacts.contacts if not c.in_contact]
-        if lost or len(contacts.contacts) != self.hand.num_fingers:
-            return None, f'not grasping the ball: fingers {lost} out of contact'
-        try:
-            T_world_object = mean_pose(self._recent_poses(frames))
-            return measured_state(self.planner.checker, T_world_object, q), ''
-        except CosamError as error:
-            return None, f'bad measurement: {error}'
-
-    def _recent_poses(self, frames: list) -> list:
-        """The poses of the serialised camera frames `frames` (oldest first) stamped within
-        pose_average_window before the newest, one per stamp (lockstep re-publishes a
-        frame); the newest must be valid (CosamError), an invalid older one is left out."""
-        newest_frame = deserialize_message(frames[-1], self._pose_type)
-        newest = nanoseconds(newest_frame.header.stamp)
-        window = int(self.params['pose_average_window'] * NANOSECONDS)
-        poses, stamps = [self._pose_of(newest_frame)], {newest}
-        for data in reversed(frames[:-1]):
-            frame = deserialize_message(data, self._pose_type)
-            stamp = nanoseconds(frame.header.stamp)
-            if stamp < newest - window:
-                break
-            if stamp in stamps or stamp > newest:  # a duplicate, or from before a restart
-                continue
-            stamps.add(stamp)
-            with contextlib.suppress(CosamError):
-                poses.append(self._pose_of(frame))
-        return poses
-
-    def _pose_of(self, msg):
-        """The object pose of a /object/pose or /object/pose_estimate message (frame world,
-        else CosamError)."""
-        if msg.header.frame_id != topics.WORLD_FRAME:
-            raise InvalidInputError(
-                f'{self._pose_topic} in frame {msg.header.frame_id!r}, expected '
-                f'{topics.WORLD_FRAME!r}'
-            )
-        return se3_from_pose(
-            msg.pose.pose if self._pose_type is PoseWithCovarianceStamped else msg.pose
-        )
-
-    def _wait_measured(self) -> tuple[Optional[GraspState], str]:
-        """_measured() from the sensors subscribed for it (`_sensors`): it waits up to
-        pose_window_timeout [s, wall] for camera frames spanning pose_average_window, and up
-        to measurement_timeout [s, wall] while an input has not arrived at all (a goal may come
-        before the first sensor messages do); any other reason is final then."""
-        with self._sensors():
-            start = time.monotonic()
-            while rclpy.ok(context=self.context):
-                self._take_sensors()
-                waited = time.monotonic() - start
-                if self._inputs_missing():
-                    if waited >= self.params['measurement_timeout']:
-                        break
-                elif self._window_filled() or waited >= self.params['pose_window_timeout']:
-                    break
-                time.sleep(_POLL)
-            if not self._inputs_missing() and not self._window_filled():
-                self.get_logger().warn(
-                    f'camera frames spanning pose_average_window did not come within '
-                    f'pose_window_timeout: the measured pose is the mean of the '
-                    f'{len(self._poses)} that came (one per stamp)'
-                )
-            return self._measured()
-
-    def _inputs_missing(self) -> bool:
-        return not self._poses or self._joints is None or self._contacts is None
-
-    def _window_filled(self) -> bool:
-        """True once the camera frames taken span pose_average_window (stamps), or fill the
-        buffer: the frames before the first one taken are not seen."""
-        if len(self._poses) == self._poses.maxlen:
-            return True
-        first, newest = (
-            nanoseconds(deserialize_message(self._poses[i], self._pose_type).header.stamp)
-            for i in (0, -1)
-        )
-        return newest - first >= int(self.params['pose_average_window'] * NANOSECONDS)
-
-    def _now_ns(self) -> int:
-        self._refresh_clock()
-        return self.get_clock().now().nanoseconds
-
     # -- paths -------------------------------------------------------------------------------
 
     def _publish(
@@ -681,7 +457,7 @@ class PlannerNode(Node):
     ) -> tuple[int, int]:
         """Publish path as a GraspPath; returns (path_id, start time [ns, sim]). The path of
         `execution` is registered before it goes out, so no status of it can come first."""
-        lead = self._now_ns() + int(self.params['start_lead'] * NANOSECONDS)
+        lead = self.inputs.now_ns() + int(self.params['start_lead'] * NANOSECONDS)
         start_ns = -(-lead // self.period_ns) * self.period_ns
         with self._lock:
             path_id = self.next_path_id
@@ -707,11 +483,12 @@ class PlannerNode(Node):
         return path_id, start_ns
 
     def _hold(self) -> None:
-        """Publish a hold path at the measured configuration (the hand keeps its grasp)."""
-        state, _ = self._wait_measured()
-        if state is None:
-            return
-        self._publish(self.planner.hold_path(state, self.params['control_period']))
+        """Publish a hold path at the measured configuration (the hand keeps its grasp), on
+        the clock of the measurement."""
+        with self.inputs.sensors():
+            state, _ = self.inputs.wait_measured(self.planner.checker)
+            if state is not None:
+                self._publish(self.planner.hold_path(state, self.params['control_period']))
 
     def _use_current_scene(self, execution: _Execution) -> None:
         with self._lock:
@@ -729,21 +506,10 @@ class PlannerNode(Node):
                 previous.preempted = True
                 previous.event.set()
             self._active = execution
-        with self._planning_lock:
-            # Subscribed before planning, so that it is matched when the path goes out.
-            self._status_reader = self.create_subscription(
-                ManipulationStatus,
-                topics.STATUS,
-                _unused,
-                _STATUS_QOS,
-                callback_group=self._on_demand,
-                event_callbacks=_NO_EVENTS,
-            )
+        with self._planning_lock, self.inputs.goal_statuses():
             try:
                 return self._run(execution)
             finally:
-                self.destroy_subscription(self._status_reader)
-                self._status_reader = None
                 with self._lock:
                     if self._active is execution:
                         self._active = None
@@ -778,7 +544,7 @@ class PlannerNode(Node):
     def _plan(self, execution: _Execution, goal_pose, request: Manipulate.Goal):
         """Plan from the measured configuration; returns (PlanResult or None, reason)."""
         self._use_current_scene(execution)
-        start, why = self._wait_measured()
+        start, why = self.inputs.wait_measured(self.planner.checker)
         if start is None:
             return None, why
         return self.planner.plan(
@@ -823,26 +589,44 @@ class PlannerNode(Node):
             return self._end(
                 execution, Result.ABORTED, f'refused: {self.model_agreement.mismatch}'
             )
-        plan, why = self._plan(execution, goal_pose, request)
-        if plan is None:
-            return self._end(execution, Result.ABORTED, why)
-        if plan.status == STOPPED:
-            canceled = execution.goal_handle.is_cancel_requested
-            return self._end(
-                execution, Result.CANCELED if canceled else Result.ABORTED, plan.reason
-            )
-        if not plan.success:
-            code = Result.INVALID_GOAL if plan.status == INVALID_GOAL else Result.UNREACHABLE
-            return self._end(execution, code, plan.reason)
-        self._start(execution, plan.path)
+        with self.inputs.clock():  # from the measurement to the path's start time
+            plan, why = self._plan(execution, goal_pose, request)
+            if plan is None:
+                return self._end(execution, Result.ABORTED, why)
+            if plan.status == STOPPED:
+                canceled = execution.goal_handle.is_cancel_requested
+                return self._end(
+                    execution, Result.CANCELED if canceled else Result.ABORTED, plan.reason
+                )
+            if not plan.success:
+                code = Result.INVALID_GOAL if plan.status == INVALID_GOAL else Result.UNREACHABLE
+                return self._end(execution, code, plan.reason)
+            self._start(execution, plan.path)
         return self._monitor(execution, goal_pose, request)
 
     def _start(self, execution: _Execution, path: PlannedPath) -> None:
         self._publish(path, execution)
 
+    def _take_statuses(self, execution: _Execution) -> bool:
+        """Take the statuses that came since the last take; of the goal's path, the first final
+        one, else the newest, becomes `execution.status`. True if any came."""
+        statuses = self.inputs.take_statuses()
+        if statuses:
+            with self._lock:
+                execution.status = status_of_path(statuses, execution.path_id, execution.status)
+        return bool(statuses)
+
     def _monitor(self, execution: _Execution, goal_pose, request) -> Manipulate.Result:
-        """Relay the controller's status of the path until it ends (see the module doc)."""
+        """Relay the controller's status of the path until it ends (see the module doc); sim
+        time from the statuses' stamps, from /clock while none come."""
+        with contextlib.ExitStack() as clock:  # a /clock reader while the controller is silent
+            return self._relay(execution, goal_pose, request, clock)
+
+    def _relay(
+        self, execution: _Execution, goal_pose, request, clock: contextlib.ExitStack
+    ) -> Manipulate.Result:
         Result = Manipulate.Result
+        clock_held = False
         handle = execution.goal_handle
         last_feedback = None
         silence_timeout = self.params['controller_silence_timeout']
@@ -856,7 +640,14 @@ class PlannerNode(Node):
             if execution.preempted:
                 self._hold()
                 return self._end(execution, Result.ABORTED, 'preempted by a newer goal')
-            self._take_statuses(execution)
+            came = self._take_statuses(execution)
+            silent = time.monotonic() - max(self.inputs.last_status_wall, monitor_start)
+            if came and clock_held:
+                clock.close()
+                clock_held = False
+            elif silent >= CLOCK_AFTER_SILENCE and not clock_held:
+                clock.enter_context(self.inputs.clock())
+                clock_held = True
             with self._lock:
                 status = execution.status
                 changed = self.scene_version != execution.scene_version
@@ -885,8 +676,7 @@ class PlannerNode(Node):
                 if ended is not None:
                     return ended
                 self._take_statuses(execution)  # those of the check and replan, for the silence
-            with self._lock:
-                silence = time.monotonic() - max(self._last_status_wall, monitor_start)
+            silence = time.monotonic() - max(self.inputs.last_status_wall, monitor_start)
             if silence > silence_timeout:
                 self._hold()
                 return self._end(
@@ -897,7 +687,7 @@ class PlannerNode(Node):
                     status,
                 )
             end_ns = execution.start_ns + int(round(execution.path.duration * NANOSECONDS))
-            if self._now_ns() > end_ns + int(self.params['status_timeout'] * NANOSECONDS):
+            if self.inputs.now_ns() > end_ns + int(self.params['status_timeout'] * NANOSECONDS):
                 self._hold()
                 return self._end(
                     execution,
@@ -913,7 +703,7 @@ class PlannerNode(Node):
     ) -> Optional[Manipulate.Result]:
         """After an obstacle change: check the path ahead; if blocked, hold and replan."""
         self._use_current_scene(execution)
-        k_now = max(0, (self._now_ns() - execution.start_ns) // self.period_ns)
+        k_now = max(0, (self.inputs.now_ns() - execution.start_ns) // self.period_ns)
         blocked = self.planner.first_infeasible(
             execution.path.states, int(k_now), self.params['replan_check_stride']
         )
@@ -925,18 +715,18 @@ class PlannerNode(Node):
         )
         with self._lock:
             execution.path_id = 0  # statuses of the old path and the hold path do not count
-        with self._sensors():  # one subscription for both measurements
+        with self.inputs.sensors():  # one subscription for both measurements and the paths
             self._hold()
             plan, reason = self._plan(execution, goal_pose, request)
-        if plan is None or not plan.success:
-            reason = reason or plan.reason
-            return self._end(
-                execution,
-                Manipulate.Result.UNREACHABLE,
-                f'obstacles block the path ({why}) and replanning failed: {reason}',
-            )
-        self._start(execution, plan.path)
-        return None
+            if plan is not None and plan.success:
+                self._start(execution, plan.path)
+                return None
+        reason = reason or plan.reason
+        return self._end(
+            execution,
+            Manipulate.Result.UNREACHABLE,
+            f'obstacles block the path ({why}) and replanning failed: {reason}',
+        )
 
 
 def configuration_message(state: GraspState) -> GraspConfiguration:
