@@ -8,6 +8,7 @@ import ctypes.util
 import math
 from pathlib import Path
 import shutil
+from typing import Optional
 
 from geometry_msgs.msg import PoseStamped
 import imageio_ffmpeg
@@ -25,13 +26,14 @@ from cosam_cli.ros2msg import full_definition
 from cosam_cli.scenario import load_scenario
 from cosam_cli.summary import RENDER_FRAMES, RunReport, render_run, summary_lines
 from cosam_core.grasp_map import contact_frame
-from cosam_core.model import load_model
+from cosam_core.model import Model, load_model
 from cosam_description import scene_path
 from cosam_msgs.msg import Contact, ContactArray, GraspForces, ManipulationStatus
 from cosam_ros import topics
 from cosam_ros.conversions import point, vector3
 from cosam_ros.model import model_message
 from cosam_viz.scene import SceneStyle
+from models import SHAPE_GRASPS
 from rosutil import next_domain_id
 
 ENV = dict(tool_env(next_domain_id()), MUJOCO_GL='egl')  # cosam render talks to no graph
@@ -95,8 +97,10 @@ def write_recording(
     pose: bool = True,
     samples: int = None,
     with_model: bool = True,
+    model: Optional[Model] = None,
 ) -> Path:
-    """A recording of `samples` (default: DURATION / PERIOD + 1) samples every PERIOD."""
+    """A recording of `samples` (default: DURATION / PERIOD + 1) samples every PERIOD, with
+    `model` (default: the default model) on /cosam/model; the contacts are on the ball."""
     _, names, q, _ = home()
     # Small chunks, as the recorder's periodic flushes make: a cut file keeps its first ones.
     storage = McapStorage(path, chunk_size=CHUNK_SIZE)
@@ -109,7 +113,8 @@ def write_recording(
         storage.write(channels[topic], serialize_message(msg), stamp, stamp)
 
     if with_model:
-        write(topics.MODEL, 'std_msgs/msg/String', model_message('/planner', load_model()), 0.0)
+        recorded = model if model is not None else load_model()
+        write(topics.MODEL, 'std_msgs/msg/String', model_message('/planner', recorded), 0.0)
     count = samples if samples is not None else int(round(DURATION / PERIOD)) + 1
     pose_topic = topics.GROUND_TRUTH_OBJECT_POSE if truth else topics.OBJECT_POSE
     for k in range(count):
@@ -327,6 +332,32 @@ def test_start_and_end_select_the_frames(recording, tmp_path):
     )
     assert result.returncode == 0, result.stderr
     assert Image.open(out).n_frames == 3
+
+
+def object_silhouette(path: Path) -> tuple:
+    """(aspect height / width, fill of its bounding rectangle) of the object's colour."""
+    rows, cols = np.nonzero(ball_mask(rgb_of(path)))
+    height, width = rows.max() - rows.min() + 1, cols.max() - cols.min() + 1
+    return height / width, rows.size / (height * width)
+
+
+def test_the_object_is_rendered_in_the_recorded_models_shape(tmp_path):
+    silhouettes = {}
+    for name, section in [('ball', None)] + [
+        (n, SHAPE_GRASPS[n][0]) for n in ('egg', 'rounded_box')
+    ]:
+        model = load_model().with_overrides({'object': section}) if section else None
+        path = write_recording(tmp_path / f'{name}.mcap', model=model)
+        out = tmp_path / f'{name}.png'
+        args = ['render', str(path), '-o', str(out), *camera_args()[:-2], '--size', '480x360']
+        result = run_cosam(args, env=ENV)
+        assert result.returncode == 0, result.stderr
+        silhouettes[name] = object_silhouette(out)
+    # Side view from slightly above: the ball round, the egg (42 mm high, 30 mm wide) tall, the
+    # rounded box's silhouette filling its rectangle far more than a disc's π/4.
+    assert silhouettes['ball'][0] == pytest.approx(1.0, abs=0.05), silhouettes
+    assert silhouettes['egg'][0] > 1.25, silhouettes
+    assert silhouettes['rounded_box'][1] > 0.8 > 0.75 > silhouettes['ball'][1], silhouettes
 
 
 def test_the_ball_of_a_recording_without_model_is_the_default_one(tmp_path):
