@@ -35,8 +35,8 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
 from cosam_core.exceptions import InvalidInputError
-from cosam_core.grasp_quality import triangle_quality
-from cosam_core.model import Model
+from cosam_core.grasp_quality import squeeze_balance, triangle_quality
+from cosam_core.model import Model, ObjectModel
 from cosam_msgs.action import Manipulate
 from cosam_msgs.msg import ContactArray, ManipulationStatus
 from cosam_ros import topics
@@ -342,14 +342,14 @@ class Monitor(Node):
 class Watch:
     """What the run script makes of the monitor's messages while the graph runs.
 
-    radius: the object's radius R [m] (the run's model), for the grasp quality of the
-    contacts; events: [(simulated time [s], text)] of contact losses, returns and the drop,
+    obj: the run's model's object (`cosam_core.model.ObjectModel`), for the grasp quality of
+    the contacts; events: [(simulated time [s], text)] of contact losses, returns and the drop,
     from every contact sample; samples_missed: contact samples whose number was skipped (none
     unless the run script fell CONTACT_QUEUE_DEPTH samples behind).
     """
 
-    def __init__(self, radius: float):
-        self.radius = radius
+    def __init__(self, obj: ObjectModel):
+        self.object = obj
         self.events: list = []
         self.in_contact: dict = {}
         self.dropped_at: Optional[float] = None  # [s] simulated
@@ -386,14 +386,29 @@ class Watch:
             self.events.append((t, f'ball dropped ({touching} finger(s) in contact)'))
 
     def quality_from_contacts(self, monitor: Monitor) -> Optional[float]:
-        """Contact triangle area / its optimum on the ball [-] (footnote 1), or None."""
+        """The grasp quality of the newest contacts [-], or None: on the ball the contact
+        triangle's area / its optimum (footnote 1); on another shape the squeeze balance
+        (`grasp_quality.squeeze_balance`, invariant to the object's orientation), which needs
+        the object's centre: None without an object pose."""
         contacts = monitor.latest('truth_contacts') or monitor.latest('contacts')
         if contacts is None or len(contacts.contacts) != 3:
             return None
         points = np.array(
             [[c.point_world.x, c.point_world.y, c.point_world.z] for c in contacts.contacts]
         )
-        return triangle_quality(points, self.radius)
+        if self.object.shape == 'sphere':
+            return triangle_quality(points, self.object.radius)
+        pose = monitor.latest('pose')
+        if pose is None:
+            return None
+        centre = np.array([pose.pose.position.x, pose.pose.position.y, pose.pose.position.z])
+        normals = np.array(
+            [[c.normal_world.x, c.normal_world.y, c.normal_world.z] for c in contacts.contacts]
+        )
+        try:
+            return squeeze_balance(points - centre, normals, self.object.bounding_radius)
+        except InvalidInputError:  # a contact without a unit normal (out of contact)
+            return None
 
     def status_text(self, monitor: Monitor) -> str:
         t = monitor.sim_time()

@@ -214,7 +214,7 @@ class Run:
         self.done_at: Optional[float] = None  # [s, monotonic] the watch loop ended
         self.sim_at_ready: Optional[float] = None  # [s] simulated, at ready
         self.timeouts_at_ready = 0  # lockstep samples advanced without a command by then
-        self.watch = Watch(model.object.radius)
+        self.watch = Watch(model.object)
         self.goal = None
 
     def on_signal(self, signum: int, frame: object) -> None:

@@ -5,6 +5,8 @@ summary, contact flags read from the CDR bytes exactly as rclpy decodes them."""
 from pathlib import Path
 import time
 
+from geometry_msgs.msg import PoseStamped
+import numpy as np
 import pytest
 import rclpy
 from rclpy.serialization import serialize_message
@@ -20,11 +22,13 @@ from cosam_cli.monitor import (
 )
 from cosam_cli.scenario import load_scenario
 from cosam_cli.summary import RunReport, summary_lines
+from cosam_core.grasp_quality import squeeze_balance_in_coordinates, triangle_quality
 from cosam_core.model import load_model
 from cosam_msgs.msg import Contact, ContactArray, ManipulationStatus
 from cosam_ros import topics
-from cosam_ros.conversions import time_from_sample
+from cosam_ros.conversions import point, time_from_sample, vector3
 import graphutil
+from models import SHAPE_GRASPS
 from rosutil import next_domain_id
 
 T0_NS = 2_000_000
@@ -91,7 +95,7 @@ def rounded(events: list) -> list:
 
 
 def test_watch_sees_a_loss_of_one_sample_and_the_drop():
-    watch = Watch(load_model().object.radius)
+    watch = Watch(load_model().object)
     stream = samples(
         {5: (True, False, True), 9: (True, False, False), 10: (True, False, False)}, 1, 12
     )
@@ -112,6 +116,53 @@ def test_watch_sees_a_loss_of_one_sample_and_the_drop():
     assert watch.samples_missed == 7
     watch.observe(samples({}, 1, 1)[0])  # a restarted simulator: no gap
     assert watch.samples_missed == 7
+
+
+class LatestOnly:
+    """A monitor that holds only its newest messages (`Monitor.latest`)."""
+
+    def __init__(self, **latest):
+        self.messages = latest
+
+    def latest(self, key: str):
+        return self.messages.get(key)
+
+
+def contacts_on(surface, patches_alpha, centre) -> ContactArray:
+    msg = ContactArray()
+    for finger, (patch, alpha) in enumerate(patches_alpha, start=1):
+        geometry = surface.patches[patch].geometry(np.array(alpha))
+        c = Contact(finger=finger, in_contact=True)
+        c.point_world = point(centre + geometry.point)
+        c.normal_world = vector3(-geometry.frame[:, 2])
+        msg.contacts.append(c)
+    return msg
+
+
+def test_the_quality_from_the_contacts_is_the_triangles_on_the_ball_else_the_squeeze_balance():
+    centre = np.array([0.01, -0.02, 0.1])
+    pose = PoseStamped()
+    pose.pose.position = point(centre)
+    # The ball: footnote 1's triangle quality of the contact points.
+    ball = load_model().object
+    on_ball = [(0, (0.0, v)) for v in np.radians([170.0, -50.0, 20.0])]
+    contacts = contacts_on(ball.surface(), on_ball, centre)
+    points = np.array(
+        [[c.point_world.x, c.point_world.y, c.point_world.z] for c in contacts.contacts]
+    )
+    quality = Watch(ball).quality_from_contacts(LatestOnly(contacts=contacts))
+    assert quality == pytest.approx(triangle_quality(points, ball.radius))
+    # The egg: the squeeze balance about its centre, which needs the object's pose.
+    egg = load_model().with_overrides({'object': SHAPE_GRASPS['egg'][0]}).object
+    on_egg = [(0, (0.2, v)) for v in np.radians([170.0, -50.0, 20.0])]
+    contacts = contacts_on(egg.surface(), on_egg, centre)
+    expected, _ = squeeze_balance_in_coordinates(egg.surface(), on_egg, egg.bounding_radius)
+    watch = Watch(egg)
+    assert watch.quality_from_contacts(LatestOnly(contacts=contacts, pose=pose)) == (
+        pytest.approx(expected, abs=1e-12)
+    )
+    assert 0.0 < expected < 1.0
+    assert watch.quality_from_contacts(LatestOnly(contacts=contacts)) is None
 
 
 def test_summary_names_contact_samples_not_seen():
@@ -154,7 +205,7 @@ def test_monitor_takes_every_contact_sample_and_the_newest_status_once_a_tick():
         )
         clock_pub = node.create_publisher(Clock, topics.CLOCK, topics.CLOCK_QOS)
         status_pub = node.create_publisher(ManipulationStatus, topics.STATUS, topics.SENSOR_QOS)
-        watch = Watch(load_model().object.radius)
+        watch = Watch(load_model().object)
         # Until both ends have matched: sample 1 again and again (a re-published sample is
         # no new sample to the watch) until the monitor has it.
         deadline = time.monotonic() + HANG_GUARD

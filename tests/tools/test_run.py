@@ -235,7 +235,7 @@ class StubMonitor:
 
 def test_samples_without_a_command_are_counted_across_a_restart_and_shown():
     monitor = StubMonitor()
-    watch = Watch(load_model().object.radius)
+    watch = Watch(load_model().object)
     assert not monitor.lockstep.heard and 'LOCKSTEP' not in watch.status_text(monitor)
     for count in (0, 1, 2, 0, 1):  # the simulator restarted after its second
         monitor.lockstep.update(count)
