@@ -51,7 +51,9 @@ class BlockLoop:
     `models.SHAPE_GRASPS` (the model with that object, its initial grasp in its own chart);
     height [m] and duration [s] of the lift; contacts_free: the contact motion generator
     climbs the grasp quality (§5), else the contacts are the initial ones; hold: a
-    one-configuration path holding the object where it is (what the nodes do without one).
+    one-configuration path holding the object where it is (what the nodes do without one);
+    start_sample: the lift starts at this sample, the object held where it is before.
+    `in_contact` (3,) holds the tactile contact flags of the last sample measured.
     """
 
     def __init__(
@@ -61,6 +63,7 @@ class BlockLoop:
         hold: bool = False,
         shape: Optional[str] = None,
         height: float = LIFT_HEIGHT,
+        start_sample: int = 0,
     ):
         self.model = model = load_model()
         if shape is None:
@@ -80,7 +83,7 @@ class BlockLoop:
         wrench = object_weight_wrench(start, model.object.mass, hand.gravity)
         self.path = DesiredPath(
             1,
-            0,
+            start_sample,
             list(poses),
             np.tile(eta, (n, 1, 1)),
             np.tile(self.sim.joint_positions(), (n, 1)),
@@ -95,13 +98,14 @@ class BlockLoop:
         self.cmc = CompliantMotionControl(hand, servo_gains(hand), T0)
         self.k = 0
         self.last_grasp = None
+        self.in_contact = None
 
     def measure(self) -> tuple:
         q, _, _ = self.sim.joint_state()
         contacts = self.sim.contacts()
         forces = np.array([c.force_contact for c in contacts])
-        in_contact = np.array([c.in_contact for c in contacts])
-        return q, pose_of(self.sim), forces, in_contact
+        self.in_contact = np.array([c.in_contact for c in contacts])
+        return q, pose_of(self.sim), forces, self.in_contact
 
     def blocks(self, k: int, q, T_world_object, forces, in_contact, clock=time.perf_counter):
         """The blocks of sample k; returns (joint targets, the five block times [s])."""
