@@ -20,7 +20,7 @@ from cosam_core.inverse_kinematics import grasp_configuration
 from cosam_msgs.action import Manipulate
 from cosam_msgs.msg import Contact, ContactArray, GraspPath, ManipulationStatus
 from cosam_planner.feasibility import CollisionScene, FeasibilityChecker, Obstacle
-from cosam_planner.planner_node import obstacle_from_marker
+from cosam_planner.messages import obstacle_from_marker
 from cosam_ros import topics
 from cosam_ros.conversions import nanoseconds, pose_from_se3, se3_from_pose
 from graphutil import log_text, node_command, running_nodes

@@ -28,7 +28,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from cosam_msgs.action import Manipulate
 from cosam_msgs.msg import GraspPath, ManipulationStatus
 from cosam_planner.feasibility import CollisionScene
-from cosam_planner.planner_node import obstacle_from_marker
+from cosam_planner.messages import obstacle_from_marker
 from cosam_ros import topics
 from cosam_ros.conversions import nanoseconds, pose_from_se3, se3_from_pose
 from graphutil import (

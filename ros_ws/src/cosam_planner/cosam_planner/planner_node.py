@@ -54,7 +54,7 @@ import threading
 import time
 from typing import Optional
 
-from geometry_msgs.msg import PoseStamped, Wrench
+from geometry_msgs.msg import PoseStamped
 import numpy as np
 import rclpy
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
@@ -69,15 +69,14 @@ from visualization_msgs.msg import Marker, MarkerArray
 from cosam_core.exceptions import CosamError, InvalidInputError
 from cosam_core.hand_model import load_hand_model
 from cosam_msgs.action import Manipulate
-from cosam_msgs.msg import GraspConfiguration, GraspPath, ManipulationStatus
+from cosam_msgs.msg import GraspPath, ManipulationStatus
 from cosam_planner.feasibility import (
     CollisionScene,
     FeasibilityChecker,
     FeasibilityConfig,
-    GraspState,
-    Obstacle,
 )
 from cosam_planner.inputs import FINAL_STATES, PlannerInputs, status_of_path
+from cosam_planner.messages import configuration_message, obstacle_from_marker
 from cosam_planner.planning import (
     INVALID_GOAL,
     STOPPED,
@@ -87,7 +86,7 @@ from cosam_planner.planning import (
     check_goal,
 )
 from cosam_ros import topics
-from cosam_ros.conversions import NANOSECONDS, pose_from_se3, se3_from_pose
+from cosam_ros.conversions import NANOSECONDS
 from cosam_ros.main import DrainingMultiThreadedExecutor, run
 from cosam_ros.model import ModelAgreement, declare_model
 from cosam_ros.parameters import ParameterError, ParameterSpec, declare_parameters
@@ -727,48 +726,6 @@ class PlannerNode(Node):
             Manipulate.Result.UNREACHABLE,
             f'obstacles block the path ({why}) and replanning failed: {reason}',
         )
-
-
-def configuration_message(state: GraspState) -> GraspConfiguration:
-    """c = (g_po, η, θ, F) as a GraspConfiguration (η 5 per finger, F in the object frame)."""
-    F = np.asarray(state.object_wrench, dtype=float)
-    wrench = Wrench()
-    wrench.force.x, wrench.force.y, wrench.force.z = (float(v) for v in F[:3])
-    wrench.torque.x, wrench.torque.y, wrench.torque.z = (float(v) for v in F[3:])
-    return GraspConfiguration(
-        object_pose=pose_from_se3(state.object_pose),
-        contact_coordinates=np.asarray(state.contact_coordinates, dtype=float).ravel().tolist(),
-        joint_positions=np.asarray(state.joint_positions, dtype=float).tolist(),
-        object_wrench=wrench,
-    )
-
-
-def obstacle_from_marker(marker: Marker) -> Obstacle:
-    """A CUBE, SPHERE or CYLINDER marker (frame 'world') as an Obstacle; ValueError otherwise.
-
-    scale is the marker's full extent [m]: a box of half extents scale / 2; a sphere of radius
-    scale.x / 2 (an ellipsoid if the scales differ); a cylinder of radius max(scale.x,
-    scale.y) / 2 (an elliptic one is enclosed) and half height scale.z / 2, axis along z.
-    """
-    if marker.header.frame_id != topics.WORLD_FRAME:
-        raise ValueError(f'frame {marker.header.frame_id!r} is not {topics.WORLD_FRAME!r}')
-    scale = np.array([marker.scale.x, marker.scale.y, marker.scale.z], dtype=float)
-    if not np.all(np.isfinite(scale)) or np.any(scale <= 0.0):
-        raise ValueError(f'scale {scale.tolist()} must be positive [m]')
-    pose = se3_from_pose(marker.pose)
-    name = f'marker:{marker.ns}/{marker.id}'
-    if marker.type == Marker.CUBE:
-        return Obstacle(name, 'box', tuple(scale / 2.0), pose)
-    if marker.type == Marker.SPHERE:
-        if np.allclose(scale, scale[0]):
-            return Obstacle(name, 'sphere', (scale[0] / 2.0,), pose)
-        return Obstacle(name, 'ellipsoid', tuple(scale / 2.0), pose)
-    if marker.type == Marker.CYLINDER:
-        return Obstacle(name, 'cylinder', (max(scale[0], scale[1]) / 2.0, scale[2] / 2.0), pose)
-    raise ValueError(
-        f'marker type {marker.type} is not an obstacle shape (CUBE {Marker.CUBE}, '
-        f'SPHERE {Marker.SPHERE}, CYLINDER {Marker.CYLINDER})'
-    )
 
 
 def main(args=None):
