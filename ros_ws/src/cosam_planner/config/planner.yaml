@@ -1,5 +1,5 @@
 # Parameters of the cosam_planner planner node (descriptions and ranges:
-# `cosam_planner/planner_node.py`, PARAMETERS). Units: SI, angles in radians.
+# `cosam_planner/parameters.py`, PARAMETERS). Units: SI, angles in radians.
 planner:
   ros__parameters:
     use_sim_time: true
