@@ -17,6 +17,7 @@ from cosam_controller.blocks import (
 from cosam_controller.safety import GraspMonitor
 from cosam_controller.servo import servo_gains
 from cosam_core.contact_models import cone_margin
+from cosam_core.contact_motion import contact_quality
 from cosam_core.grasp_model import object_weight_wrench
 from cosam_core.grasp_quality import (
     contact_triangle_quality,
@@ -28,7 +29,7 @@ from cosam_core.screws import screw_trajectory
 from cosam_core.surfaces import Ellipsoid
 from cosam_core.tip_contacts import TipContacts
 from cosam_sim.simulation import HandSimulation, SimulationConfig
-from models import MODEL, SECTION5_FINAL_ETA, SECTION5_INITIAL_ETA, hand
+from models import MODEL, SECTION5_FINAL_ETA, SECTION5_INITIAL_ETA, SHAPE_GRASPS, hand
 
 T0 = 0.002
 R = MODEL.object.radius
@@ -312,3 +313,49 @@ def test_the_balls_blocks_are_the_general_surface_kinematics(measured):
         targets,
         atol=1e-12,
     )
+
+
+@pytest.mark.parametrize('name', ['capsule', 'egg'])
+def test_free_contacts_climb_the_squeeze_balance_on_another_shape(name):
+    """With free contacts on a shape other than the ball the generator climbs the squeeze
+    balance (`contact_quality`), every contact no faster on the surface than
+    max_contact_rate · ℓ; fed back its own contacts (ideal tracking) for 250 samples."""
+    values, eta, patches = SHAPE_GRASPS[name]
+    obj = MODEL.with_overrides({'object': values}).object
+    surface, length = obj.surface(), obj.bounding_radius
+    cmg = ContactMotionGenerator(T0, obj)
+    path = lift_path(pin.SE3(np.eye(3), np.zeros(3)), free=True, eta=eta)
+    eta = np.array(eta, dtype=float)
+    qualities = [contact_quality(surface, patches, eta[:, 0:2], length)]
+    for k in range(250):
+        contacts = TipContacts.checked(surface, hand().tip_radii, eta, cmg.desired_patches)
+        rates = cmg.step(k, contacts, path)
+        for i in range(3):
+            metric = surface.patches[contacts.object_patches[i]].metric(eta[i, 0:2])
+            assert np.linalg.norm(metric @ rates[i, 0:2]) <= cmg.max_contact_rate * length + 1e-12
+        eta[:, 0:2] = cmg.desired_alpha
+        qualities.append(contact_quality(surface, cmg.desired_patches, eta[:, 0:2], length))
+    assert np.all(np.diff(qualities) > 0.0)
+    assert qualities[-1] > qualities[0] + 0.005
+    np.testing.assert_array_equal(eta[:, 0], SHAPE_GRASPS[name][1][:, 0])  # latitudes kept
+
+
+def test_a_desired_contact_on_another_patch_is_compared_in_the_measured_chart():
+    """On the rounded box, a desired contact on the edge +x+y and a measured one on the face
+    +y next to it: the correction of eq. (13) is the desired point's coordinates in the face's
+    chart minus the measured ones."""
+    values, eta, patches = SHAPE_GRASPS['rounded_box']
+    obj = MODEL.with_overrides({'object': values}).object
+    surface = obj.surface()
+    cmg = ContactMotionGenerator(T0, obj, time_constant=0.5)
+    path = lift_path(pin.SE3(np.eye(3), np.zeros(3)), free=True, eta=eta)
+    cmg.step(0, TipContacts.checked(surface, hand().tip_radii, eta, patches), path)
+    face = surface.patch_index({1: 1})
+    edge_alpha = cmg.desired_alpha[2].copy()
+    measured = eta.copy()
+    measured[2, 0:2] = surface.patches[face].coordinates(surface.patches[14].point(edge_alpha))
+    measured[2, 1] -= 0.001  # 1 mm along the face
+    contacts = TipContacts.checked(surface, hand().tip_radii, measured, (1, 3, face))
+    cmg.quality_gain = 0.0  # no ascent: the correction alone
+    rates = cmg.step(1, contacts, path)
+    assert rates[2, 1] == pytest.approx(0.001 / 0.5, rel=1e-9)

@@ -9,7 +9,8 @@ pure closed-loop tests run them directly against the simulator.
 
 - `ObjectMotionGenerator`: V_po^d(k) from g_po^m(k) and g_po^d(k+1), eq. (12).
 - `ContactMotionGenerator`: η̃̇^d(k) = (η̃^d(k+1) − η̃^m(k)) / T0, eq. (13); free contacts climb
-  the grasp quality (contact triangle area, footnote 1); rolling fixes the other rates.
+  the grasp quality (on the ball the contact triangle area of footnote 1, on any other shape
+  the squeeze balance); rolling fixes the other rates.
 - `GraspForceOptimizer`: Problem 2 (eq. (1)–(4)) for F^d(k+1) on the measured grasp.
 - `CompliantMotionControl`: V_pf^d = V_pf^K + K_c (F^d − F^m), eq. (9), (14), (15), then
   inverse kinematics to joint position targets with the limits (7).
@@ -21,7 +22,8 @@ Units: SI, angles in radians; twists [v; ω] (Pinocchio's order); poses are pin.
 world (palm) frame; contact forces in the contact frames of `cosam_core.grasp_map.contact_frame`
 (z along the inward normal) built from world-frame normals. The object and the grasp limits are
 the shared model's (`cosam_core.model.Model`); the grasp force problem is
-`cosam_core.grasp_model.grasp_force_problem`.
+`cosam_core.grasp_model.grasp_force_problem`. Contacts are on the model's object surface, any
+shape (`cosam_core.tip_contacts`: α_o in the charts of its patches).
 """
 
 from dataclasses import dataclass, field
@@ -176,14 +178,14 @@ class ObjectMotionGenerator:
 class ContactMotionGenerator:
     """Eq. (13): desired contact velocities η̇^d(k) from the planned and measured contacts.
 
-    The controlled contact coordinates η̃ are the second coordinates of the contacts' α_o on
-    the object (on the ball and the egg the longitudes, on a capsule's side the angle round
-    it, on a rounded box's face the horizontal one): a four-joint finger has one degree of
-    freedom left once its three no-slip constraints and the object twist are met (12 joints +
-    6 object DOF − 9 constraints = 6 + 3), and it is spent rolling the contact along the
-    object (the spin joint). The first coordinate (the latitude) then follows from the
-    fingers' kinematics; with `control_latitude` (for hands with more joints) it is
-    controlled too. The other rates follow from pure rolling
+    The controlled contact coordinates η̃ are the second coordinates of the contacts' α_o in
+    their patches' charts (on the ball and the egg the longitudes, on a capsule's side the
+    angle round it, on a rounded box's faces ±x the y coordinate, on ±y the z coordinate): a
+    four-joint finger has one degree of freedom left once its three no-slip constraints and
+    the object twist are met (12 joints + 6 object DOF − 9 constraints = 6 + 3), and it is
+    spent rolling the contact along the object (the spin joint). The first coordinate (the
+    latitude) then follows from the fingers' kinematics; with `control_latitude` (for hands
+    with more joints) it is controlled too. The other rates follow from pure rolling
     (`cosam_core.tip_contacts.rolling_rates`, no spin about the normal) on the object's
     surface.
     With a path that fixes the contacts, η̃^d(k+1) comes from the path. With free contacts
