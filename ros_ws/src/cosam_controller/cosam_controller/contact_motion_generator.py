@@ -14,12 +14,18 @@ PARAMETERS = [
         'time_constant', 0.5, 'T_c of the contact correction of eq. (13) [s]', 1e-4, 10.0
     ),
     ParameterSpec(
-        'max_contact_rate', 0.06, 'largest rate of a contact on the object [rad/s]', 0.0, 2.0
+        'max_contact_rate',
+        0.06,
+        'largest rate of a contact on the object [rad/s] (other shapes than the ball: '
+        'a surface speed of this times the object bounding radius)',
+        0.0,
+        2.0,
     ),
     ParameterSpec(
         'quality_gain',
         2.0,
-        'gain of the ascent of the contact triangle area [rad/s per unit relative gradient]',
+        'gain of the ascent of the grasp quality (the ball: contact triangle area, other '
+        'shapes: squeeze balance) [per second, times the gradient in chart units]',
         0.0,
         100.0,
     ),
