@@ -17,6 +17,7 @@ from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker, MarkerArray
 
 from cosam_core.inverse_kinematics import grasp_configuration
+from cosam_core.model import dump_model
 from cosam_msgs.action import Manipulate
 from cosam_msgs.msg import Contact, ContactArray, GraspPath, ManipulationStatus
 from cosam_planner.feasibility import CollisionScene, FeasibilityChecker, Obstacle
@@ -552,3 +553,16 @@ def test_bad_parameters_refuse_to_start(tmp_path):
     assert proc.returncode == 2, proc.stdout + proc.stderr
     lines = [line for line in proc.stdout.splitlines() if 'cannot start' in line]
     assert len(lines) == 1 and 'control_period' in lines[0]
+
+
+def test_a_model_of_another_shape_refuses_to_start(tmp_path):
+    egg = models.MODEL.with_overrides({'object': models.SHAPE_GRASPS['egg'][0]})
+    given = {'model_file': str(dump_model(egg, tmp_path / 'egg.yaml'))}
+    args = node_command('cosam_planner', 'planner_node', PARAMS, given)
+    proc = subprocess.run(
+        args, env=isolated_env(next_domain_id()), capture_output=True, text=True, timeout=60
+    )
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    lines = [line for line in proc.stdout.splitlines() if 'cannot start' in line]
+    assert len(lines) == 1 and 'plans grasps of a ball only' in lines[0], lines
+    assert 'ellipsoid' in lines[0]
