@@ -129,8 +129,8 @@ class PlannerNode(Node):
         if self.model.object.shape != 'sphere':
             # Contacts, feasibility and collisions are planned on the ball's closed forms.
             raise ParameterError(
-                f'model_file: the planner plans grasps of a ball only (object.shape sphere); '
-                f'the object of the model file is a {self.model.object.shape}'
+                'model_file: the planner plans grasps of a ball only (object.shape sphere), '
+                f'not of object.shape {self.model.object.shape}'
             )
         self.period_ns = int(round(p['control_period'] * NANOSECONDS))
         self.hand = load_hand_model()
