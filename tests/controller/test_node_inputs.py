@@ -1,18 +1,25 @@
 """One controller node in this process (tier 2): bad measurements are refused by name, the
 sample is not answered, and the node carries on (the node on the camera pose alone,
-object_pose_source camera, and on the object state estimate)."""
+object_pose_source camera, and on the object state estimate); a node with the egg as the
+model's object measures its grasp on the egg's surface."""
 
 import math
 
 from geometry_msgs.msg import PoseStamped
+import numpy as np
 import pytest
 import rclpy
 from sensor_msgs.msg import JointState
 
+from cosam_controller.contact_motion_generator import ContactMotionGeneratorNode
+from cosam_controller.messages import contact_rates_of
 from cosam_controller.object_motion_generator import ObjectMotionGeneratorNode
 from cosam_core.exceptions import InvalidInputError
+from cosam_core.model import dump_model
 from cosam_msgs.msg import Contact, ContactArray
+from cosam_sim.simulation import HandSimulation, SimulationConfig
 from graphutil import JOINTS
+import models
 
 pytestmark = pytest.mark.ros
 
@@ -139,6 +146,45 @@ def test_the_estimating_node_keeps_good_camera_frames_and_refuses_bad_ones_by_na
         node._on_pose(zero)
         assert list(node._frames) == [3]
         assert node._frames[3].translation[2] == pytest.approx(0.09)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def test_the_contact_motion_generator_node_rolls_contacts_on_an_egg(tmp_path):
+    """With the egg as the model's object (model_file), the node measures the simulated egg
+    grasp on the egg's surface (α_o in its chart, within 1e-3 rad of the tactile one) and answers
+    the sample: zero rates, the hold path keeping the contacts it measured."""
+
+    values, eta, patches = models.SHAPE_GRASPS['egg']
+    model = models.MODEL.with_overrides({'object': values})
+    sim = HandSimulation(SimulationConfig(object=model.object))
+    sim.reset_grasp(eta, object_patches=patches)
+    path = dump_model(model, tmp_path / 'egg.yaml')
+    rclpy.init(args=[*CAMERA_ONLY, '-p', f'model_file:={path}'])
+    node = ContactMotionGeneratorNode()
+    try:
+        published = []
+        node.publisher.publish = published.append
+        q, _, _ = sim.joint_state()
+        position, quat = sim.object_pose(noisy=False)
+
+        def grasp(values: dict) -> None:
+            values['joint_states'].position = q.tolist()
+            pose = values['pose'].pose
+            pose.position.x, pose.position.y, pose.position.z = position.tolist()
+            o = pose.orientation
+            o.x, o.y, o.z, o.w = quat.tolist()
+
+        sample = inputs()
+        grasp(sample)
+        measured = node.measured_grasp(sample)
+        tactile = np.array([c.contact_coordinates for c in sim.contacts(noisy=False)])
+        np.testing.assert_allclose(measured.eta[:, 0:2], tactile[:, 0:2], atol=1e-3)
+        node._on_sample(7, sample)
+        assert len(published) == 1
+        # The hold path is the grasp measured at this sample: no contact motion.
+        np.testing.assert_allclose(contact_rates_of(published[0]), 0.0, atol=1e-12)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

@@ -346,6 +346,8 @@ class ControllerNode(Node):
                     frame = id(refs[2])
                 key = ('measured_grasp', id(refs[0]), id(refs[1]), frame, self.model.object)
                 grasp = self.bus.shared(key, refs, lambda: self.measured_grasp(inputs))
+                # Whichever node computed it, the next sample starts from these contacts.
+                self._last_contacts = grasp.contacts
         except EstimatorNotReadyError:
             self._waiting = (k, inputs)  # computed when the first camera frame comes
             return
