@@ -8,7 +8,7 @@ import pytest
 
 from cosam_core import surface_kinematics as sk
 from cosam_core.contact_kinematics import wrap_angle
-from cosam_core.exceptions import InvalidInputError
+from cosam_core.exceptions import InvalidInputError, KinematicsError
 from cosam_core.surfaces import Capsule, Ellipsoid, Sphere
 from cosam_core.tip_contacts import (
     TipContacts,
@@ -195,3 +195,25 @@ def test_bad_contacts_are_refused_in_one_line() -> None:
         fingertip_twists(contacts, np.zeros(6), np.zeros((2, 5)))
     with pytest.raises(InvalidInputError, match='alpha_o_rate must be'):
         rolling_rates(contacts, np.zeros(3))
+
+
+def test_a_warm_start_that_fails_falls_back_to_the_default_start(monkeypatch) -> None:
+    """When Newton's method fails from the last contact (KinematicsError, e.g. after a jump of
+    the pose), the contacts are found from the default start."""
+    egg = SHAPES['egg'].surface()
+    _, eta, patches = models.SHAPE_GRASPS['egg']
+    rotations, positions = tips_at(egg, eta, patches, np.zeros(3))
+    solve, starts = sk.contact_coordinates, []
+
+    def failing_when_warm(*args, **kwargs):
+        warm = len(args) > 4 and args[4] is not None
+        starts.append(warm)
+        if warm:
+            raise KinematicsError('did not converge', args[4])
+        return solve(*args, **kwargs)
+
+    monkeypatch.setattr(sk, 'contact_coordinates', failing_when_warm)
+    stale = TipContacts.checked(egg, RADII, eta, patches)
+    contacts, _, _ = measure_tip_contacts(T_WORLD_OBJECT, rotations, positions, egg, RADII, stale)
+    assert starts == [True, False] * 3
+    assert_same_contacts(contacts.eta, eta, 1e-10)

@@ -29,7 +29,7 @@ import pinocchio as pin
 
 from cosam_core import contact_kinematics as ck
 from cosam_core import surface_kinematics as sk
-from cosam_core.exceptions import InvalidInputError
+from cosam_core.exceptions import InvalidInputError, KinematicsError
 from cosam_core.surfaces import Sphere, Surface
 
 
@@ -146,7 +146,8 @@ def measure_tip_contacts(
     the surfaces along the normal (MuJoCo's convention), and the normal from the tip into the
     object are in the world frame. On the ball: `contact_kinematics.contact_points_of_tips`
     and `contact_coordinates_of_tips`. Otherwise `surface_kinematics.contact_coordinates`
-    per tip, from `previous` (the last sample's contacts, e.g.) when given.
+    per tip, from `previous` (the last sample's contacts, e.g.) when given, else (or if
+    Newton's method fails from there) from its default start; KinematicsError if that fails.
     """
     tip_radii = np.asarray(tip_radii, dtype=float)
     if closed_form(object_surface):
@@ -170,13 +171,19 @@ def measure_tip_contacts(
     for i in range(k):
         tip = tip_surface(float(tip_radii[i]))
         T_world_tip = pin.SE3(np.asarray(R_world_tips[i]), np.asarray(p_world_tips[i]))
-        contact = sk.contact_coordinates(
-            T_world_object,
-            T_world_tip,
-            object_surface,
-            tip,
-            None if previous is None else previous.contact(i),
-        )
+        try:
+            contact = sk.contact_coordinates(
+                T_world_object,
+                T_world_tip,
+                object_surface,
+                tip,
+                None if previous is None else previous.contact(i),
+            )
+        except KinematicsError:
+            if previous is None:
+                raise
+            # The last contact too far off (a jump of the pose): from the default start.
+            contact = sk.contact_coordinates(T_world_object, T_world_tip, object_surface, tip)
         eta[i], gaps[i] = contact.eta, contact.gap
         patches.append(contact.object_patch)
         points[i], normals[i] = sk.contact_point_and_normal(
