@@ -176,23 +176,30 @@ class Monitor(Node):
         'contacts': (topics.CONTACTS, ContactArray),
         'truth_contacts': (topics.GROUND_TRUTH_CONTACTS, ContactArray),
         'pose': (topics.OBJECT_POSE, PoseStamped),
+        'truth_pose': (topics.GROUND_TRUTH_OBJECT_POSE, PoseStamped),
     }
 
     def __init__(self, ground_truth: bool, need_pose: bool, model: Model, context=None):
         """Subscribes (raw, taken by hand: see the module docstring) to /clock, /cosam/status,
-        one contact topic (the ground truth if `ground_truth`; every sample) and, if
-        `need_pose`, /object/pose until released; publishes `model`, the run's, on
-        /cosam/model (latched) and listens to the nodes'. `context`: rclpy's (default) or
-        a private one."""
+        one contact topic (the ground truth if `ground_truth`; every sample), if `need_pose`
+        /object/pose until released, and, when `model`'s object is not the ball, the object
+        pose of the contacts' source for the whole run (`centre_key`: the grasp quality of
+        another shape needs its centre); publishes `model`, the run's, on /cosam/model
+        (latched) and listens to the nodes'. `context`: rclpy's (default) or a private one."""
         super().__init__(NODE_NAME, context=context)
         self._raw = {}  # key -> the newest message taken (CDR bytes)
         self._decoded = {}  # key -> that message decoded
         self._polled = {}  # key -> subscription
         self.contacts_key = 'truth_contacts' if ground_truth else 'contacts'
+        self.centre_key = (
+            None if model.object.is_ball else ('truth_pose' if ground_truth else 'pose')
+        )
         self.contact_flags = ContactFlags()
         self.contact_samples: list = []  # ContactSample of every sample since the last take
         by_hand = OnDemandGroup()
-        for key in ['clock', 'status', self.contacts_key] + (['pose'] if need_pose else []):
+        keys = ['clock', 'status', self.contacts_key, self.centre_key]
+        keys += ['pose'] if need_pose else []
+        for key in dict.fromkeys(k for k in keys if k is not None):
             topic, cls = self.TOPICS[key]
             qos = CONTACT_QUEUE_QOS if key == self.contacts_key else LATEST_QOS
             self._polled[key] = self.create_subscription(
@@ -223,7 +230,10 @@ class Monitor(Node):
         )
 
     def release(self, key: str) -> None:
-        """Stop listening to `key` (TOPICS) (less work for the run script)."""
+        """Stop listening to `key` (TOPICS) (less work for the run script); the object pose of
+        `centre_key` stays."""
+        if key == self.centre_key:
+            return
         sub = self._polled.pop(key, None)
         if sub is not None:
             self.destroy_subscription(sub)
@@ -389,16 +399,17 @@ class Watch:
         """The grasp quality of the newest contacts [-], or None: on the ball the contact
         triangle's area / its optimum (footnote 1); on another shape the squeeze balance
         (`grasp_quality.squeeze_balance`, invariant to the object's orientation), which needs
-        the object's centre: None without an object pose."""
+        the object's centre, from the pose of the contacts' source (`Monitor.centre_key`):
+        None until one came."""
         contacts = monitor.latest('truth_contacts') or monitor.latest('contacts')
         if contacts is None or len(contacts.contacts) != 3:
             return None
         points = np.array(
             [[c.point_world.x, c.point_world.y, c.point_world.z] for c in contacts.contacts]
         )
-        if self.object.shape == 'sphere':
+        if self.object.is_ball:
             return triangle_quality(points, self.object.radius)
-        pose = monitor.latest('pose')
+        pose = monitor.latest(monitor.centre_key)
         if pose is None:
             return None
         centre = np.array([pose.pose.position.x, pose.pose.position.y, pose.pose.position.z])

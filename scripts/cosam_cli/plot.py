@@ -88,7 +88,7 @@ def min_span(ax, span: float) -> None:
 
 def _object_text(obj) -> str:
     """The object's shape and sizes for a note: 'R = 35 mm' for the ball."""
-    if obj.shape == 'sphere':
+    if obj.is_ball:
         return f'R = {1e3 * obj.radius:g} mm'
     sizes = ', '.join(
         f'{name} {np.round(1e3 * np.asarray(value), 3).tolist()} mm'
@@ -127,7 +127,7 @@ class Plotter:
             rec.pose_series(self.decoded[pose_topic]) if pose_topic in self.decoded else None
         )
         self.model = self._model(model_file)
-        self.is_ball = self.model.object.shape == 'sphere'
+        self.is_ball = self.model.object.is_ball
         self.radius = self.model.object.radius  # R [m]; None for other shapes
         self._surface_paths = None
 

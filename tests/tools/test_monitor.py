@@ -7,6 +7,7 @@ import time
 
 from geometry_msgs.msg import PoseStamped
 import numpy as np
+import pinocchio as pin
 import pytest
 import rclpy
 from rclpy.serialization import serialize_message
@@ -119,7 +120,10 @@ def test_watch_sees_a_loss_of_one_sample_and_the_drop():
 
 
 class LatestOnly:
-    """A monitor that holds only its newest messages (`Monitor.latest`)."""
+    """A monitor that holds only its newest messages (`Monitor.latest`), the object pose as
+    the ground truth's."""
+
+    centre_key = 'truth_pose'
 
     def __init__(self, **latest):
         self.messages = latest
@@ -128,13 +132,16 @@ class LatestOnly:
         return self.messages.get(key)
 
 
-def contacts_on(surface, patches_alpha, centre) -> ContactArray:
+def contacts_on(surface, patches_alpha, centre, R=None) -> ContactArray:
+    """Contacts at (patch, α) of `surface`, the object at `centre` [m] turned by R (None:
+    not turned)."""
+    R = np.eye(3) if R is None else R
     msg = ContactArray()
     for finger, (patch, alpha) in enumerate(patches_alpha, start=1):
         geometry = surface.patches[patch].geometry(np.array(alpha))
         c = Contact(finger=finger, in_contact=True)
-        c.point_world = point(centre + geometry.point)
-        c.normal_world = vector3(-geometry.frame[:, 2])
+        c.point_world = point(centre + R @ geometry.point)
+        c.normal_world = vector3(-R @ geometry.frame[:, 2])
         msg.contacts.append(c)
     return msg
 
@@ -152,16 +159,18 @@ def test_the_quality_from_the_contacts_is_the_triangles_on_the_ball_else_the_squ
     )
     quality = Watch(ball).quality_from_contacts(LatestOnly(contacts=contacts))
     assert quality == pytest.approx(triangle_quality(points, ball.radius))
-    # The egg: the squeeze balance about its centre, which needs the object's pose.
+    # The egg: the squeeze balance about its centre, which needs the object's pose (not its
+    # orientation: the egg turned 40° about a tilted axis gives the same).
     egg = load_model().with_overrides({'object': SHAPE_GRASPS['egg'][0]}).object
     on_egg = [(0, (0.2, v)) for v in np.radians([170.0, -50.0, 20.0])]
-    contacts = contacts_on(egg.surface(), on_egg, centre)
     expected, _ = squeeze_balance_in_coordinates(egg.surface(), on_egg, egg.bounding_radius)
-    watch = Watch(egg)
-    assert watch.quality_from_contacts(LatestOnly(contacts=contacts, pose=pose)) == (
-        pytest.approx(expected, abs=1e-12)
-    )
     assert 0.0 < expected < 1.0
+    watch = Watch(egg)
+    turned = pin.exp3(np.radians(40.0) * np.array([0.6, 0.0, 0.8]))
+    for R in (np.eye(3), turned):
+        contacts = contacts_on(egg.surface(), on_egg, centre, R)
+        quality = watch.quality_from_contacts(LatestOnly(contacts=contacts, truth_pose=pose))
+        assert quality == pytest.approx(expected, abs=1e-12)
     assert watch.quality_from_contacts(LatestOnly(contacts=contacts)) is None
 
 

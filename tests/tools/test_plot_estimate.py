@@ -8,11 +8,9 @@ from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from matplotlib import image
 import numpy as np
 from pytest import approx
-from rclpy.serialization import serialize_message
+from toolutil import RecordingWriter
 
-from cosam_cli.mcap_storage import McapStorage
 from cosam_cli.plot import plot_recording
-from cosam_cli.ros2msg import full_definition
 from cosam_ros import topics
 from cosam_ros.conversions import time_from_sample
 
@@ -22,13 +20,10 @@ BLUE = (31, 119, 180)  # tab:blue, the x curve
 
 
 def write_recording(path, estimate: bool = True) -> None:
-    storage = McapStorage(path)
-    channels = {}
+    storage = RecordingWriter(path)
 
     def write(topic: str, type_name: str, msg, k: int) -> None:
-        if topic not in channels:
-            channels[topic] = storage.add_topic(topic, type_name, full_definition(type_name))
-        storage.write(channels[topic], serialize_message(msg), k * PERIOD_NS, k * PERIOD_NS)
+        storage.write(topic, type_name, msg, k * PERIOD_NS)
 
     for k in range(SAMPLES):
         stamp = time_from_sample(k, PERIOD_NS)

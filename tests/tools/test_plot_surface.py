@@ -12,13 +12,11 @@ from matplotlib import image
 import numpy as np
 import pinocchio as pin
 import pytest
-from rclpy.serialization import serialize_message
+from toolutil import RecordingWriter
 
 from cosam_cli import plot_surface
 from cosam_cli import recording as rec
-from cosam_cli.mcap_storage import McapStorage
 from cosam_cli.plot import SURFACE_PATHS_FIGURE, plot_recording
-from cosam_cli.ros2msg import full_definition
 from cosam_core.grasp_quality import squeeze_balance
 from cosam_core.model import dump_model, load_model
 from cosam_msgs.msg import Contact, ContactArray
@@ -66,13 +64,10 @@ def chart_paths(surface, name: str) -> tuple:
 
 
 def write_recording(path, surface, name: str) -> None:
-    storage = McapStorage(path)
-    channels = {}
+    storage = RecordingWriter(path)
 
     def write(topic: str, type_name: str, msg, k: int) -> None:
-        if topic not in channels:
-            channels[topic] = storage.add_topic(topic, type_name, full_definition(type_name))
-        storage.write(channels[topic], serialize_message(msg), k * PERIOD_NS, k * PERIOD_NS)
+        storage.write(topic, type_name, msg, k * PERIOD_NS)
 
     patches, _, points = chart_paths(surface, name)
     for k in range(SAMPLES):

@@ -16,13 +16,10 @@ import mujoco
 import numpy as np
 from PIL import Image
 import pytest
-from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
-from toolutil import run_cosam, tool_env
+from toolutil import RecordingWriter, run_cosam, tool_env
 
-from cosam_cli.mcap_storage import McapStorage
 from cosam_cli.render import DEFAULT_FPS, DEFAULT_SIZE, EXIT_TRUNCATED
-from cosam_cli.ros2msg import full_definition
 from cosam_cli.scenario import load_scenario
 from cosam_cli.summary import RENDER_FRAMES, RunReport, render_run, summary_lines
 from cosam_core.grasp_map import contact_frame
@@ -103,14 +100,10 @@ def write_recording(
     `model` (default: the default model) on /cosam/model; the contacts are on the ball."""
     _, names, q, _ = home()
     # Small chunks, as the recorder's periodic flushes make: a cut file keeps its first ones.
-    storage = McapStorage(path, chunk_size=CHUNK_SIZE)
-    channels = {}
+    storage = RecordingWriter(path, chunk_size=CHUNK_SIZE)
 
     def write(topic: str, type_name: str, msg, t: float) -> None:
-        if topic not in channels:
-            channels[topic] = storage.add_topic(topic, type_name, full_definition(type_name))
-        stamp = int(round(t * 1e9))
-        storage.write(channels[topic], serialize_message(msg), stamp, stamp)
+        storage.write(topic, type_name, msg, int(round(t * 1e9)))
 
     if with_model:
         recorded = model if model is not None else load_model()

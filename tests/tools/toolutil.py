@@ -12,7 +12,10 @@ from mcap.exceptions import McapError
 from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
+from rclpy.serialization import serialize_message
 
+from cosam_cli.mcap_storage import McapStorage
+from cosam_cli.ros2msg import full_definition
 from rosutil import REPO, isolated_env, managed_process, python_args, wait_for
 
 SCRIPTS = REPO / 'scripts'
@@ -107,3 +110,26 @@ def assert_same(expected: object, actual: object, path: str = 'msg') -> None:
         assert len(actual_items) == len(expected_items), f'{path}: length differs'
         for i, (e, a) in enumerate(zip(expected_items, actual_items, strict=True)):
             assert_same(e, a, f'{path}[{i}]')
+
+
+class RecordingWriter:
+    """An MCAP recording written as the recorder writes it (cosam_cli.mcap_storage), one
+    channel per topic made on its first message: `write(topic, type_name, msg, stamp_ns)`
+    serialises a ROS message with rclpy and logs it at stamp_ns [ns]; `close()` ends the
+    file. chunk_size [bytes]: the storage's (None: its default)."""
+
+    def __init__(self, path: Path, chunk_size=None):
+        self.storage = (
+            McapStorage(path) if chunk_size is None else McapStorage(path, chunk_size=chunk_size)
+        )
+        self.channels: dict = {}
+
+    def write(self, topic: str, type_name: str, msg, stamp_ns: int) -> None:
+        if topic not in self.channels:
+            self.channels[topic] = self.storage.add_topic(
+                topic, type_name, full_definition(type_name)
+            )
+        self.storage.write(self.channels[topic], serialize_message(msg), stamp_ns, stamp_ns)
+
+    def close(self) -> None:
+        self.storage.close()

@@ -139,6 +139,12 @@ class ObjectModel:
         return {'shape': self.shape, **self.sizes, 'mass': self.mass, 'friction': self.friction}
 
     @property
+    def is_ball(self) -> bool:
+        """Whether the object is the paper's ball (shape sphere): the shape of footnote 1's
+        triangle quality and of the planner."""
+        return self.shape == 'sphere'
+
+    @property
     def bounding_radius(self) -> float:
         """Radius [m] of the smallest ball about the centre that holds the object: the length
         that turns the object's torques into forces (e.g. in `grasp_quality.squeeze_balance`)."""

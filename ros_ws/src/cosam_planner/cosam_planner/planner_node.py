@@ -126,7 +126,7 @@ class PlannerNode(Node):
         p = declare_parameters(self, PARAMETERS)
         self.params = p
         self.model = declare_model(self)
-        if self.model.object.shape != 'sphere':
+        if not self.model.object.is_ball:
             # Contacts, feasibility and collisions are planned on the ball's closed forms.
             raise ParameterError(
                 'model_file: the planner plans grasps of a ball only (object.shape sphere), '

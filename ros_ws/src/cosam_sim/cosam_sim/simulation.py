@@ -183,8 +183,7 @@ class HandSimulation:
         # The object's and a tip's surface for the contact geometry of a shape other than the
         # ball (None: the ball's closed-form geometry).
         shape = config.object
-        ball = shape.shape == 'sphere'
-        self._surfaces = None if ball else (shape.surface(), Sphere(self.tip_radius))
+        self._surfaces = None if shape.is_ball else (shape.surface(), Sphere(self.tip_radius))
         self._jacp = np.zeros((2, 3, self.model.nv))  # mj_jac's output, tip and ball
         self.targets = self.joint_positions().copy()
         self._apply_spin_locks()
@@ -197,7 +196,7 @@ class HandSimulation:
         spec = mujoco.MjSpec.from_file(str(scene_path(config.scene)))
         spec.option.timestep = config.timestep
         ball, shape = spec.geom(BALL_GEOM), config.object
-        if shape.shape == 'sphere':
+        if shape.is_ball:
             ball.size[0] = shape.radius
             ball.mass = shape.mass
         else:
