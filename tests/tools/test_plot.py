@@ -24,6 +24,7 @@ FIGURES = (
     'fig4_top_view.png',
     'fig7_contact_trajectories.png',
     'fig8_grasp_forces.png',
+    'contact_paths.png',
     'grasp_quality.png',
     'tracking_error.png',
 )
