@@ -35,7 +35,7 @@ def status(path_id: int, state: int, progress: float = 0.0) -> ManipulationStatu
 def test_the_first_final_status_of_the_path_else_its_newest_is_acted_on():
     running = [status(3, EXECUTING, 0.1), status(3, EXECUTING, 0.2), status(9, SUCCEEDED)]
     assert status_of_path(running, 3, None).progress == 0.2
-    final = [status(3, EXECUTING), status(3, ABORTED), status(3, SUCCEEDED), status(3, 1)]
+    final = [status(3, EXECUTING), status(3, ABORTED), status(3, SUCCEEDED), status(3, EXECUTING)]
     assert status_of_path(final, 3, None).state == ABORTED
     # A final one taken before stays; another path's statuses, or none of this one, change
     # nothing; while no path counts (0: holding for a replan) neither does any status.

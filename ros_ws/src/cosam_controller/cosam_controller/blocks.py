@@ -203,9 +203,12 @@ class ContactMotionGenerator:
     control_period: float  # T0 [s]
     object: ObjectModel  # the shared model's object: its surface and length
     time_constant: float = 0.5  # T_c of the correction [s]
-    max_contact_rate: float = 0.06  # [rad/s] on the object
-    quality_gain: float = 2.0  # α̇ = gain · ∂q/∂α, q = A / A* [1/s]
-    latitude_limit: float = 0.35  # |latitude| band the contacts stay in [rad]
+    # [rad/s] on the ball; other shapes: a surface speed of this times the bounding radius
+    max_contact_rate: float = 0.06
+    # α̇ = gain · ∂q/∂α [1/s]; q the triangle area / its optimum on the ball, else the squeeze
+    # balance
+    quality_gain: float = 2.0
+    latitude_limit: float = 0.35  # |latitude| band the contacts stay in [rad] (the ball)
     joint_limit_margin: float = 0.05  # [rad]
     control_latitude: bool = False
     baseline: bool = False
@@ -287,9 +290,12 @@ class ContactMotionGenerator:
             self.max_contact_rate,
             self.control_latitude,
         )
-        # Leaving: at the band's edge and moving outwards (rate and latitude of one sign).
-        latitude = alpha[:, 0]
-        rate[(np.abs(latitude) >= self.latitude_limit) & (rate[:, 0] * latitude > 0.0), 0] = 0.0
+        if self.object.is_ball:
+            # Leaving the latitude band: at its edge and moving outwards (rate and latitude of
+            # one sign). Another shape's first chart coordinate is no latitude.
+            latitude = alpha[:, 0]
+            leaving = (np.abs(latitude) >= self.latitude_limit) & (rate[:, 0] * latitude > 0.0)
+            rate[leaving, 0] = 0.0
         if q is not None and hand is not None:
             q = np.asarray(q)
             near = np.minimum(q - hand.q_lower, hand.q_upper - q) < self.joint_limit_margin

@@ -30,7 +30,11 @@ PARAMETERS = [
         100.0,
     ),
     ParameterSpec(
-        'latitude_limit', 0.35, 'contacts stay within this latitude band [rad]', 0.0, 1.5
+        'latitude_limit',
+        0.35,
+        'contacts stay within this latitude band [rad] (the ball)',
+        0.0,
+        1.5,
     ),
     ParameterSpec(
         'joint_limit_margin',

@@ -226,23 +226,26 @@ class PlannerInputs:
         self._poses.clear()
         self._joints = self._contacts = None
         with self.clock():
-            self._sensor_readers = [
-                self.node.create_subscription(
-                    message_type,
-                    topic,
-                    unused,
-                    qos,
-                    callback_group=self.group,
-                    raw=True,
-                    event_callbacks=NO_EVENTS,
-                )
+            self.now_ns()  # a /clock reader held already (a silent controller's) is drained:
+            with self._lock:  # only a message at or after this measurement counts
+                self._clock_seen = False
+            try:
                 for message_type, topic, qos in (
                     (self.pose_type, self.pose_topic, FRAMES_QOS),
                     (JointState, topics.JOINT_STATES, topics.SENSOR_DATA_QOS),
                     (ContactArray, topics.CONTACTS, topics.SENSOR_DATA_QOS),
-                )
-            ]
-            try:
+                ):
+                    self._sensor_readers.append(
+                        self.node.create_subscription(
+                            message_type,
+                            topic,
+                            unused,
+                            qos,
+                            callback_group=self.group,
+                            raw=True,
+                            event_callbacks=NO_EVENTS,
+                        )
+                    )
                 yield
             finally:
                 for reader in self._sensor_readers:
