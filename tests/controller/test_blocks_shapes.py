@@ -9,6 +9,7 @@ ball is the reference. Budgets are in samples (T0 = 2 ms); the simulation is det
 
 from block_loop import BlockLoop, pose_of
 import numpy as np
+import pinocchio as pin
 import pytest
 
 import models
@@ -17,8 +18,10 @@ HOLD_SAMPLES = 500  # 1 s held where it is, then the lift
 LIFT_SAMPLES = 500  # 10 mm in 1 s along the palm's z
 SETTLE_SAMPLES = 100  # the last pose held for 0.2 s
 LIFT_HEIGHT = 0.01  # [m]
-HOLD_TOLERANCE = 0.5e-3  # [m] the object moves less than this while held
-PATH_TOLERANCE = 1e-3  # [m] from the desired pose of every sample during the lift
+# About 3x the largest measured (0.023 mm held; 0.164 mm and 0.088 deg off the path).
+HOLD_TOLERANCE = 0.1e-3  # [m] the object moves less than this while held
+PATH_TOLERANCE = 0.5e-3  # [m] from the desired position of every sample during the lift
+TURN_TOLERANCE = np.radians(0.25)  # [rad] from the desired orientation, every sample
 
 
 @pytest.fixture(scope='module', params=['ball', *sorted(models.SHAPE_GRASPS)])
@@ -33,16 +36,19 @@ def run(request) -> dict:
         height=LIFT_HEIGHT,
         start_sample=HOLD_SAMPLES,
     )
-    positions, desired, kept = [], [], True
+    positions, desired, turns, kept = [], [], [], True
     for _ in range(HOLD_SAMPLES + LIFT_SAMPLES + SETTLE_SAMPLES):
         loop.step()
         kept = kept and bool(loop.in_contact.all())
-        positions.append(pose_of(loop.sim, noisy=False).translation)
-        desired.append(loop.path.poses[loop.path.index(loop.k)].translation)
+        true, wanted = pose_of(loop.sim, noisy=False), loop.path.poses[loop.path.index(loop.k)]
+        positions.append(true.translation)
+        desired.append(wanted.translation)
+        turns.append(np.linalg.norm(pin.log3(wanted.rotation.T @ true.rotation)))
     return {
         'name': request.param,
         'positions': np.array(positions),
         'desired': np.array(desired),
+        'turns': np.array(turns),
         'kept': kept,
         'loop': loop,
     }
@@ -55,10 +61,16 @@ def test_the_blocks_hold_the_object_where_it_is(run) -> None:
 
 
 def test_the_blocks_lift_the_object_along_the_straight_path(run) -> None:
-    """10 mm up within PATH_TOLERANCE of the desired pose at every sample, every tip in
-    contact throughout, no other part of the hand touching it and no MuJoCo warning."""
+    """10 mm up within PATH_TOLERANCE and TURN_TOLERANCE of the desired pose at every sample,
+    every tip in contact throughout, no other part of the hand touching it and no MuJoCo
+    warning."""
     error = np.linalg.norm(run['positions'] - run['desired'], axis=1)
+    print(
+        f'{run["name"]}: {1e3 * error.max():.3f} mm, '
+        f'{np.degrees(run["turns"].max()):.3f} deg off the desired pose'
+    )
     assert error.max() < PATH_TOLERANCE, f'{run["name"]}: {1e3 * error.max():.3f} mm off'
+    assert run['turns'].max() < TURN_TOLERANCE, f'{run["name"]}: turned off the path'
     rise = run['positions'][-1, 2] - run['positions'][0, 2]
     assert rise == pytest.approx(LIFT_HEIGHT, abs=PATH_TOLERANCE)
     assert run['kept'], f'{run["name"]}: a tip lost contact'
