@@ -79,7 +79,9 @@ class BlockLoop:
         start = pose_of(self.sim)
         _, poses = screw_trajectory(start, LIFT, height, duration, T0)
         n = len(poses)
-        eta = np.array([c.contact_coordinates for c in self.sim.contacts()])
+        tactile = self.sim.contacts()
+        eta = np.array([c.contact_coordinates for c in tactile])
+        patches = tuple(int(c.object_patch) for c in tactile)
         wrench = object_weight_wrench(start, model.object.mass, hand.gravity)
         self.path = DesiredPath(
             1,
@@ -89,9 +91,12 @@ class BlockLoop:
             np.tile(self.sim.joint_positions(), (n, 1)),
             np.tile(wrench, (n, 1)),
             contacts_free=contacts_free,
+            object_patches=patches,
         )
         if hold:
-            self.path = DesiredPath.hold(start, eta, self.sim.joint_positions(), wrench)
+            self.path = DesiredPath.hold(
+                start, eta, self.sim.joint_positions(), wrench, object_patches=patches
+            )
         self.omg = ObjectMotionGenerator(T0)
         self.cmg = ContactMotionGenerator(T0, model.object)
         self.gfo = GraspForceOptimizer(hand, model)

@@ -359,3 +359,26 @@ def test_a_desired_contact_on_another_patch_is_compared_in_the_measured_chart():
     cmg.quality_gain = 0.0  # no ascent: the correction alone
     rates = cmg.step(1, contacts, path)
     assert rates[2, 1] == pytest.approx(0.001 / 0.5, rel=1e-9)
+
+
+def test_a_fixed_path_contact_on_another_patch_is_compared_in_the_measured_chart():
+    """Fixed contacts: the path holds finger 3 on the rounded box's edge +x+y (patch 14) and
+    it is measured on the face +y next to it, 1 mm along the face from the path's point: the
+    correction of eq. (13) is the path point's coordinates in the face's chart minus the
+    measured ones, not a difference of the two charts' coordinates."""
+    values, eta, patches = SHAPE_GRASPS['rounded_box']
+    obj = MODEL.with_overrides({'object': values}).object
+    surface = obj.surface()
+    cmg = ContactMotionGenerator(T0, obj, time_constant=0.5)
+    path = replace(
+        DesiredPath.hold(pin.SE3.Identity(), eta, np.zeros(12), np.zeros(6)),
+        object_patches=tuple(patches),
+    )
+    face = surface.patch_index({1: 1})
+    measured = np.array(eta, dtype=float)
+    measured[2, 0:2] = surface.patches[face].coordinates(surface.patches[14].point(eta[2, 0:2]))
+    measured[2, 1] -= 0.001  # 1 mm along the face
+    contacts = TipContacts.checked(surface, hand().tip_radii, measured, (1, 3, face))
+    rates = cmg.step(0, contacts, path)
+    assert rates[2, 1] == pytest.approx(0.001 / 0.5, rel=1e-9)
+    np.testing.assert_allclose(rates[0:2, 0:2], 0.0, atol=1e-12)  # the others where they are

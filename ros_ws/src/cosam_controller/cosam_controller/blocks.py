@@ -83,7 +83,9 @@ class DesiredPath:
     configuration holds, after the end the last one. poses: list of pin.SE3 (world);
     contact_coordinates: (N, 3, 5) [rad]; joint_positions: (N, 12) [rad]; wrenches: (N, 6)
     F^d = G x, the wrench the fingers apply to the object [N, N·m], object frame.
-    contacts_free: the contact motion generator may move the contacts (§5).
+    contacts_free: the contact motion generator may move the contacts (§5). object_patches:
+    the patch of the object's surface each contact's α_o is on (None: patch 0 for all, as on
+    the ball and in a GraspPath).
     """
 
     path_id: int
@@ -93,6 +95,7 @@ class DesiredPath:
     joint_positions: np.ndarray
     wrenches: np.ndarray
     contacts_free: bool = True
+    object_patches: Optional[tuple] = None
 
     def __post_init__(self) -> None:
         n = len(self.poses)
@@ -132,8 +135,10 @@ class DesiredPath:
         wrench: np.ndarray,
         path_id: int = 0,
         start_sample: int = 0,
+        object_patches: Optional[tuple] = None,
     ) -> 'DesiredPath':
-        """A one-configuration path: hold the object where it is."""
+        """A one-configuration path: hold the object where it is (its contacts' α_o on
+        `object_patches`)."""
         return cls(
             path_id,
             start_sample,
@@ -142,6 +147,7 @@ class DesiredPath:
             np.asarray(q)[None],
             np.asarray(wrench)[None],
             contacts_free=False,
+            object_patches=object_patches,
         )
 
 
@@ -233,12 +239,19 @@ class ContactMotionGenerator:
                 self.desired_alpha = alpha_measured.copy()
                 self.desired_patches = contacts.object_patches
             moved = self.desired_alpha + self.control_period * self.quality_rate(q, hand)
-            alpha_desired = self._in_measured_charts(self.desired_alpha, contacts)
-            alpha_next = self._in_measured_charts(moved, contacts)
+            alpha_desired = self._in_measured_charts(
+                self.desired_alpha, self.desired_patches, contacts
+            )
+            alpha_next = self._in_measured_charts(moved, self.desired_patches, contacts)
             self._advance(moved)
         else:
-            alpha_desired = path.contact_coordinates[path.index(k), :, 0:2]
-            alpha_next = path.contact_coordinates[path.index(k + 1), :, 0:2]
+            patches = path.object_patches or (0,) * len(alpha_measured)
+            alpha_desired = self._in_measured_charts(
+                path.contact_coordinates[path.index(k), :, 0:2], patches, contacts
+            )
+            alpha_next = self._in_measured_charts(
+                path.contact_coordinates[path.index(k + 1), :, 0:2], patches, contacts
+            )
             self.desired_alpha = None
         alpha_rate = contact_rate_command(
             alpha_desired, alpha_next, alpha_measured, self.control_period, self.time_constant
@@ -261,16 +274,16 @@ class ContactMotionGenerator:
         self.desired_alpha = np.array([m.alpha for m in moved])
         self.desired_patches = tuple(m.patch for m in moved)
 
-    def _in_measured_charts(self, alpha: np.ndarray, contacts: TipContacts) -> np.ndarray:
-        """The desired α (k, 2) on `desired_patches`, each in the chart of the measured
-        contact's patch (its extended chart: the point's coordinates there)."""
-        if self.desired_patches == contacts.object_patches:
+    def _in_measured_charts(
+        self, alpha: np.ndarray, patches: tuple, contacts: TipContacts
+    ) -> np.ndarray:
+        """The desired α (k, 2) on `patches`, each in the chart of the measured contact's
+        patch (its extended chart: the point's coordinates there)."""
+        if tuple(patches) == tuple(contacts.object_patches):
             return alpha
         surface = self.object.surface()
         result = np.array(alpha, dtype=float)
-        for i, (mine, theirs) in enumerate(
-            zip(self.desired_patches, contacts.object_patches, strict=True)
-        ):
+        for i, (mine, theirs) in enumerate(zip(patches, contacts.object_patches, strict=True)):
             if mine != theirs:
                 point = surface.patches[mine].point(alpha[i])
                 result[i] = surface.patches[theirs].coordinates(point)

@@ -361,7 +361,12 @@ class ControllerNode(Node):
                 grasp.T_world_object, self.model.object.mass, self.hand.gravity
             )
             self.path = DesiredPath.hold(
-                grasp.T_world_object, grasp.eta, grasp.q, wrench, start_sample=k
+                grasp.T_world_object,
+                grasp.eta,
+                grasp.q,
+                wrench,
+                start_sample=k,
+                object_patches=grasp.contacts.object_patches,
             )
         try:
             self.compute(k, inputs, grasp, self.path)
