@@ -28,6 +28,7 @@ class Tactile:
     contact_coordinates: np.ndarray = field(default_factory=lambda: np.zeros(5))
     friction_use: float = 0.0
     slip_speed: float = 0.0
+    object_patch: int = 0
 
 
 def contacts(fingers=(1, 2, 3), seed=0) -> list:
@@ -44,6 +45,7 @@ def contacts(fingers=(1, 2, 3), seed=0) -> list:
             contact_coordinates=rng.normal(size=5),
             friction_use=float(rng.uniform()),
             slip_speed=float(rng.uniform()),
+            object_patch=int(rng.integers(0, 26)),
         )
         for f in fingers
     ]
@@ -63,7 +65,7 @@ def test_the_bytes_are_the_message_rclpy_would_send(frame_id, fingers):
         assert msg.sample == k and msg.header.frame_id == frame_id
         assert [c.finger for c in msg.contacts] == list(fingers)
         for c, g in zip(msg.contacts, given, strict=True):
-            assert c.in_contact == g.in_contact
+            assert c.in_contact == g.in_contact and c.object_patch == g.object_patch
             np.testing.assert_array_equal(
                 [c.force_contact.x, c.force_contact.y, c.force_contact.z], g.force_contact
             )

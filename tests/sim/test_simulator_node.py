@@ -93,26 +93,31 @@ RESET_TRIES = 5
 RESET_WAIT = 10.0  # [s] wall per try: a hang guard
 
 
-def reset_grasp(ctx) -> ResetGrasp.Response:
-    """Call ResetGrasp (idempotent), again if no response came: right after discovery a
-    response can be lost while the client's response reader is still being matched."""
+def reset_grasp(ctx, request=None) -> ResetGrasp.Response:
+    """Call ResetGrasp (idempotent; default: the configured grasp), again if no response
+    came: right after discovery a response can be lost while the client's response reader is
+    still being matched."""
     client = ctx.node.create_client(ResetGrasp, topics.RESET_GRASP)
     assert ctx.spin_until(client.service_is_ready)
+    request = request if request is not None else ResetGrasp.Request(use_default_position=True)
     for _ in range(RESET_TRIES):
-        future = client.call_async(ResetGrasp.Request(use_default_position=True))
+        future = client.call_async(request)
         if ctx.spin_until(future.done, RESET_WAIT):
             return future.result()
         client.remove_pending_request(future)
     raise AssertionError(f'no ResetGrasp response in {RESET_TRIES} tries')
 
 
-def run_hold(tmp_path, seconds: float, **overrides) -> LockstepDriver:
+def run_hold(tmp_path, seconds: float, requests=(), **overrides) -> LockstepDriver:
+    """Hold the grasp `seconds` in lockstep after the ResetGrasp `requests` (each answered
+    in turn; the last must succeed: default, the configured grasp); `driver.responses`."""
     samples = int(round(seconds / 0.002))
     # No lockstep timeout: the simulator waits at sample 0 for the driver, however long the
     # reset and discovery take (it advanced on its own after 5 s under CI load).
     overrides = {'lockstep_timeout': 0.0, **overrides}
     with running_nodes(tmp_path, [simulator(**overrides)]) as (ctx, procs):
-        response = reset_grasp(ctx)
+        responses = [reset_grasp(ctx, request) for request in requests or (None,)]
+        response = responses[-1]
         assert response.success, response.message
         names = [
             f'finger{i}_{j}'
@@ -120,6 +125,7 @@ def run_hold(tmp_path, seconds: float, **overrides) -> LockstepDriver:
             for j in ('abduction', 'proximal', 'distal', 'spin')
         ]
         driver = LockstepDriver(ctx, response.joint_positions, names, samples)
+        driver.responses = responses
         finished = driver.run()
         assert procs['simulator'].poll() is None, log_text(tmp_path, 'simulator')
         assert finished, f'lockstep stalled at {len(driver.joint_states)} samples'
@@ -206,6 +212,34 @@ def test_an_egg_starts_in_its_own_chart(tmp_path):
     for i, c in enumerate(last.contacts):
         read = egg.point(np.array(c.contact_coordinates[0:2]))
         assert np.linalg.norm(read - egg.point(eta[i, 0:2])) < models.SHAPE_GRASP_CHART_TOLERANCE
+
+
+def test_a_reset_grasp_names_its_patches_and_the_contacts_report_theirs(tmp_path):
+    """The rounded box (faces −x, −y and the edge +x+y: patches 1, 3, 14): a ResetGrasp with
+    the grasp's η and patches 1, 3, 5 (finger 3 on a face) is refused naming that face (the
+    request's patches are used), the same η on 1, 3, 14 is placed, and the tactile contacts
+    report each α_o's patch."""
+    values, eta, patches = models.SHAPE_GRASPS['rounded_box']
+    face = models.MODEL.with_overrides({'object': values}).object.surface().patches[5].name
+    grasp = {'contact_coordinates': np.ravel(eta).tolist(), 'use_default_position': True}
+    requests = (
+        ResetGrasp.Request(object_patches=[1, 3, 5], **grasp),
+        ResetGrasp.Request(object_patches=list(patches), **grasp),
+    )
+    driver = run_hold(
+        tmp_path,
+        0.1,
+        requests,
+        model_file=shape_model_file(tmp_path, 'rounded_box'),
+        **grasp_parameters('rounded_box'),
+    )
+    refused = driver.responses[0]
+    assert not refused.success and 'contact 3: α_o' in refused.message, refused.message
+    assert f'off the {face}' in refused.message, refused.message
+    last = driver.contacts[driver.samples]
+    assert [(c.in_contact, c.object_patch) for c in last.contacts] == [
+        (True, patch) for patch in patches
+    ]
 
 
 def _off_face_minus_x() -> list:

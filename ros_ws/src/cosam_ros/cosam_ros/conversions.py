@@ -108,6 +108,7 @@ def contact_message(contact) -> Contact:
     return Contact(
         finger=int(contact.finger),
         in_contact=bool(contact.in_contact),
+        object_patch=int(getattr(contact, 'object_patch', 0)),
         point_world=point(contact.point_world),
         normal_world=vector3(contact.normal_world),
         point_fingertip=point(contact.point_fingertip),
@@ -388,15 +389,16 @@ class ContactArrayWriter:
     back to C for serialisation.
 
     The layout is the message definitions' (std_msgs/Header, uint64 sample, a sequence of
-    Contact: uint8 finger, bool in_contact, 22 float64); the first message's bytes are also
-    deserialised by rclpy and compared with the message rclpy would have sent. If the
+    Contact: uint8 finger, bool in_contact, uint8 object_patch, 22 float64); the first
+    message's bytes are also deserialised by rclpy and compared with the message rclpy would
+    have sent. If the
     definitions differ or the messages do, every message is built as a ContactArray instead
     (`exact` False).
     """
 
     def __init__(self, frame_id: str):
         contact_fields = Contact.get_fields_and_field_types()
-        expected = {'finger': 'uint8', 'in_contact': 'boolean'}
+        expected = {'finger': 'uint8', 'in_contact': 'boolean', 'object_patch': 'uint8'}
         for name, count in _CONTACT_FLOATS:
             expected[name] = 'double' if count == 1 else f'double[{count}]'
         expected.update(
@@ -444,10 +446,13 @@ class ContactArrayWriter:
             values[15:20] = c.contact_coordinates
             values[20] = c.friction_use
             values[21] = c.slip_speed
-            pad = -(pos + 2) % 8
-            parts.append(struct.pack('<B?', c.finger, bool(c.in_contact)) + b'\x00' * pad)
+            pad = -(pos + 3) % 8
+            flags = struct.pack(
+                '<B?B', c.finger, bool(c.in_contact), int(getattr(c, 'object_patch', 0))
+            )
+            parts.append(flags + b'\x00' * pad)
             parts.append(values.tobytes())
-            pos += 2 + pad + 176
+            pos += 3 + pad + values.nbytes
         data = b''.join(parts)
         if not self._checked:
             self._checked = True

@@ -551,12 +551,19 @@ class SimulatorNode(Node):
         try:
             if eta.size != 15:
                 raise ValueError(f'need 15 contact coordinates (5 per finger), got {eta.size}')
+            patches = (
+                np.array(request.object_patches, dtype=int)
+                if len(request.object_patches)
+                else np.array(p['initial_object_patches'])
+            )
+            if patches.size != 3:
+                raise ValueError(f'need 3 object patches (one per finger), got {patches.size}')
             targets = self.sim.reset_grasp(
                 eta.reshape(3, 5),
                 center,
                 normal_force=p['grasp_normal_force'],
                 settle_time=p['settle_time'],
-                object_patches=np.array(p['initial_object_patches']),
+                object_patches=patches,
             )
         except (CosamError, ValueError) as error:
             response.success = False
