@@ -32,7 +32,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / 'tests'))
+sys.path[:0] = [str(REPO / 'tests'), str(REPO / 'scripts')]  # rosutil uses cosam_cli
 
 from cosam_core.inverse_kinematics import grasp_configuration  # noqa: E402
 from cosam_msgs.action import Manipulate  # noqa: E402

@@ -11,6 +11,8 @@ import sys
 import time
 from typing import Optional
 
+from cosam_cli.discovery import DOMAIN_IDS, domain_in_use
+
 REPO = Path(__file__).resolve().parents[1]
 
 # Domain ids 0..101 are valid with the default ports; each test takes its own.
@@ -18,8 +20,13 @@ _domain_ids = itertools.count(int(os.environ.get('ROS_DOMAIN_ID', '30')))
 
 
 def next_domain_id() -> int:
-    """A domain id no other test of this session uses [0, 101]."""
-    return 1 + next(_domain_ids) % 100
+    """A domain id [1, 101] no other test of this session uses and no DDS participant on
+    this host holds (a graph running beside the tests, e.g. a user's `scripts/run`)."""
+    for _ in range(len(DOMAIN_IDS)):
+        domain = 1 + next(_domain_ids) % 100
+        if not domain_in_use(domain):
+            return domain
+    raise RuntimeError('every ROS domain id is in use on this host')
 
 
 def isolated_env(domain_id: int, **extra: str) -> dict:

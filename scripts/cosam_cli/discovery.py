@@ -9,6 +9,7 @@ left as the environment has it.
 """
 
 from collections.abc import MutableMapping
+import socket
 from typing import Optional
 
 RANGE_VARIABLE = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
@@ -22,6 +23,22 @@ HELP = (
     'also every host that multicast reaches. Unicast peers: ROS_STATIC_PEERS '
     '(e.g. "10.0.0.2;10.0.0.3").'
 )
+
+
+# RTPS default ports (Fast DDS's): participant 0's unicast discovery port of domain d.
+PORT_BASE, DOMAIN_GAIN, FIRST_UNICAST_OFFSET = 7400, 250, 10
+DOMAIN_IDS = range(1, 102)  # valid ROS domain ids with the default ports (0 left to users)
+
+
+def domain_in_use(domain: int) -> bool:
+    """Whether a DDS participant on this host holds `domain` (its first participant's
+    discovery port, 7410 + 250 d, is bound): another graph runs there."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        try:
+            sock.bind(('', PORT_BASE + DOMAIN_GAIN * domain + FIRST_UNICAST_OFFSET))
+        except OSError:
+            return True
+    return False
 
 
 class DiscoveryOptionError(ValueError):

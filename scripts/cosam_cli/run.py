@@ -20,7 +20,6 @@ import os
 from pathlib import Path
 import shutil
 import signal
-import socket
 import sys
 import time
 from typing import Optional
@@ -36,6 +35,7 @@ from cosam_description import MODEL_FILE as DEFAULT_MODEL_FILE
 from cosam_ros import topics
 
 from . import goal as goal_tool
+from .discovery import DOMAIN_IDS, domain_in_use
 from .graph import CliError
 from .graphcheck import missing_conditions
 from .monitor import Monitor, Watch
@@ -62,7 +62,6 @@ STOP_TIMEOUT = 10.0  # [s] wall: SIGINT to SIGKILL
 GRAPH_PERIOD = 0.5  # [s] wall between readiness checks
 TICK = 0.1  # [s] wall between status updates (and takes of the samples)
 STATUS_LINE_PERIOD = 5.0  # [s] wall between status lines when not on a terminal
-DOMAIN_IDS = range(1, 102)  # valid ROS domain ids with the default ports
 EXIT_BAD_MODEL = 2  # the exit status of a bad model (scenario model: or --model FILE)
 MODEL_FILE_NAME = 'model.yaml'  # the run's model, in the run folder
 
@@ -170,16 +169,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def free_domain_id() -> int:
-    """A domain id whose first DDS participant port (7410 + 250 d) is free on this host."""
+    """A domain id no DDS participant on this host holds (`discovery.domain_in_use`)."""
     start = os.getpid() % len(DOMAIN_IDS)
     for i in range(len(DOMAIN_IDS)):
         domain = DOMAIN_IDS[(start + i) % len(DOMAIN_IDS)]
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-            try:
-                sock.bind(('', 7410 + 250 * domain))
-            except OSError:
-                continue
-        return domain
+        if not domain_in_use(domain):
+            return domain
     raise CliError('no free ROS domain id found; pass --domain-id')
 
 
