@@ -133,6 +133,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         '--out', type=Path, metavar='DIR', help='folder of the runs (default: runs/sweep-<name>)'
     )
     parser.add_argument(
+        '--resume',
+        action='store_true',
+        help='keep the runs already in --out that succeeded with the same scenario (judged '
+        'from their summary and recording as a new run is); run the others',
+    )
+    parser.add_argument(
         '--write-docs',
         type=Path,
         metavar='MD',
@@ -242,17 +248,9 @@ def slug(name: str) -> str:
     return re.sub(r'[^a-z0-9]+', '-', name.lower()).strip('-') or 'level'
 
 
-def run_scenario(
-    sweep: Sweep,
-    level: Level,
-    seed: int,
-    run_dir: Path,
-    goal_position: Optional[list],
-    composed: bool = False,
-) -> dict:
-    """Write the scenario of (level, seed) and run it in lockstep; its summary.json.
-    `goal_position`: the goal's (relative) position [m], None: the scenario's; `composed`:
-    the controller nodes in one process."""
+def level_scenario(sweep: Sweep, level: Level, seed: int, goal_position: Optional[list]) -> dict:
+    """The scenario of (level, seed): the sweep's scenario with the level's simulator and
+    controller settings and the seed (see `run_scenario`)."""
     base = yaml.safe_load(scenario_path(sweep.scenario).read_text())
     nodes = {name: dict(params or {}) for name, params in base['nodes'].items()}
     nodes.setdefault('simulator', {}).update({**level.simulator, 'seed': seed})
@@ -270,6 +268,41 @@ def run_scenario(
     }
     if base.get('model') is not None:
         scenario['model'] = base['model']
+    return scenario
+
+
+def kept_run(
+    sweep: Sweep, level: Level, seed: int, run_dir: Path, goal_position: Optional[list]
+) -> Optional[Outcome]:
+    """The Outcome of the run already in `run_dir` if it ran (level, seed)'s scenario and
+    succeeded, else None (`--resume`)."""
+    scenario_file, summary_file = run_dir / 'sweep-scenario.yaml', run_dir / 'summary.json'
+    if not (scenario_file.exists() and summary_file.exists()):
+        return None
+    try:
+        ran = yaml.safe_load(scenario_file.read_text())
+        summary = json.loads(summary_file.read_text())
+    except (OSError, ValueError, yaml.YAMLError):
+        return None
+    wanted = level_scenario(sweep, level, seed, goal_position)
+    if ran != yaml.safe_load(yaml.safe_dump(wanted, sort_keys=False, allow_unicode=True)):
+        return None
+    result = outcome(sweep, level, seed, summary, run_dir)
+    return result if result.success else None
+
+
+def run_scenario(
+    sweep: Sweep,
+    level: Level,
+    seed: int,
+    run_dir: Path,
+    goal_position: Optional[list],
+    composed: bool = False,
+) -> dict:
+    """Write the scenario of (level, seed) and run it in lockstep; its summary.json.
+    `goal_position`: the goal's (relative) position [m], None: the scenario's; `composed`:
+    the controller nodes in one process."""
+    scenario = level_scenario(sweep, level, seed, goal_position)
     if run_dir.exists():
         shutil.rmtree(run_dir)  # a run of an earlier sweep: never report its results
     run_dir.mkdir(parents=True)
@@ -474,10 +507,18 @@ def run(args: argparse.Namespace) -> int:
         for level in levels:
             for seed in seeds:
                 run_dir = out / slug(level.name) / f'seed{seed}'
-                summary = run_scenario(sweep, level, seed, run_dir, goal_position, args.composed)
-                result = outcome(sweep, level, seed, summary, run_dir)
+                result = (
+                    kept_run(sweep, level, seed, run_dir, goal_position) if args.resume else None
+                )
+                kept = result is not None
+                if not kept:
+                    summary = run_scenario(
+                        sweep, level, seed, run_dir, goal_position, args.composed
+                    )
+                    result = outcome(sweep, level, seed, summary, run_dir)
                 outcomes.append(result)
                 verdict = 'ok' if result.success else f'FAILED: {result.failure}'
+                verdict += ' (kept)' if kept else ''
                 print(
                     f'sweep: [{len(outcomes)}/{total}] {level.name}, seed {seed}: '
                     f'{verdict} ({run_dir})',

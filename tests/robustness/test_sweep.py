@@ -132,6 +132,37 @@ def test_outcomes_name_the_failure(tmp_path):
     assert 'seed 1: ball dropped at 2.500 s' in rows[2]
 
 
+def test_resume_keeps_a_succeeded_run_of_the_same_scenario_only(tmp_path):
+    loaded = sweep.load_sweep('uncertainty')
+    level, other = loaded.levels[0], loaded.levels[1]
+    run_dir = tmp_path / 'seed1'
+    run_dir.mkdir()
+    scenario = sweep.level_scenario(loaded, level, 1, loaded.goal_position)
+    (run_dir / 'sweep-scenario.yaml').write_text(
+        yaml.safe_dump(scenario, sort_keys=False, allow_unicode=True)
+    )
+    succeeded = {
+        'result': {'code': 'SUCCEEDED', 'position_error': 1e-5, 'orientation_error': 1e-4},
+        'dropped_at': None,
+        'failure': None,
+    }
+    summary = run_dir / 'summary.json'
+    summary.write_text(json.dumps(succeeded))
+    kept = sweep.kept_run(loaded, level, 1, run_dir, loaded.goal_position)
+    assert kept is not None and kept.success and kept.seed == 1
+    # Another seed, another level or another goal is another scenario: run again.
+    assert sweep.kept_run(loaded, level, 2, run_dir, loaded.goal_position) is None
+    assert sweep.kept_run(loaded, other, 1, run_dir, loaded.goal_position) is None
+    assert sweep.kept_run(loaded, level, 1, run_dir, [0.0, 0.0, 0.02]) is None
+    # A failed run, a damaged summary or none: run again.
+    summary.write_text(json.dumps({**succeeded, 'dropped_at': 1.0}))
+    assert sweep.kept_run(loaded, level, 1, run_dir, loaded.goal_position) is None
+    summary.write_text('{')
+    assert sweep.kept_run(loaded, level, 1, run_dir, loaded.goal_position) is None
+    summary.unlink()
+    assert sweep.kept_run(loaded, level, 1, run_dir, loaded.goal_position) is None
+
+
 def test_write_docs_replaces_only_between_the_markers(tmp_path):
     doc = tmp_path / 'doc.md'
     doc.write_text(f'before\n{sweep.DOCS_BEGIN}\nold table\n{sweep.DOCS_END}\nafter\n')
