@@ -18,7 +18,9 @@ from cosam_core.model import ObjectModel
 class Piece(NamedTuple):
     """One primitive solid in the object's body frame.
 
-    kind: 'sphere', 'ellipsoid', 'capsule' or 'box'; size (3,) [m] in MuJoCo's convention
+    kind: 'sphere', 'ellipsoid', 'capsule' or 'box', MuJoCo's geom type names (mjGEOM_<KIND>
+    in lower case, what the simulator and the viewers map them by); size (3,) [m] in MuJoCo's
+    convention
     (sphere: radius, 0, 0; ellipsoid: semi-axes; capsule: radius, half-length of the
     cylinder along the piece's z, 0; box: half-extents); centre (3,) [m]; axes (3, 3): the
     piece's axes as columns, in the body frame.

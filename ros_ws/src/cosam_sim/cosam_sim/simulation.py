@@ -114,14 +114,6 @@ class TactileContact:
     slip_speed: float = 0.0  # tangential speed of tip over object at the contact [m/s]
 
 
-MUJOCO_GEOM_TYPES = {
-    'sphere': mujoco.mjtGeom.mjGEOM_SPHERE,
-    'ellipsoid': mujoco.mjtGeom.mjGEOM_ELLIPSOID,
-    'capsule': mujoco.mjtGeom.mjGEOM_CAPSULE,
-    'box': mujoco.mjtGeom.mjGEOM_BOX,
-}
-
-
 def object_geoms(spec: mujoco.MjSpec, shape: ObjectModel) -> None:
     """Make the scene's ball (body BALL_BODY, geom BALL_GEOM) the solid of `shape`, of its mass
     [kg] and the inertia `cosam_core.solid_inertia` gives (set on the body, so the geoms only
@@ -142,7 +134,8 @@ def object_geoms(spec: mujoco.MjSpec, shape: ObjectModel) -> None:
                 setattr(geom, name, getattr(ball, name))
         quaternion = np.zeros(4)
         mujoco.mju_mat2Quat(quaternion, np.ascontiguousarray(piece.axes).ravel())
-        geom.type, geom.size = MUJOCO_GEOM_TYPES[piece.kind], list(piece.size)
+        geom.type = getattr(mujoco.mjtGeom, f'mjGEOM_{piece.kind.upper()}')
+        geom.size = list(piece.size)
         geom.pos, geom.quat = piece.centre, quaternion
     body.explicitinertial = True
     body.mass = shape.mass

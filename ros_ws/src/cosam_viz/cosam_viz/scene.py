@@ -55,13 +55,6 @@ ADD, DELETE, DELETEALL = 0, 2, 3
 VISUAL_GROUP = 2  # hand.xml: the geoms of class visual (no collision)
 TIP_SITE_SUFFIX = '_tip'  # hand.xml: one site finger<i>_tip per finger
 OBJECT_GEOM = 'ball_geom'  # the scene MJCF's object, whose colour the object marker takes
-MUJOCO_KINDS = {  # the MuJoCo geom types the scene draws, by `primitive_parts` kind
-    int(mujoco.mjtGeom.mjGEOM_SPHERE): 'sphere',
-    int(mujoco.mjtGeom.mjGEOM_ELLIPSOID): 'ellipsoid',
-    int(mujoco.mjtGeom.mjGEOM_CAPSULE): 'capsule',
-    int(mujoco.mjtGeom.mjGEOM_CYLINDER): 'cylinder',
-    int(mujoco.mjtGeom.mjGEOM_BOX): 'box',
-}
 
 # cosam_msgs/GraspForces contact_models codes and cosam_msgs/ManipulationStatus states.
 CONTACT_MODEL_CODES = {
@@ -506,18 +499,18 @@ class SceneBuilder:
         model = self.hand.model
         parts = []
         for index, geom in enumerate(self.hand.geoms):
-            kind = MUJOCO_KINDS.get(int(model.geom_type[geom]))
-            if kind is None:
+            # MuJoCo's type name is the kind (`cosam_core.object_pieces.Piece`).
+            kind = mujoco.mjtGeom(int(model.geom_type[geom])).name.removeprefix('mjGEOM_')
+            try:
+                solid = primitive_parts(kind.lower(), model.geom_size[geom])
+            except InvalidInputError:
                 raise InvalidInputError(
                     f'hand geom {model.geom(geom).name!r} has a type the '
-                    f'scene cannot draw ({model.geom_type[geom]})',
+                    f'scene cannot draw ({kind})',
                     int(model.geom_type[geom]),
-                )
+                ) from None
             rgba = geom_rgba(model, geom)
-            parts += [
-                (index, marker, scale, rgba, offset)
-                for marker, scale, offset in primitive_parts(kind, model.geom_size[geom])
-            ]
+            parts += [(index, marker, scale, rgba, offset) for marker, scale, offset in solid]
         return parts
 
     def hand_markers(self, names: Optional[tuple], positions: Optional[np.ndarray]) -> list:
