@@ -46,7 +46,7 @@ from cosam_planner.feasibility import FeasibilityChecker, GraspState
 from cosam_planner.planning import measured_state
 from cosam_ros import topics
 from cosam_ros.conversions import NANOSECONDS, nanoseconds, se3_from_pose
-from cosam_ros.on_demand import NO_EVENTS, OnDemandGroup, take_all, unused
+from cosam_ros.on_demand import OnDemandGroup, on_demand_reader, take_all
 
 FINAL_STATES = (
     ManipulationStatus.SUCCEEDED,
@@ -145,13 +145,8 @@ class PlannerInputs:
         with self._lock:
             self._drop_rclpy_clock()
             if self._clock_holds == 0 and self._sim_time():
-                self._clock_reader = self.node.create_subscription(
-                    Clock,
-                    topics.CLOCK,
-                    unused,
-                    CLOCK_READER_QOS,
-                    callback_group=self.group,
-                    event_callbacks=NO_EVENTS,
+                self._clock_reader = on_demand_reader(
+                    self.node, self.group, Clock, topics.CLOCK, CLOCK_READER_QOS
                 )
                 self._clock_seen = False
             self._clock_holds += 1
@@ -190,13 +185,8 @@ class PlannerInputs:
     def goal_statuses(self):
         """Subscribe to /cosam/status for the block (a goal: made before its plan, so that it
         is matched when the path goes out)."""
-        self._status_reader = self.node.create_subscription(
-            ManipulationStatus,
-            topics.STATUS,
-            unused,
-            STATUS_QOS,
-            callback_group=self.group,
-            event_callbacks=NO_EVENTS,
+        self._status_reader = on_demand_reader(
+            self.node, self.group, ManipulationStatus, topics.STATUS, STATUS_QOS
         )
         try:
             yield
@@ -236,15 +226,7 @@ class PlannerInputs:
                     (ContactArray, topics.CONTACTS, topics.SENSOR_DATA_QOS),
                 ):
                     self._sensor_readers.append(
-                        self.node.create_subscription(
-                            message_type,
-                            topic,
-                            unused,
-                            qos,
-                            callback_group=self.group,
-                            raw=True,
-                            event_callbacks=NO_EVENTS,
-                        )
+                        on_demand_reader(self.node, self.group, message_type, topic, qos, True)
                     )
                 yield
             finally:

@@ -5,9 +5,9 @@ A message the executor takes costs far more than most uses of it: measured with 
 single-threaded one, 14 % on FastSubscriptionExecutor (the planner's module docstring,
 cosam_planner.planner_node, Load, has the figures and the planner's use). A node that needs
 the 1/T0 streams only now and then (the planner to measure, the scene node a few dozen times a
-second) puts their subscriptions in an `OnDemandGroup`, which the executor never waits on nor
-runs, and takes what came with `take_all` where it needs it: a message then costs its DDS
-delivery only.
+second) puts their subscriptions in an `OnDemandGroup` (`on_demand_reader`), which the
+executor never waits on nor runs, and takes what came with `take_all` where it needs it: a
+message then costs its DDS delivery only.
 
 Such subscriptions carry no QoS event handler (`NO_EVENTS`): one in the executor's wait set
 wakes it at every message (rmw_fastrtps). rclpy's own /clock subscription (use_sim_time) is
@@ -45,6 +45,16 @@ class OnDemandGroup(CallbackGroup):
 
     def ending_execution(self, entity) -> None:
         pass
+
+
+def on_demand_reader(
+    node: Node, group: OnDemandGroup, msg_type: type, topic: str, qos, raw: bool = False
+):
+    """A subscription of `node` to `topic` in `group`, without QoS event handlers, to be read
+    with `take_all` (raw: the messages serialised)."""
+    return node.create_subscription(
+        msg_type, topic, unused, qos, callback_group=group, event_callbacks=NO_EVENTS, raw=raw
+    )
 
 
 def take_all(subscription) -> list:

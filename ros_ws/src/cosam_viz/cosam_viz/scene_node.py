@@ -36,7 +36,7 @@ from cosam_msgs.msg import ContactArray, GraspForces, GraspPath, ManipulationSta
 from cosam_ros import topics
 from cosam_ros.main import run
 from cosam_ros.model import ModelAgreement, declare_model
-from cosam_ros.on_demand import NO_EVENTS, OnDemandGroup, refresh_clock, take_all, unused
+from cosam_ros.on_demand import OnDemandGroup, on_demand_reader, refresh_clock, take_all
 from cosam_ros.parameters import ParameterSpec, declare_parameters
 from cosam_viz.scene import (
     HandGeometry,
@@ -155,14 +155,8 @@ class SceneNode(Node):
         self._real_time_factor = None  # simulated over wall time between the last two looks
         self._on_demand = OnDemandGroup()
         self._inputs = {
-            topic: self.create_subscription(
-                msg_type,
-                topic,
-                unused,
-                topics.SENSOR_DATA_QOS,
-                callback_group=self._on_demand,
-                event_callbacks=NO_EVENTS,
-                raw=True,
+            topic: on_demand_reader(
+                self, self._on_demand, msg_type, topic, topics.SENSOR_DATA_QOS, raw=True
             )
             for topic, msg_type in INPUTS.items()
         }
