@@ -461,3 +461,155 @@ class ContactArrayWriter:
                 self.exact = False
                 return self.message(contacts, sample, stamp)
         return data
+
+
+# -- the simulator's per-sample messages straight to their CDR bytes -------------------------
+
+
+def sample_stamp(sample: int, sample_period_ns: int) -> tuple[int, int]:
+    """(sec, nanosec) of the stamp of control sample k (`time_from_sample` without the
+    message)."""
+    total = int(sample) * int(sample_period_ns)
+    return total // NANOSECONDS, total % NANOSECONDS
+
+
+def clock_bytes(sec: int, nanosec: int) -> bytes:
+    """The CDR bytes of a rosgraph_msgs/Clock at (sec, nanosec) (its one field, a
+    builtin_interfaces/Time), for `Publisher.publish(bytes)`."""
+    return _CDR_LITTLE_ENDIAN + struct.pack('<iI', sec, nanosec)
+
+
+class _CdrTemplate:
+    """The CDR bytes (little endian) of a message whose size is fixed once its strings and
+    sequence lengths are: built part by part, each primitive aligned to its size from the
+    payload's start; the offsets of the parts to fill in every message are returned."""
+
+    def __init__(self):
+        self.buffer = bytearray(_CDR_LITTLE_ENDIAN)
+
+    def _align(self, size: int) -> int:
+        self.buffer += b'\x00' * (-(len(self.buffer) - 4) % size)
+        return len(self.buffer)
+
+    def reserve(self, size: int, alignment: int) -> int:
+        """Offset of `size` zero bytes aligned to `alignment`."""
+        offset = self._align(alignment)
+        self.buffer += b'\x00' * size
+        return offset
+
+    def uint32(self, value: int) -> None:
+        self.buffer[self.reserve(4, 4) :] = struct.pack('<I', value)
+
+    def string(self, text: str) -> None:
+        data = text.encode() + b'\x00'
+        self.uint32(len(data))
+        self.buffer += data
+
+    def doubles(self, count: int, sequence: bool = False) -> int:
+        """Offset of `count` float64 (a sequence of them when `sequence`)."""
+        if sequence:
+            self.uint32(count)
+        return self.reserve(8 * count, 8)
+
+    def view(self, offset: int, shape: tuple, strides: Optional[tuple] = None) -> np.ndarray:
+        """A writable float64 view of the buffer at `offset`."""
+        return np.ndarray(shape, dtype='<f8', buffer=self.buffer, offset=offset, strides=strides)
+
+
+class _CheckedWriter:
+    """A writer of CDR bytes checked once: its first message's bytes are deserialised by rclpy
+    and compared with the message rclpy would have sent (`message`); if they differ, every
+    message is that message instead (`exact` False)."""
+
+    msg_type: type
+    exact = True
+    _checked = False
+
+    def _checked_bytes(self, data: bytes, message):
+        """`data`, or the message (made by `message()`) when not `exact`."""
+        if self._checked:
+            return data
+        self._checked = True
+        reference = message()
+        if deserialize_message(data, self.msg_type) != reference:
+            self.exact = False
+            return reference
+        return data
+
+
+class JointStateWriter(_CheckedWriter):
+    """The CDR bytes of sensor_msgs/JointState messages of fixed joint names and frame id
+    (std_msgs/Header, string[] name, float64[] position, velocity, effort of one length), for
+    `Publisher.publish(bytes)`: the names are serialised once, the numbers written into the
+    same buffer each message (rclpy would build the message and its lists in Python and
+    convert them to C to serialise them)."""
+
+    def __init__(self, names: list, frame_id: str):
+        from sensor_msgs.msg import JointState  # (only the simulator's writer needs it)
+
+        self.msg_type = JointState
+        self.names = list(names)
+        self.frame_id = frame_id
+        t = _CdrTemplate()
+        self._stamp = t.reserve(8, 4)
+        t.string(frame_id)
+        t.uint32(len(self.names))
+        for name in self.names:
+            t.string(name)
+        n = len(self.names)
+        self._arrays = [t.view(t.doubles(n, sequence=True), (n,)) for _ in range(3)]
+        self._buffer = t.buffer
+
+    def message(self, sec: int, nanosec: int, position, velocity, effort):
+        """The same as a JointState message (rclpy's way)."""
+        msg = self.msg_type(
+            name=self.names,
+            position=np.asarray(position, dtype=float).tolist(),
+            velocity=np.asarray(velocity, dtype=float).tolist(),
+            effort=np.asarray(effort, dtype=float).tolist(),
+        )
+        msg.header.stamp = Time(sec=sec, nanosec=nanosec)
+        msg.header.frame_id = self.frame_id
+        return msg
+
+    def serialize(self, sec: int, nanosec: int, position, velocity, effort):
+        """The bytes of the JointState stamped (sec, nanosec) of position [rad], velocity
+        [rad/s] and effort [N·m] (each one value a name); a JointState when not `exact`."""
+        if not self.exact:
+            return self.message(sec, nanosec, position, velocity, effort)
+        struct.pack_into('<iI', self._buffer, self._stamp, sec, nanosec)
+        for array, values in zip(self._arrays, (position, velocity, effort), strict=True):
+            array[:] = values
+        return self._checked_bytes(
+            bytes(self._buffer), lambda: self.message(sec, nanosec, position, velocity, effort)
+        )
+
+
+class PoseStampedWriter(_CheckedWriter):
+    """The CDR bytes of geometry_msgs/PoseStamped messages of one frame id, for
+    `Publisher.publish(bytes)`: the same message as `pose_stamped` (the orientation the
+    quaternion of T's rotation), without building it."""
+
+    msg_type = PoseStamped
+
+    def __init__(self, frame_id: str):
+        self.frame_id = frame_id
+        t = _CdrTemplate()
+        self._stamp = t.reserve(8, 4)
+        t.string(frame_id)
+        self._pose = t.view(t.doubles(7), (7,))
+        self._buffer = t.buffer
+
+    def serialize(self, T: pin.SE3, sec: int, nanosec: int):
+        """The bytes of the PoseStamped of T stamped (sec, nanosec); a PoseStamped when not
+        `exact`."""
+        if not self.exact:
+            return pose_stamped(T, Time(sec=sec, nanosec=nanosec), self.frame_id)
+        q = pin.Quaternion(T.rotation)
+        struct.pack_into('<iI', self._buffer, self._stamp, sec, nanosec)
+        self._pose[0:3] = T.translation
+        self._pose[3:7] = (q.x, q.y, q.z, q.w)
+        return self._checked_bytes(
+            bytes(self._buffer),
+            lambda: pose_stamped(T, Time(sec=sec, nanosec=nanosec), self.frame_id),
+        )

@@ -38,6 +38,7 @@ from collections import deque
 from dataclasses import replace
 import time
 
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 import numpy as np
@@ -52,8 +53,11 @@ from cosam_msgs.srv import ResetGrasp
 from cosam_ros import topics
 from cosam_ros.conversions import (
     ContactArrayWriter,
+    JointStateWriter,
+    PoseStampedWriter,
+    clock_bytes,
     nanoseconds,
-    pose_stamped,
+    sample_stamp,
     time_from_sample,
 )
 from cosam_ros.events import publisher_events, subscription_events
@@ -283,7 +287,10 @@ class SimulatorNode(Node):
         self.sim = HandSimulation(config)
         self.model_agreement = ModelAgreement(self, self.model)
         self._joint_index = {n: i for i, n in enumerate(self.sim.joint_names)}
+        # Every per-sample message is written as its CDR bytes (cosam_ros.conversions).
         self._contacts_writer = ContactArrayWriter(topics.WORLD_FRAME)
+        self._joint_writer = JointStateWriter(self.sim.joint_names, topics.WORLD_FRAME)
+        self._pose_writer = PoseStampedWriter(topics.WORLD_FRAME)
         try:
             self._reset_to_default_grasp()
         except CosamError as error:
@@ -450,18 +457,11 @@ class SimulatorNode(Node):
 
     def _publish_state(self, republish: bool = False) -> None:
         """Publish the state of the current sample (again, when `republish`)."""
-        stamp = time_from_sample(self.sample, self.period_ns)
-        self.clock_pub.publish(Clock(clock=stamp))
+        sec, nanosec = sample_stamp(self.sample, self.period_ns)
+        self.clock_pub.publish(clock_bytes(sec, nanosec))
         q, v, tau = self.sim.joint_state()
-        joint_state = JointState(
-            name=self.sim.joint_names,
-            position=q.tolist(),
-            velocity=v.tolist(),
-            effort=tau.tolist(),
-        )
-        joint_state.header.stamp = stamp
-        joint_state.header.frame_id = topics.WORLD_FRAME
-        self.joint_pub.publish(joint_state)
+        self.joint_pub.publish(self._joint_writer.serialize(sec, nanosec, q, v, tau))
+        stamp = (sec, nanosec)
         readings, truth = self.sim.contact_readings()
         self.contacts_pub.publish(self._contact_array(self._tactile(readings), stamp))
         if republish:
@@ -472,13 +472,11 @@ class SimulatorNode(Node):
         # Ground-truth messages are for recorders and tests: made only while subscribed.
         if self.publish_ground_truth and self.truth_pose_pub.get_subscription_count() > 0:
             position, quat = self.sim.object_pose(noisy=False)
-            self.truth_pose_pub.publish(
-                pose_stamped(_se3(position, quat), stamp, topics.WORLD_FRAME)
-            )
+            self.truth_pose_pub.publish(self._pose_writer.serialize(_se3(position, quat), *stamp))
         if self.publish_ground_truth and self.truth_contacts_pub.get_subscription_count() > 0:
             self.truth_contacts_pub.publish(self._contact_array(truth, stamp))
 
-    def _publish_vision(self, stamp) -> None:
+    def _publish_vision(self, stamp: tuple) -> None:
         if self.sample % self.vision_every == 0 and self._frames_decided < self.sample:
             self._frames_decided = self.sample
             if self._frame_is_lost():
@@ -495,7 +493,7 @@ class SimulatorNode(Node):
         ):
             position, quat = self.sim.object_pose(noisy=True)
             self._vision_queue.append(
-                (self.sample, pose_stamped(_se3(position, quat), stamp, topics.WORLD_FRAME))
+                (self.sample, self._pose_writer.serialize(_se3(position, quat), *stamp))
             )
         # A pose is published `vision_delay` samples after it was seen, stamped when seen.
         while self._vision_queue and self._vision_queue[0][0] + self.vision_delay <= self.sample:
@@ -517,10 +515,13 @@ class SimulatorNode(Node):
             lost.friction_use = 0.0
         return contacts
 
-    def _contact_array(self, contacts: list, stamp):
-        """The ContactArray of `contacts` at the current sample, as its CDR bytes
-        (cosam_ros.conversions.ContactArrayWriter; a message if the writer cannot)."""
-        return self._contacts_writer.serialize(contacts, self.sample, stamp)
+    def _contact_array(self, contacts: list, stamp: tuple):
+        """The ContactArray of `contacts` at the current sample stamped (sec, nanosec), as its
+        CDR bytes (cosam_ros.conversions.ContactArrayWriter; a message if the writer
+        cannot)."""
+        return self._contacts_writer.serialize(
+            contacts, self.sample, Time(sec=stamp[0], nanosec=stamp[1])
+        )
 
     # -- reset ---------------------------------------------------------------------------
 
