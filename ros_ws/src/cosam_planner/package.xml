@@ -21,6 +21,7 @@
   <exec_depend>cosam_ros</exec_depend>
   <exec_depend>cosam_core</exec_depend>
   <exec_depend>cosam_description</exec_depend>
+  <exec_depend>cosam_sim</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
 
   <test_depend>python3-pytest</test_depend>

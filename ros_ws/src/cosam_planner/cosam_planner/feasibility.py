@@ -3,11 +3,15 @@
 A configuration c = (g_po, η, θ, F) is feasible when
 
 * the system is collision free: no hand link, palm, object or scene obstacle closer than a
-  clearance to another (the fingertip spheres touching the ball are the grasp itself), checked
-  with MuJoCo on the same scene MJCF the simulator runs, plus obstacles added at run time;
-* (g_po, η, θ) satisfy the closure constraints (8) within tolerance (closure_residual);
-* θ and η are within the limits (7): joint position limits, contact latitude on the object,
-  contact on the tip's hemispherical cap;
+  clearance to another (the fingertip spheres touching the object are the grasp itself),
+  checked with MuJoCo on the same scene MJCF the simulator runs, the object's geoms those of
+  the simulator (`cosam_sim.simulation.object_geoms`, the model's shape), plus obstacles
+  added at run time;
+* (g_po, η, θ) satisfy the closure constraints (8) within tolerance (closure_residual; on
+  another shape than the ball `surface_kinematics.closure_residual` on the patch of each
+  contact);
+* θ and η are within the limits (7): joint position limits, contact latitude on the ball (on
+  another shape: each α_o on its patch of the surface), contact on the tip's hemispherical cap;
 * a grasp force exists for F (Problem 1): eq. (1) F = G x, τ = Jᵀx + g_ext, the effort
   limits (2) and the exact friction cones (4), built by cosam_core.grasp_model.grasp_force_problem
   with the shared model's grasp limits: the very problem the controller's force optimiser
@@ -16,8 +20,8 @@ A configuration c = (g_po, η, θ, F) is feasible when
 A failed check names the constraint it violates, e.g. 'collision: finger2_distal_collision-
 obstacle', 'joint_limit: finger3_abduction', 'closure: finger1', 'grasp_force: infeasible ...'.
 
-Frames: world = palm frame (z up); the object frame has its origin at the ball centre. Units:
-SI, angles in radians.
+Frames: world = palm frame (z up); the object frame has its origin at the object's centre.
+Units: SI, angles in radians (α_o in the units of its patch's chart).
 """
 
 from collections.abc import Sequence
@@ -30,13 +34,17 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
+from cosam_core import surface_kinematics as sk
 from cosam_core.contact_kinematics import closure_residual, contact_point_and_normal
-from cosam_core.exceptions import InvalidInputError
+from cosam_core.exceptions import InvalidInputError, KinematicsError
 from cosam_core.grasp_forces import GraspForceProblem, GraspForceResult, solve_grasp_forces
 from cosam_core.grasp_model import contact_rotations, grasp_force_problem, object_weight_wrench
 from cosam_core.hand_model import HandModel, fingertip_poses
-from cosam_core.model import Model, load_model
+from cosam_core.model import Model, ObjectModel, load_model
+from cosam_core.surfaces import SEAM_TOLERANCE
+from cosam_core.tip_contacts import TipContacts, measure_tip_contacts, tip_surface
 from cosam_description import scene_path
+from cosam_sim.simulation import object_geoms
 
 BALL_GEOM = 'ball_geom'
 BALL_BODY = 'ball'
@@ -102,15 +110,17 @@ class Collision:
 
 
 class CollisionScene:
-    """The scene MJCF compiled by MuJoCo with the ball radius and run-time obstacles.
+    """The scene MJCF compiled by MuJoCo with the object's shape and run-time obstacles.
 
     Immutable once built (with_obstacles returns a new scene), so a planner thread can keep
     using the scene it started with while obstacles change. One scratch MjData per thread.
 
     scene: name of a cosam_description scene ('scene', 'scene_obstacle') or an MJCF path;
-    ball_radius [m] (None: the shared model's); obstacles: run-time obstacles; clearance:
-    smallest accepted distance between two geoms [m] (MuJoCo reports every pair closer than the
-    geom margin, set to it);
+    ball_radius [m]: a ball of that radius (the scene's ball geom resized); object_model: else
+    the object of this shape (`cosam_core.model.ObjectModel`; its geoms the simulator's,
+    `cosam_sim.simulation.object_geoms`); neither: the shared model's object; obstacles:
+    run-time obstacles; clearance: smallest accepted distance between two geoms [m] (MuJoCo
+    reports every pair closer than the geom margin, set to it);
     ignored_geoms: environment geoms never checked (the floor under the palm touches the posts).
     """
 
@@ -121,15 +131,27 @@ class CollisionScene:
         obstacles: Sequence[Obstacle] = (),
         clearance: float = 0.002,
         ignored_geoms: Sequence[str] = ('floor',),
+        object_model: Optional[ObjectModel] = None,
     ):
         if ball_radius is None:
-            ball_radius = load_model().object.radius
-        if not (np.isfinite(ball_radius) and ball_radius > 0.0):
-            raise InvalidInputError(f'ball_radius must be positive [m], got {ball_radius}')
+            if object_model is None:
+                object_model = load_model().object
+            if not isinstance(object_model, ObjectModel):
+                raise InvalidInputError(
+                    f'object_model must be a cosam_core.model.ObjectModel, got {object_model!r}'
+                )
+            if object_model.is_ball:
+                ball_radius = object_model.radius
+        if ball_radius is not None:
+            if not (np.isfinite(ball_radius) and ball_radius > 0.0):
+                raise InvalidInputError(f'ball_radius must be positive [m], got {ball_radius}')
+            object_model = None
         if not (np.isfinite(clearance) and clearance >= 0.0):
             raise InvalidInputError(f'clearance must be >= 0 [m], got {clearance}')
         self.scene = scene
-        self.ball_radius = float(ball_radius)
+        # The ball's radius [m], or None for another shape (object_model).
+        self.ball_radius = None if ball_radius is None else float(ball_radius)
+        self.object_model = object_model
         self.clearance = float(clearance)
         self.ignored_geoms = tuple(ignored_geoms)
         self.obstacles = tuple(obstacles)
@@ -138,7 +160,10 @@ class CollisionScene:
             raise InvalidInputError(f'obstacle names must be unique, got {names}', names)
         path = Path(scene) if str(scene).endswith('.xml') else scene_path(str(scene))
         spec = mujoco.MjSpec.from_file(str(path))
-        spec.geom(BALL_GEOM).size[0] = self.ball_radius
+        if object_model is None:
+            spec.geom(BALL_GEOM).size[0] = self.ball_radius
+        else:
+            object_geoms(spec, object_model)
         for obstacle in self.obstacles:
             geom = spec.worldbody.add_geom()
             geom.name = obstacle.name
@@ -154,6 +179,11 @@ class CollisionScene:
         self.model.geom_gap[:] = 0.0
         m = self.model
         self.ball_geom = m.geom(BALL_GEOM).id
+        ball_body = int(m.geom_bodyid[self.ball_geom])
+        # Every geom of the object (the rounded box is several; the ball one).
+        self.object_geoms = frozenset(
+            g for g in range(m.ngeom) if int(m.geom_bodyid[g]) == ball_body
+        )
         ball_joint = m.joint(BALL_JOINT)
         self._ball_qpos = int(ball_joint.qposadr[0])
         self._hand_qpos = None
@@ -177,10 +207,21 @@ class CollisionScene:
         self._local = threading.local()
 
     def with_obstacles(self, obstacles: Sequence[Obstacle]) -> 'CollisionScene':
-        """A new scene: the same MJCF and settings with these run-time obstacles."""
+        """A new scene: the same MJCF, object and settings with these run-time obstacles."""
         return CollisionScene(
-            self.scene, self.ball_radius, obstacles, self.clearance, self.ignored_geoms
+            self.scene,
+            self.ball_radius,
+            obstacles,
+            self.clearance,
+            self.ignored_geoms,
+            object_model=self.object_model,
         )
+
+    def holds(self, obj: ObjectModel) -> bool:
+        """Whether this scene's object is `obj`'s shape and sizes."""
+        if self.object_model is None:
+            return obj.is_ball and abs(self.ball_radius - obj.radius) <= 1e-12
+        return (self.object_model.shape, self.object_model.sizes) == (obj.shape, obj.sizes)
 
     def _data(self) -> mujoco.MjData:
         data = getattr(self._local, 'data', None)
@@ -210,14 +251,14 @@ class CollisionScene:
 
     def collisions(self, q: np.ndarray, T_world_object: pin.SE3) -> list[Collision]:
         """Pairs closer than the clearance, closest first, with the hand at q [rad] and the
-        ball at T_world_object; the fingertip spheres touching the ball are allowed.
+        object at T_world_object; the fingertip spheres touching the object are allowed.
         """
         data = self._place(q, T_world_object)
         return self._report(data, hand=True)
 
     def object_collisions(self, T_world_object: pin.SE3) -> list[Collision]:
-        """Pairs of the ball with the environment (palm, scene and run-time obstacles) closer
-        than the clearance, wherever the hand is: a pose the ball itself cannot take.
+        """Pairs of the object with the environment (palm, scene and run-time obstacles)
+        closer than the clearance, wherever the hand is: a pose the object itself cannot take.
         """
         data = self._place(None, T_world_object)
         return self._report(data, hand=False)
@@ -232,8 +273,8 @@ class CollisionScene:
         for (g1, g2), distance in zip(geoms.tolist(), dist.tolist(), strict=True):
             if distance >= self.clearance or g1 in self._ignored or g2 in self._ignored:
                 continue
-            if g1 == self.ball_geom or g2 == self.ball_geom:
-                other = g2 if g1 == self.ball_geom else g1
+            if g1 in self.object_geoms or g2 in self.object_geoms:
+                other = g2 if g1 in self.object_geoms else g1
                 if other in self.tip_geoms:
                     continue  # the grasp itself
                 if not hand and other not in self.static_geoms:
@@ -270,7 +311,9 @@ class GraspState:
     object_pose: g_po, object frame in the world (palm) frame; contact_coordinates: η, (k, 5)
     [rad]; joint_positions: θ, (nq,) [rad]; object_wrench: F, (6,) [N, N·m], the wrench the
     fingers apply to the object, object frame (eq. (1)); penetration: depth of each tip sphere
-    into the ball [m], (k,) (the squeeze under position servos; 0 for touching).
+    into the object [m], (k,) (the squeeze under position servos; 0 for touching);
+    object_patches: the patch of the object's surface each α_o is in the chart of (k,)
+    (None: patch 0 for all, as on the ball).
     """
 
     object_pose: pin.SE3
@@ -278,17 +321,26 @@ class GraspState:
     joint_positions: np.ndarray
     object_wrench: np.ndarray
     penetration: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    object_patches: Optional[tuple] = None
+
+    def patches(self) -> tuple:
+        """The patch of each contact (object_patches, or 0 for all)."""
+        if self.object_patches is None:
+            return (0,) * len(self.contact_coordinates)
+        return tuple(self.object_patches)
 
 
 @dataclass(frozen=True)
 class FeasibilityConfig:
     """Limits and tolerances of Definition 1 (SI units, angles in radians).
 
-    model: the shared model (cosam_core.model): the object's radius, mass and friction, and the
+    model: the shared model (cosam_core.model): the object's shape, mass and friction, and the
     grasp limits of Problem 1 (the controller's); closure_tolerance: accepted position part of
     the closure residual (8) [m]; closure_rotation_tolerance: accepted rotation part [rad];
     joint_limit_tolerance: accepted excess over a position limit (7) [rad];
-    max_contact_latitude: largest |latitude| of a contact on the object [rad];
+    max_contact_latitude: largest |latitude| of a contact on the ball [rad] (like the
+    controller's latitude band, the ball's only: another shape's contacts need only be on
+    their patches, within contact_patch_tolerance [m]);
     max_tip_contact_angle: largest angle between a contact's tip normal and the distal link's
     axis (the hemispherical cap is ≤ π/2) [rad]; check_rotation_closure: also check the rotation
     part of (8) (off when η's contact angle and tip coordinates are not tracked).
@@ -301,6 +353,7 @@ class FeasibilityConfig:
     max_contact_latitude: float = 1.0
     max_tip_contact_angle: float = 2.4
     check_rotation_closure: bool = True
+    contact_patch_tolerance: float = 1e-6
 
     def __post_init__(self) -> None:
         positive = (
@@ -323,8 +376,14 @@ class FeasibilityConfig:
 
     @property
     def ball_radius(self) -> float:
-        """The object's radius R [m] (the shared model's)."""
+        """The object's radius R [m] (the shared model's; a ball's, None for an ellipsoid or
+        a rounded box)."""
         return self.model.object.radius
+
+    @property
+    def is_ball(self) -> bool:
+        """Whether the object is the ball (contacts in its closed forms)."""
+        return self.model.object.is_ball
 
 
 @dataclass(frozen=True)
@@ -368,14 +427,16 @@ class FeasibilityChecker:
         scene: CollisionScene,
         config: FeasibilityConfig = FeasibilityConfig(),
     ):
-        if abs(scene.ball_radius - config.ball_radius) > 1e-12:
+        if not scene.holds(config.model.object):
             raise InvalidInputError(
-                'scene and config disagree on the ball radius',
-                (scene.ball_radius, config.ball_radius),
+                'scene and config disagree on the object (the ball radius or the shape)',
+                (scene.ball_radius, scene.object_model, config.model.object),
             )
         self.hand = hand
         self.config = config
         self.model = config.model
+        self.surface = config.model.object.surface()
+        self.is_ball = config.is_ball
         self.scene = scene
         scene.set_hand_joints(hand.joint_names)
         self._cap_axes = np.array([self._cap_axis(i) for i in range(hand.num_fingers)])
@@ -417,12 +478,16 @@ class FeasibilityChecker:
         hand, R = self.hand, self.model.object.radius
         q = state.joint_positions
         T_wo = state.object_pose
-        contacts = [
-            contact_point_and_normal(T_wo, tip, R, hand.tip_radius[i])
-            for i, tip in enumerate(fingertip_poses(hand, q))
-        ]
-        points = np.array([point for point, _ in contacts])
-        R_world_contact = contact_rotations(np.array([normal for _, normal in contacts]))
+        if self.is_ball:
+            contacts = [
+                contact_point_and_normal(T_wo, tip, R, hand.tip_radius[i])
+                for i, tip in enumerate(fingertip_poses(hand, q))
+            ]
+            points = np.array([point for point, _ in contacts])
+            normals = np.array([normal for _, normal in contacts])
+        else:
+            _, points, normals = self.tip_contacts(state)
+        R_world_contact = contact_rotations(normals)
         return grasp_force_problem(
             hand,
             q,
@@ -434,21 +499,57 @@ class FeasibilityChecker:
             self.model.grasp,
         )
 
+    def tip_contacts(self, state: GraspState) -> tuple:
+        """(`TipContacts`, points (k, 3) [m], inward normals (k, 3), world frame) of the tips
+        at θ on the object's surface: `cosam_core.tip_contacts.measure_tip_contacts` (eq. (8)
+        inverted), warm-started from the state's η and patches; KinematicsError if Newton
+        fails."""
+        hand = self.hand
+        tips = fingertip_poses(hand, state.joint_positions)
+        previous = TipContacts.checked(
+            self.surface,
+            hand.tip_radius,
+            state.contact_coordinates,
+            state.patches(),
+            -np.asarray(state.penetration, dtype=float),
+        )
+        return measure_tip_contacts(
+            state.object_pose,
+            np.array([tip.rotation for tip in tips]),
+            np.array([tip.translation for tip in tips]),
+            self.surface,
+            hand.tip_radius,
+            previous,
+        )
+
     def closure_residuals(self, state: GraspState) -> np.ndarray:
         """Per finger, the norms of the position [m] and rotation [rad] parts of the closure
-        residual (8) (closure_residual with the state's penetration), shape (k, 2)."""
+        residual (8) (closure_residual with the state's penetration; on another shape than the
+        ball `surface_kinematics.closure_residual` on each contact's patch), shape (k, 2)."""
         tips = fingertip_poses(self.hand, state.joint_positions)
         eta = np.asarray(state.contact_coordinates, dtype=float)
+        patches = state.patches()
         out = np.zeros((len(tips), 2))
         for i, tip in enumerate(tips):
-            residual = closure_residual(
-                state.object_pose,
-                tip,
-                eta[i],
-                self.config.ball_radius,
-                self.hand.tip_radius[i],
-                gap=-float(state.penetration[i]),
-            )
+            gap = -float(state.penetration[i])
+            if self.is_ball:
+                residual = closure_residual(
+                    state.object_pose,
+                    tip,
+                    eta[i],
+                    self.config.ball_radius,
+                    self.hand.tip_radius[i],
+                    gap=gap,
+                )
+            else:
+                residual = sk.closure_residual(
+                    state.object_pose,
+                    tip,
+                    eta[i],
+                    self.surface.patches[patches[i]],
+                    tip_surface(float(self.hand.tip_radius[i])).patches[0],
+                    gap=gap,
+                )
             out[i] = np.linalg.norm(residual[:3]), np.linalg.norm(residual[3:])
         return out
 
@@ -501,8 +602,12 @@ class FeasibilityChecker:
                 f'joint_limit: {hand.joint_names[j]}',
                 f'{q[j]:.4f} rad outside [{hand.q_lower[j]:.4f}, {hand.q_upper[j]:.4f}]',
             )
+        if not self.is_ball:
+            off = self._off_surface(eta, state.object_patches)
+            if off is not None:
+                return off
         high = np.flatnonzero(np.abs(eta[:, 0]) > cfg.max_contact_latitude)
-        if high.size:
+        if self.is_ball and high.size:
             i = int(high[0])
             return FeasibilityResult(
                 False,
@@ -552,7 +657,11 @@ class FeasibilityChecker:
         # Problem 1: eq. (1), (2), (4).
         result = None
         if check_forces:
-            result = solve_grasp_forces(self.grasp_force_problem(state), warm_start=warm_start)
+            try:
+                problem = self.grasp_force_problem(state)
+            except KinematicsError as error:  # another shape: the contacts not found
+                return FeasibilityResult(False, 'closure: contacts', str(error))
+            result = solve_grasp_forces(problem, warm_start=warm_start)
             if not result.feasible:
                 limits = self.model.grasp
                 return FeasibilityResult(
@@ -564,3 +673,34 @@ class FeasibilityChecker:
                     grasp_forces=result,
                 )
         return FeasibilityResult(True, grasp_forces=result)
+
+    def _off_surface(
+        self, eta: np.ndarray, object_patches: Optional[tuple]
+    ) -> Optional[FeasibilityResult]:
+        """The limit (7) of a contact on another shape than the ball: each α_o on its patch
+        (an unknown patch is an input error), within contact_patch_tolerance [m]; else None."""
+        hand, k = self.hand, self.hand.num_fingers
+        patches = (0,) * k if object_patches is None else tuple(object_patches)
+        count = len(self.surface.patches)
+        if len(patches) != k or not all(
+            isinstance(p, (int, np.integer)) and 0 <= p < count for p in patches
+        ):
+            return FeasibilityResult(
+                False, 'input: object_patches', f'{patches!r}: {k} indices below {count}'
+            )
+        tolerance = max(self.config.contact_patch_tolerance, SEAM_TOLERANCE)
+        for i, p in enumerate(patches):
+            patch = self.surface.patches[p]
+            try:
+                excess = patch.excess(eta[i, 0:2])
+            except InvalidInputError as error:  # a chart singularity
+                excess, why = np.inf, str(error)
+            else:
+                why = f'α_o {eta[i, 0:2].round(5).tolist()} {excess * 1e3:.3g} mm off'
+            if excess > tolerance:
+                return FeasibilityResult(
+                    False,
+                    f'contact_limit: {hand.finger_names[i]} off the {patch.name}',
+                    why,
+                )
+        return None

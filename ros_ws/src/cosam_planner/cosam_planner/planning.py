@@ -3,7 +3,15 @@
 Given the current configuration c⁰ = (g_po⁰, η⁰, θ⁰, F⁰) and a goal object pose g_po¹, find a
 feasible path c(t), t ∈ [0, T] (Definition 2) and sample it at T0 (eq. (11)). The task fixes
 only the object pose; the contacts are free (§3), so the planner chooses them to raise the
-grasp quality (footnote 1: the area of the contact triangle).
+grasp quality (footnote 1: the area of the contact triangle on the ball; on another shape the
+squeeze balance, the controller's `cosam_core.contact_motion.contact_quality`).
+
+Every object shape of the shared model is planned (`cosam_core.model.ObjectModel.surface()`):
+on the ball the contacts are (latitude, longitude) and the closed forms of
+`cosam_core.contact_kinematics` serve; on another shape α_o is in the chart of its patch, the
+contacts move, are sampled and interpolated on the surface across its seams
+(`cosam_planner.contacts.ContactSpace`), η is measured from the tip poses by
+`cosam_core.tip_contacts.measure_tip_contacts` and the tips roll by its `rolling_rates`.
 
 Planning works on the parameterisation variables (g_po, α_o): the object pose and the contact
 points on the object, 2 per finger. θ follows from closure (8) by inverse kinematics, and the
@@ -14,7 +22,8 @@ configuration meets (8) exactly. Steps:
    workspace box unreachable.
 1. Goal contacts: the equilateral triangle on the ball's horizontal great circle, turned to
    the finger bases (the optimum of footnote 1), or, if that is infeasible at the goal, the
-   nearest blend towards the current contacts that is feasible.
+   nearest blend towards the current contacts that is feasible. On another shape the
+   current contacts moved up the squeeze balance (`ContactSpace.ascend`), then the blends.
 2. Direct screw motion (`cosam_planner.search`): g_po along the screw of eq. (12) from g_po⁰
    to g_po¹, contacts interpolated to the goal contacts; checked at a resolution (every step
    of at most position_resolution, rotation_resolution and contact_resolution) with
@@ -53,6 +62,8 @@ from cosam_core.exceptions import CosamError, InvalidInputError, KinematicsError
 from cosam_core.grasp_quality import contact_triangle_quality
 from cosam_core.hand_model import fingertip_poses
 from cosam_core.inverse_kinematics import grasp_configuration
+from cosam_core.tip_contacts import TipContacts, measure_tip_contacts
+from cosam_planner.contacts import ContactSpace
 from cosam_planner.feasibility import FeasibilityChecker, FeasibilityResult, GraspState
 from cosam_planner.goals import KNOWN_FRAMES, MAX_DURATION, check_goal, workspace_violation
 from cosam_planner.search import (
@@ -229,6 +240,8 @@ class ManipulationPlanner(PathSearch, PathTiming):
         self.config = config
         self.clock = clock
         self.radius = checker.config.ball_radius
+        self.contacts = ContactSpace(checker.model.object)
+        self.surface = self.contacts.surface
         self.joint_speed_limit = config.joint_speed_fraction * self.hand.v_limit
         self.base_longitudes = self._finger_base_longitudes()
 
@@ -279,31 +292,61 @@ class ManipulationPlanner(PathSearch, PathTiming):
         q_init: Optional[np.ndarray],
         depth: np.ndarray,
         iterations: Optional[int] = None,
+        patches: Optional[tuple] = None,
     ) -> np.ndarray:
+        """θ by IK (grasp_configuration) at g_po with the tips at η (on patches, another shape
+        than the ball) squeezed by depth [m]; KinematicsError where it fails; an α_o off its
+        patch is an InvalidInputError."""
+        if self.contacts.ball:
+            surface, kwargs = self.radius, {}
+        else:
+            surface, kwargs = self.surface, {'object_patches': np.asarray(patches, dtype=int)}
         return grasp_configuration(
             self.hand,
             pose,
-            self.radius,
+            surface,
             eta,
             penetration=depth,
             q_init=q_init,
             tol=self.config.ik_tolerance,
             max_iterations=iterations or self.config.ik_iterations,
+            **kwargs,
         )
 
     def _state(
-        self, pose: pin.SE3, q: np.ndarray, depth: np.ndarray, extra_wrench: Optional[np.ndarray]
+        self,
+        pose: pin.SE3,
+        q: np.ndarray,
+        depth: np.ndarray,
+        extra_wrench: Optional[np.ndarray],
+        guess: Optional[tuple] = None,
     ) -> GraspState:
+        """c at (g_po, θ): η of the tip poses (on the ball its closed form; else
+        measure_tip_contacts from guess = (η, patches), the contacts IK aimed at)."""
         tips = fingertip_poses(self.hand, q)
-        eta = np.array(
-            [
-                contact_coordinates(pose, tip, self.radius, self.hand.tip_radius[i])
-                for i, tip in enumerate(tips)
-            ]
+        wrench = self.checker.object_wrench(pose, extra_wrench)
+        if self.contacts.ball:
+            eta = np.array(
+                [
+                    contact_coordinates(pose, tip, self.radius, self.hand.tip_radius[i])
+                    for i, tip in enumerate(tips)
+                ]
+            )
+            return GraspState(pose, eta, q, wrench, depth.copy())
+        previous = None
+        if guess is not None:
+            previous = TipContacts.checked(
+                self.surface, self.hand.tip_radius, guess[0], guess[1], -np.asarray(depth)
+            )
+        contacts, _, _ = measure_tip_contacts(
+            pose,
+            np.array([tip.rotation for tip in tips]),
+            np.array([tip.translation for tip in tips]),
+            self.surface,
+            self.hand.tip_radius,
+            previous,
         )
-        return GraspState(
-            pose, eta, q, self.checker.object_wrench(pose, extra_wrench), depth.copy()
-        )
+        return GraspState(pose, contacts.eta, q, wrench, depth.copy(), contacts.object_patches)
 
     def evaluate(
         self,
@@ -314,36 +357,51 @@ class ManipulationPlanner(PathSearch, PathTiming):
         extra_wrench: Optional[np.ndarray] = None,
         warm_start=None,
         reference_eta: Optional[np.ndarray] = None,
+        patches: Optional[tuple] = None,
     ) -> tuple[Optional[GraspState], FeasibilityResult]:
         """The configuration at (g_po, α_o) and its Definition 1 check.
 
-        The ball alone is checked against the environment first (no IK needed), then θ from
-        IK (q_init: warm start; a failure is 'reach: <finger>', no θ within the limits (7)
-        meets the closure (8)), then the whole of Definition 1. Returns (state or None, result).
+        The object alone is checked against the environment first (no IK needed), then θ
+        from IK (q_init: warm start; a failure is 'reach: <finger>', no θ within the limits
+        (7) meets the closure (8)), then the whole of Definition 1. patches: of α_o (another
+        shape than the ball). Returns (state or None, result).
         """
         blocked = self.checker.scene.object_collisions(pose)
         if blocked:
+            what = 'the ball' if self.contacts.ball else 'the object'
             return None, FeasibilityResult(
                 False,
                 f'collision: {blocked[0]}',
-                f'the ball alone: distance {blocked[0].distance * 1e3:.2f} mm',
+                f'{what} alone: distance {blocked[0].distance * 1e3:.2f} mm',
                 collisions=tuple(blocked),
             )
-        if np.any(np.abs(alpha[:, 0]) > self.checker.config.max_contact_latitude):
+        if self.contacts.ball and np.any(
+            np.abs(alpha[:, 0]) > self.checker.config.max_contact_latitude
+        ):
             return None, FeasibilityResult(
                 False, 'contact_limit: latitude', f'{np.abs(alpha[:, 0]).max():.3f} rad'
             )
         eta = self._eta_target(alpha, reference_eta)
         try:
-            q = self._solve_ik(pose, eta, q_init, depth)
+            q = self._solve_ik(pose, eta, q_init, depth, patches=patches)
         except KinematicsError as error:
             if q_init is None:
                 return None, FeasibilityResult(False, f'reach: {_finger_of(error)}', str(error))
             try:
-                q = self._solve_ik(pose, eta, None, depth, iterations=IK_RETRY_ITERATIONS)
+                q = self._solve_ik(
+                    pose, eta, None, depth, iterations=IK_RETRY_ITERATIONS, patches=patches
+                )
             except KinematicsError as error2:
                 return None, FeasibilityResult(False, f'reach: {_finger_of(error2)}', str(error2))
-        state = self._state(pose, q, depth, extra_wrench)
+        except InvalidInputError as error:  # another shape: α_o off its patch
+            return None, FeasibilityResult(False, 'contact_limit: off the surface', str(error))
+        if self.contacts.ball:
+            state = self._state(pose, q, depth, extra_wrench)
+        else:
+            try:
+                state = self._state(pose, q, depth, extra_wrench, guess=(eta, patches))
+            except KinematicsError as error:
+                return None, FeasibilityResult(False, 'closure: contacts', str(error))
         return state, self.checker.check(state, warm_start=warm_start)
 
     # -- goal contacts -----------------------------------------------------------------------
@@ -356,16 +414,24 @@ class ManipulationPlanner(PathSearch, PathTiming):
         extra_wrench: Optional[np.ndarray] = None,
         budget: Optional[SearchBudget] = None,
         rng: Optional[np.random.Generator] = None,
+        start_patches: Optional[tuple] = None,
     ) -> tuple[Optional[Node], str]:
         """The best-quality feasible contacts at the goal: the equilateral optimum, else blends
         towards the current contacts, else goal_contact_samples random sets around them.
-        Returns (node, reason).
+        Returns (node, reason). On another shape than the ball the optimum is the current
+        contacts moved up the squeeze balance (`ContactSpace.ascend`), the blends and samples
+        on the surface (`_other_goal_contacts`).
 
-        start_alpha: current contacts (k, 2) [rad]; depth: squeeze per finger [m];
-        budget / rng: the budget and random numbers of a plan (default: fresh ones).
+        start_alpha: current contacts (k, 2) [rad, chart units] (on start_patches, another
+        shape); depth: squeeze per finger [m]; budget / rng: the budget and random numbers of
+        a plan (default: fresh ones).
         """
         budget = budget or SearchBudget(self.config.time_budget, clock=self.clock)
         rng = rng or np.random.default_rng(self.config.seed)
+        if not self.contacts.ball:
+            return self._other_goal_contacts(
+                goal, start_alpha, start_patches, depth, extra_wrench, budget, rng
+            )
         target = self.equilateral_contacts(goal)
         target[:, 1] = start_alpha[:, 1] + wrap_angle(target[:, 1] - start_alpha[:, 1])
         first_failure = ''
@@ -393,6 +459,59 @@ class ManipulationPlanner(PathSearch, PathTiming):
                 quality = contact_triangle_quality(alpha, self.radius)
                 if quality > best_quality:
                     best = Node(goal, alpha, state.joint_positions, forces=result.grasp_forces)
+                    best_quality = quality
+        if best is not None:
+            return best, ''
+        return None, f'no feasible grasp at the goal pose: {first_failure}'
+
+    def _other_goal_contacts(
+        self,
+        goal: pin.SE3,
+        start_alpha: np.ndarray,
+        start_patches: Optional[tuple],
+        depth: np.ndarray,
+        extra_wrench: Optional[np.ndarray],
+        budget: SearchBudget,
+        rng: np.random.Generator,
+    ) -> tuple[Optional[Node], str]:
+        """goal_contacts on another shape than the ball: the current contacts moved up the
+        quality (`ContactSpace.ascend`), else the blends of GOAL_CONTACT_BLENDS from there
+        towards the current contacts on the surface (the last the current ones), else
+        goal_contact_samples sets spread about the optimum; the first feasible blend, or the
+        best-quality feasible sample."""
+        space = self.contacts
+        start_patches = space.patches_of(start_patches, len(start_alpha))
+        target, target_patches = space.ascend(start_alpha, start_patches)
+        first_failure = ''
+        for blend in GOAL_CONTACT_BLENDS:
+            budget.tick()
+            alpha, patches = space.interpolate(
+                start_alpha, start_patches, target, target_patches, blend
+            )
+            state, result = self.evaluate(goal, alpha, None, depth, extra_wrench, patches=patches)
+            if result.feasible:
+                node = Node(goal, alpha, state.joint_positions, forces=result.grasp_forces)
+                node.patches = patches
+                return node, ''
+            if result.kind == 'collision' and state is None:
+                return None, f'the goal pose is in collision: {result}'
+            first_failure = first_failure or str(result)
+        best, best_quality = None, -np.inf
+        for _ in range(self.config.goal_contact_samples):
+            budget.tick()
+            alpha, patches = space.perturbed(
+                target,
+                target_patches,
+                rng,
+                self.config.contact_sampling_sigma,
+                self.config.max_contact_latitude_sample,
+            )
+            state, result = self.evaluate(goal, alpha, None, depth, extra_wrench, patches=patches)
+            if result.feasible:
+                quality = space.quality(alpha, patches)
+                if quality > best_quality:
+                    best = Node(goal, alpha, state.joint_positions, forces=result.grasp_forces)
+                    best.patches = patches
                     best_quality = quality
         if best is not None:
             return best, ''
@@ -437,6 +556,7 @@ class ManipulationPlanner(PathSearch, PathTiming):
             return PlanResult(UNREACHABLE, outside)
         depth = self._penetration(start)
         start_alpha = np.asarray(start.contact_coordinates, dtype=float)[:, 0:2].copy()
+        start_patches = None if self.contacts.ball else start.patches()
         start_check = self.checker.check(start)
         if not start_check.feasible:
             return PlanResult(
@@ -447,6 +567,7 @@ class ManipulationPlanner(PathSearch, PathTiming):
             start_alpha,
             np.asarray(start.joint_positions, float),
             forces=start_check.grasp_forces,
+            patches=start_patches,
         )
         sampling = (
             start,
@@ -460,7 +581,7 @@ class ManipulationPlanner(PathSearch, PathTiming):
         path = None
         try:
             goal_node, reason = self.goal_contacts(
-                goal, start_alpha, depth, extra_wrench, budget, rng
+                goal, start_alpha, depth, extra_wrench, budget, rng, start_patches
             )
             if goal_node is None:
                 return PlanResult(UNREACHABLE, reason, planning_time=budget.elapsed())
@@ -520,7 +641,10 @@ class ManipulationPlanner(PathSearch, PathTiming):
     def hold_path(self, state: GraspState, sample_period: float) -> PlannedPath:
         """A path of one configuration: hold the object where it is (cancel, replanning)."""
         alpha = np.asarray(state.contact_coordinates)[:, 0:2]
-        quality = np.array([contact_triangle_quality(alpha, self.radius)])
+        if self.contacts.ball:
+            quality = np.array([contact_triangle_quality(alpha, self.radius)])
+        else:
+            quality = np.array([self.contacts.quality(alpha, state.patches())])
         return PlannedPath(
             np.zeros(1),
             [state],
@@ -561,14 +685,34 @@ def measured_state(
     T_world_object: pin.SE3,
     q: np.ndarray,
     extra_wrench: Optional[np.ndarray] = None,
+    previous: Optional[TipContacts] = None,
 ) -> GraspState:
     """The configuration c⁰ of a measured object pose and joint positions: η from the
     fingertip poses (closure (8) then holds with the measured squeeze depth as penetration),
-    F the gravity compensation. q [rad]; T_world_object: g_po (world frame)."""
+    F the gravity compensation. q [rad]; T_world_object: g_po (world frame). On another
+    shape than the ball η, the patches and the depth are `measure_tip_contacts`' (from
+    previous, a `TipContacts` of a nearby configuration, when given)."""
     hand = checker.hand
     radius = checker.config.ball_radius
     q = np.asarray(q, dtype=float)
     tips = fingertip_poses(hand, q)
+    if not checker.is_ball:
+        contacts, _, _ = measure_tip_contacts(
+            T_world_object,
+            np.array([tip.rotation for tip in tips]),
+            np.array([tip.translation for tip in tips]),
+            checker.surface,
+            hand.tip_radius,
+            previous,
+        )
+        return GraspState(
+            T_world_object,
+            contacts.eta,
+            q,
+            checker.object_wrench(T_world_object, extra_wrench),
+            -contacts.gaps,
+            contacts.object_patches,
+        )
     eta = np.array(
         [
             contact_coordinates(T_world_object, tip, radius, hand.tip_radius[i])

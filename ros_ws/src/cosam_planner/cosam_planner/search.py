@@ -1,7 +1,9 @@
 """The path search of Problem 3 (paper §3) over (g_po, α_o), with Definition 1 as validity test.
 
 - Metric and interpolation: `resolution_steps` (how many checks a motion needs) and
-  `interpolate_motion` (g_po along the screw of eq. (12), the contacts linearly).
+  `interpolate_motion` (g_po along the screw of eq. (12), the contacts linearly; on another
+  shape than the ball the contacts' changes and interpolation are on the surface,
+  `cosam_planner.contacts.ContactSpace`).
 - `PathSearch` (a part of `ManipulationPlanner`): the motion check at the resolution, the
   direct attempt (the screw to the goal), RRT-Connect (Kuffner & LaValle) and random
   shortcutting.
@@ -21,6 +23,7 @@ import numpy as np
 import pinocchio as pin
 
 from cosam_core.screws import screw_motion
+from cosam_planner.contacts import ContactSpace
 from cosam_planner.feasibility import FeasibilityResult, GraspState
 
 if TYPE_CHECKING:
@@ -29,14 +32,16 @@ if TYPE_CHECKING:
 
 @dataclass
 class Node:
-    """A tree node: object pose g_po, contacts α_o on the object (k, 2) [rad], IK solution θ
-    [rad], parent index (-1: a root), grasp forces of its check (a warm start)."""
+    """A tree node: object pose g_po, contacts α_o on the object (k, 2) [rad, chart units],
+    IK solution θ [rad], parent index (-1: a root), grasp forces of its check (a warm start),
+    the patch of each α_o (None: 0 for all, the ball's)."""
 
     pose: pin.SE3
     alpha: np.ndarray
     q: np.ndarray
     parent: int = -1
     forces: object = None
+    patches: Optional[tuple] = None
 
 
 class SafetyCapError(Exception):
@@ -146,16 +151,20 @@ def resolution_steps(
     a_alpha: np.ndarray,
     b_pose: pin.SE3,
     b_alpha: np.ndarray,
+    contact_change: Optional[float] = None,
 ) -> float:
     """Largest component of the motion a → b in resolution steps [-]: object translation
     / position_resolution, rotation / rotation_resolution, contact change / contact_resolution
-    (poses g_po, contacts α_o (k, 2) [rad])."""
+    (poses g_po, contacts α_o (k, 2) [rad]; contact_change [rad]: the change when given, e.g.
+    `ContactSpace.change` on another shape, else the largest |Δα|)."""
     delta = pin.log6(a_pose.actInv(b_pose)).vector
     linear = np.linalg.norm(b_pose.translation - a_pose.translation)
+    if contact_change is None:
+        contact_change = float(np.max(np.abs(b_alpha - a_alpha)))
     return max(
         linear / config.position_resolution,
         np.linalg.norm(delta[3:]) / config.rotation_resolution,
-        float(np.max(np.abs(b_alpha - a_alpha))) / config.contact_resolution,
+        contact_change / config.contact_resolution,
     )
 
 
@@ -187,14 +196,37 @@ class PathSearch:
     """
 
     config: 'PlannerConfig'
+    contacts: ContactSpace
     evaluate: Callable[..., tuple[Optional[GraspState], FeasibilityResult]]
 
-    def _distance(self, a: Node, pose: pin.SE3, alpha: np.ndarray) -> float:
+    def _steps(self, a_pose, a_alpha, a_patches, b_pose, b_alpha, b_patches) -> float:
+        """resolution_steps of the motion a → b, its contact change on the surface."""
+        if self.contacts.ball:
+            return resolution_steps(self.config, a_pose, a_alpha, b_pose, b_alpha)
+        change = self.contacts.change(a_alpha, a_patches, b_alpha, b_patches)
+        return resolution_steps(self.config, a_pose, a_alpha, b_pose, b_alpha, change)
+
+    def _interpolate(self, a_pose, a_alpha, a_patches, b_pose, b_alpha, b_patches, s) -> tuple:
+        """(g_po, α_o, patches) at s ∈ [0, 1] of a → b: interpolate_motion, the contacts on
+        the surface on another shape (`ContactSpace.interpolate`)."""
+        pose, alpha = interpolate_motion(a_pose, a_alpha, b_pose, b_alpha, s)
+        if self.contacts.ball:
+            return pose, alpha, a_patches
+        alpha, patches = self.contacts.interpolate(a_alpha, a_patches, b_alpha, b_patches, s)
+        return pose, alpha, patches
+
+    def _distance(
+        self, a: Node, pose: pin.SE3, alpha: np.ndarray, patches: Optional[tuple] = None
+    ) -> float:
         """Weighted distance [resolution steps] for nearest-neighbour queries."""
         c = self.config
         linear = np.linalg.norm(pose.translation - a.pose.translation) / c.position_resolution
         angle = np.linalg.norm(pin.log3(a.pose.rotation.T @ pose.rotation))
-        contacts = np.linalg.norm(alpha - a.alpha) / c.contact_resolution
+        if self.contacts.ball:
+            contacts = np.linalg.norm(alpha - a.alpha) / c.contact_resolution
+        else:
+            change = self.contacts.distance(a.alpha, a.patches, alpha, patches)
+            contacts = change / c.contact_resolution
         return math.sqrt(linear**2 + (angle / c.rotation_resolution) ** 2 + contacts**2)
 
     def _check_motion(
@@ -206,27 +238,29 @@ class PathSearch:
         extra_wrench,
         budget: SearchBudget,
         partial: bool = False,
+        b_patches: Optional[tuple] = None,
     ) -> list[Node]:
         """Check the motion start → b at the resolution; returns the feasible nodes reached
-        (all of them up to b, or [] if any is infeasible; with partial, the feasible prefix)."""
-        n = max(
-            1,
-            math.ceil(
-                resolution_steps(self.config, start.pose, start.alpha, b_pose, b_alpha) - 1e-9
-            ),
-        )
+        (all of them up to b, or [] if any is infeasible; with partial, the feasible prefix).
+        b_patches: of b's contacts (another shape than the ball)."""
+        a = (start.pose, start.alpha, start.patches)
+        b = (b_pose, b_alpha, b_patches)
+        n = max(1, math.ceil(self._steps(*a, *b) - 1e-9))
         nodes, previous = [], start
         for i in range(1, n + 1):
             budget.tick()
-            pose, alpha = interpolate_motion(start.pose, start.alpha, b_pose, b_alpha, i / n)
+            pose, alpha, patches = self._interpolate(*a, *b, i / n)
+            kwargs = {} if self.contacts.ball else {'patches': patches}
             state, result = self.evaluate(
-                pose, alpha, previous.q, depth, extra_wrench, warm_start=previous.forces
+                pose, alpha, previous.q, depth, extra_wrench, warm_start=previous.forces, **kwargs
             )
             budget.checks += 1
             if not result.feasible:
                 budget.record(result)
                 return nodes if partial else []
-            previous = Node(pose, alpha, state.joint_positions, forces=result.grasp_forces)
+            previous = Node(
+                pose, alpha, state.joint_positions, forces=result.grasp_forces, patches=patches
+            )
             nodes.append(previous)
         return nodes
 
@@ -241,12 +275,16 @@ class PathSearch:
     ) -> Optional[list[Node]]:
         """The screw motion to the goal with the contacts moving to the goal contacts; then
         with the contacts held, if those are feasible at the goal. None if both fail."""
-        nodes = self._check_motion(root, goal.pose, goal.alpha, depth, extra_wrench, budget)
+        nodes = self._check_motion(
+            root, goal.pose, goal.alpha, depth, extra_wrench, budget, b_patches=goal.patches
+        )
         if nodes:
             return [root, nodes[-1]]
-        if np.allclose(goal.alpha, start_alpha):
+        if np.allclose(goal.alpha, start_alpha) and goal.patches == root.patches:
             return None
-        nodes = self._check_motion(root, goal.pose, start_alpha, depth, extra_wrench, budget)
+        nodes = self._check_motion(
+            root, goal.pose, start_alpha, depth, extra_wrench, budget, b_patches=root.patches
+        )
         if nodes:
             return [root, nodes[-1]]
         return None
@@ -258,8 +296,8 @@ class PathSearch:
         root: Node,
         goal: Node,
         rng: np.random.Generator,
-    ) -> tuple[pin.SE3, np.ndarray]:
-        """A random (g_po, α_o) around the straight start-goal motion."""
+    ) -> tuple[pin.SE3, np.ndarray, Optional[tuple]]:
+        """A random (g_po, α_o, patches) around the straight start-goal motion."""
         cfg = self.config
         u = rng.uniform()
         p = (1.0 - u) * root.pose.translation + u * goal.pose.translation
@@ -269,12 +307,20 @@ class PathSearch:
         w = rng.normal(size=3)
         w *= cfg.max_orientation_deviation * rng.uniform() ** (1.0 / 3.0) / np.linalg.norm(w)
         R = root.pose.rotation @ pin.exp3(u * relative) @ pin.exp3(w)
-        alpha = root.alpha + u * (goal.alpha - root.alpha)
-        alpha = alpha + rng.normal(0.0, cfg.contact_sampling_sigma, alpha.shape)
-        alpha[:, 0] = np.clip(
-            alpha[:, 0], -cfg.max_contact_latitude_sample, cfg.max_contact_latitude_sample
+        if self.contacts.ball:
+            alpha = root.alpha + u * (goal.alpha - root.alpha)
+            alpha = alpha + rng.normal(0.0, cfg.contact_sampling_sigma, alpha.shape)
+            alpha[:, 0] = np.clip(
+                alpha[:, 0], -cfg.max_contact_latitude_sample, cfg.max_contact_latitude_sample
+            )
+            return pin.SE3(R, p), alpha, None
+        alpha, patches = self.contacts.interpolate(
+            root.alpha, root.patches, goal.alpha, goal.patches, u
         )
-        return pin.SE3(R, p), alpha
+        alpha, patches = self.contacts.perturbed(
+            alpha, patches, rng, cfg.contact_sampling_sigma, cfg.max_contact_latitude_sample
+        )
+        return pin.SE3(R, p), alpha, patches
 
     def _extend(
         self,
@@ -284,18 +330,28 @@ class PathSearch:
         depth,
         extra_wrench,
         budget: SearchBudget,
+        patches: Optional[tuple] = None,
     ) -> tuple[int, bool]:
-        """Grow tree one step towards (pose, alpha); returns (new index or -1, reached)."""
-        distances = [self._distance(node, pose, alpha) for node in tree]
+        """Grow tree one step towards (pose, alpha, patches); returns (new index or -1,
+        reached)."""
+        distances = [self._distance(node, pose, alpha, patches) for node in tree]
         nearest = int(np.argmin(distances))
         near = tree[nearest]
-        steps = resolution_steps(self.config, near.pose, near.alpha, pose, alpha)
+        steps = self._steps(near.pose, near.alpha, near.patches, pose, alpha, patches)
         reached = steps <= self.config.rrt_step
         if not reached:
-            pose, alpha = interpolate_motion(
-                near.pose, near.alpha, pose, alpha, self.config.rrt_step / steps
+            pose, alpha, patches = self._interpolate(
+                near.pose,
+                near.alpha,
+                near.patches,
+                pose,
+                alpha,
+                patches,
+                self.config.rrt_step / steps,
             )
-        nodes = self._check_motion(near, pose, alpha, depth, extra_wrench, budget)
+        nodes = self._check_motion(
+            near, pose, alpha, depth, extra_wrench, budget, b_patches=patches
+        )
         if not nodes:
             return -1, False
         node = nodes[-1]
@@ -316,20 +372,26 @@ class PathSearch:
         iterations count in budget (max_iterations over all attempts of a plan): when they run
         out, IterationBudgetError."""
         trees = (
-            [Node(root.pose, root.alpha, root.q, forces=root.forces)],
-            [Node(goal.pose, goal.alpha, goal.q, forces=goal.forces)],
+            [Node(root.pose, root.alpha, root.q, forces=root.forces, patches=root.patches)],
+            [Node(goal.pose, goal.alpha, goal.q, forces=goal.forces, patches=goal.patches)],
         )
         a, b = 0, 1
         while budget.iterations < self.config.max_iterations:
             budget.iterations += 1
             budget.tick()
-            pose, alpha = self._sample_config(root, goal, rng)
-            index, _ = self._extend(trees[a], pose, alpha, depth, extra_wrench, budget)
+            pose, alpha, patches = self._sample_config(root, goal, rng)
+            index, _ = self._extend(trees[a], pose, alpha, depth, extra_wrench, budget, patches)
             if index >= 0:
                 target = trees[a][index]
                 while True:
                     other, reached = self._extend(
-                        trees[b], target.pose, target.alpha, depth, extra_wrench, budget
+                        trees[b],
+                        target.pose,
+                        target.alpha,
+                        depth,
+                        extra_wrench,
+                        budget,
+                        target.patches,
                     )
                     if other < 0:
                         break
@@ -363,7 +425,13 @@ class PathSearch:
             if j - i < 2:
                 continue
             nodes = self._check_motion(
-                path[i], path[j].pose, path[j].alpha, depth, extra_wrench, budget
+                path[i],
+                path[j].pose,
+                path[j].alpha,
+                depth,
+                extra_wrench,
+                budget,
+                b_patches=path[j].patches,
             )
             if nodes:
                 path = path[: i + 1] + path[j:]

@@ -7,7 +7,9 @@
   sample (Definition 1).
 - `squeeze_depths`: the squeeze of every sample, from the measured start's to the path's.
 - `rolled_contact_coordinates`: (ψ, α_f) of tips that roll without slip and without spin about
-  the normal as the contacts move (cosam_core.contact_kinematics.rolling_contact_rates).
+  the normal as the contacts move on the ball (cosam_core.contact_kinematics.
+  rolling_contact_rates); `rolled_tip_contacts` the same on any surface
+  (cosam_core.tip_contacts.rolling_rates), across its seams.
 - `PlannedPath`: the result, a feasible path sampled at T0.
 """
 
@@ -19,13 +21,16 @@ from typing import TYPE_CHECKING, Optional
 import numpy as np
 import pinocchio as pin
 
+from cosam_core import surface_kinematics as sk
 from cosam_core.contact_kinematics import rolling_contact_rates, wrap_angle
 from cosam_core.exceptions import InvalidInputError, KinematicsError
 from cosam_core.grasp_quality import contact_triangle_quality
 from cosam_core.hand_model import HandModel
 from cosam_core.screws import sample_times
+from cosam_core.tip_contacts import TipContacts, rolling_rates, tip_surface
+from cosam_planner.contacts import ContactSpace
 from cosam_planner.feasibility import FeasibilityChecker, GraspState
-from cosam_planner.search import Node, SearchBudget, interpolate_motion, resolution_steps
+from cosam_planner.search import Node, SearchBudget
 
 if TYPE_CHECKING:
     from cosam_planner.planning import PlannerConfig
@@ -181,11 +186,78 @@ def rolled_contact_coordinates(
     return rolled
 
 
+def rolled_tip_contacts(
+    contacts: ContactSpace,
+    eta: np.ndarray,
+    patches: tuple,
+    alpha_o: np.ndarray,
+    target_patches: tuple,
+    tip_radius: np.ndarray,
+) -> tuple[np.ndarray, tuple]:
+    """(η (k, 5), patches) of tips rolled, without slip and without spin about the contact
+    normal, from η on `patches` to the contacts alpha_o on target_patches, on any surface
+    (`rolled_contact_coordinates` on the ball's closed forms).
+
+    The pure-rolling rates of eq. (9) (`cosam_core.tip_contacts.rolling_rates`, Montana's
+    equations with v = 0) integrated by classical Runge–Kutta steps, each towards the next
+    point of the contacts' way on the surface (`ContactSpace.interpolate`, at most ROLLING_STEP
+    of change a step), that point's α in the chart of the contact's current patch; after every
+    step the contacts continue across seams (`surface_kinematics.continue_across_seams`). A
+    contact whose rates fail (a chart singularity) keeps its (ψ, α_f). The result's contacts
+    are alpha_o on target_patches. tip_radius (k,) [m].
+    """
+    surface = contacts.surface
+    eta = np.asarray(eta, dtype=float)
+    radii = np.asarray(tip_radius, dtype=float)
+    patches = contacts.patches_of(patches, len(eta))
+    start_alpha = eta[:, 0:2].copy()
+    change = contacts.change(start_alpha, patches, alpha_o, target_patches)
+    n = max(1, math.ceil(change / ROLLING_STEP))
+    e, current = eta.copy(), patches
+    try:
+        for j in range(1, n + 1):
+            way, way_patches = contacts.interpolate(
+                start_alpha, patches, alpha_o, target_patches, j / n
+            )
+            aim = np.array(
+                [
+                    w if p == c else surface.patches[c].coordinates(surface.patches[p].point(w))
+                    for w, p, c in zip(way, way_patches, current, strict=True)
+                ]
+            )
+            step = aim - e[:, 0:2]
+
+            def rate(x: np.ndarray, step=step, current=current) -> np.ndarray:
+                tips = TipContacts(surface, radii, x, current, np.zeros(len(x)))
+                return rolling_rates(tips, step)
+
+            k1 = rate(e)
+            k2 = rate(e + 0.5 * k1)
+            k3 = rate(e + 0.5 * k2)
+            k4 = rate(e + k3)
+            e = e + (k1 + 2.0 * k2 + 2.0 * k3 + k4) / 6.0
+            moved = [
+                sk.continue_across_seams(
+                    sk.SurfaceContact(e[i], current[i]), surface, tip_surface(float(radii[i]))
+                )
+                for i in range(len(e))
+            ]
+            e = np.array([m.eta for m in moved])
+            current = tuple(int(m.object_patch) for m in moved)
+    except (InvalidInputError, KinematicsError):
+        e = eta.copy()
+    rolled = e.copy()
+    rolled[:, 2:5] = wrap_angle(rolled[:, 2:5])
+    rolled[:, 0:2] = alpha_o
+    return rolled, contacts.patches_of(target_patches, len(eta))
+
+
 class PathTiming:
     """Time parametrisation within the velocity limits (7) and sampling at T0 (eq. (11)).
 
     A part of ManipulationPlanner: uses its `config` (PlannerConfig), `checker`, `hand`,
-    `radius` (R [m]), `joint_speed_limit` [rad/s] and its configuration builders `_eta_target`,
+    `radius` (R [m]), `contacts` (ContactSpace), `joint_speed_limit` [rad/s], its motions
+    `_steps` and `_interpolate` (PathSearch) and its configuration builders `_eta_target`,
     `_solve_ik` and `_state`. budget: the plan's SearchBudget (its sampling cap is checked at
     every IK knot and verified sample), or None.
     """
@@ -194,7 +266,10 @@ class PathTiming:
     checker: FeasibilityChecker
     hand: HandModel
     radius: float
+    contacts: ContactSpace
     joint_speed_limit: np.ndarray
+    _steps: Callable[..., float]
+    _interpolate: Callable[..., tuple]
     _eta_target: Callable[..., np.ndarray]
     _solve_ik: Callable[..., np.ndarray]
     _state: Callable[..., GraspState]
@@ -207,7 +282,7 @@ class PathTiming:
         for a, b in zip(waypoints[:-1], waypoints[1:], strict=True):
             linear = np.linalg.norm(b.pose.translation - a.pose.translation)
             angle = np.linalg.norm(pin.log3(a.pose.rotation.T @ b.pose.rotation))
-            contacts = float(np.max(np.abs(b.alpha - a.alpha)))
+            contacts = self.contacts.change(a.alpha, a.patches, b.alpha, b.patches)
             joints = float(np.max(np.abs(b.q - a.q) / self.joint_speed_limit))
             times.append(
                 max(
@@ -266,9 +341,14 @@ class PathTiming:
             )
             if not result.feasible:
                 raise ValueError(f'sample {k} of {len(states)} is not feasible: {result}')
-        quality = contact_triangle_quality(
-            np.array([s.contact_coordinates[:, 0:2] for s in states]), self.radius
-        )
+        if self.contacts.ball:
+            quality = contact_triangle_quality(
+                np.array([s.contact_coordinates[:, 0:2] for s in states]), self.radius
+            )
+        else:
+            quality = np.array(
+                [self.contacts.quality(s.contact_coordinates[:, 0:2], s.patches()) for s in states]
+            )
         return PlannedPath(
             times,
             states,
@@ -306,16 +386,19 @@ class PathTiming:
         total = boundaries[-1]
         tau = np.array([total * profile.fraction(t * profile.duration / T) for t in times])
         K = len(times)
-        poses, alphas, segments = [], [], []
+        poses, alphas, patches, segments = [], [], [], []
         for value in tau:
             i = int(
                 np.clip(np.searchsorted(boundaries, value, side='right') - 1, 0, len(segment) - 1)
             )
             s = float(np.clip((value - boundaries[i]) / segment[i], 0.0, 1.0))
             a, b = waypoints[i], waypoints[i + 1]
-            pose, alpha = interpolate_motion(a.pose, a.alpha, b.pose, b.alpha, s)
+            pose, alpha, on = self._interpolate(
+                a.pose, a.alpha, a.patches, b.pose, b.alpha, b.patches, s
+            )
             poses.append(pose)
             alphas.append(alpha)
+            patches.append(on)
             segments.append(i)
         # Knots: at most ik_stride samples and half a resolution step apart, and on both
         # sides of every waypoint (no interpolation across a corner of the path).
@@ -329,7 +412,9 @@ class PathTiming:
                 corner
                 or k == K - 1
                 or k - last >= self.config.ik_stride
-                or resolution_steps(self.config, poses[last], alphas[last], poses[k], alphas[k])
+                or self._steps(
+                    poses[last], alphas[last], patches[last], poses[k], alphas[k], patches[k]
+                )
                 >= 0.5
             ):
                 knots.append(k)
@@ -337,9 +422,12 @@ class PathTiming:
         depths = squeeze_depths(start.penetration, depth, tau / total if total > 0.0 else tau)
         states: list[Optional[GraspState]] = [None] * K
         states[0] = start
+        way = (poses, alphas, patches)
         for a, b in zip(knots[:-1], knots[1:], strict=True):
-            states[b] = self._knot(states[a], poses[b], alphas[b], depths[b], extra_wrench, budget)
-            self._fill(states, a, b, tau, poses, alphas, depths, extra_wrench, budget)
+            states[b] = self._knot(
+                states[a], poses[b], alphas[b], depths[b], extra_wrench, budget, patches[b]
+            )
+            self._fill(states, a, b, tau, way, depths, extra_wrench, budget)
         return states
 
     def _knot(
@@ -350,20 +438,25 @@ class PathTiming:
         depth: np.ndarray,
         extra_wrench,
         budget: Optional[SearchBudget] = None,
+        patches: Optional[tuple] = None,
     ) -> GraspState:
-        """The configuration at (pose, alpha) by IK from previous, the tips rolled along."""
+        """The configuration at (pose, alpha, patches) by IK from previous, the tips rolled
+        along."""
         if budget is not None:
             budget.tick_sampling()
-        eta = self._eta_target(alpha, self._rolled(previous, alpha))
+        eta = self._eta_target(alpha, self._rolled(previous, alpha, patches))
         q = np.asarray(previous.joint_positions, dtype=float)
+        kwargs = {} if self.contacts.ball else {'patches': patches}
         for iterations in (KNOT_IK_FIRST, self.config.ik_iterations, KNOT_IK_LAST):
             try:
-                q = self._solve_ik(pose, eta, q, depth, iterations=iterations)
+                q = self._solve_ik(pose, eta, q, depth, iterations=iterations, **kwargs)
                 break
             except KinematicsError:
                 if iterations == KNOT_IK_LAST:
                     raise
-        return self._state(pose, q, depth, extra_wrench)
+        if self.contacts.ball:
+            return self._state(pose, q, depth, extra_wrench)
+        return self._state(pose, q, depth, extra_wrench, guess=(eta, patches))
 
     def _fill(
         self,
@@ -371,21 +464,25 @@ class PathTiming:
         a: int,
         b: int,
         tau: np.ndarray,
-        poses: list,
-        alphas: list,
+        way: tuple,
         depths: np.ndarray,
         extra_wrench,
         budget: Optional[SearchBudget] = None,
     ) -> None:
         """Interpolate θ and η between the knots a and b; where the middle sample misses the
-        closure (8) by more than a quarter of its tolerance, make it a knot and recurse.
-        depths: (K, k) squeeze depth of every sample [m] (squeeze_depths)."""
+        closure (8) by more than a quarter of its tolerance, or (another shape than the ball)
+        the knots' contacts are on different patches, make it a knot and recurse.
+        way: (poses, α_o, patches) of every sample; depths: (K, k) squeeze depth of every
+        sample [m] (squeeze_depths)."""
         if b - a <= 1:
             return
+        poses, alphas, patches = way
         qa, qb = states[a].joint_positions, states[b].joint_positions
         ea = states[a].contact_coordinates
         de = wrap_angle(states[b].contact_coordinates - ea)
         span = tau[b] - tau[a]
+
+        on = states[a].object_patches
 
         def interpolated(k: int) -> GraspState:
             w = (tau[k] - tau[a]) / span if span > 0.0 else (k - a) / (b - a)
@@ -395,29 +492,50 @@ class PathTiming:
                 qa + w * (qb - qa),
                 self.checker.object_wrench(poses[k], extra_wrench),
                 depths[k].copy(),
+                on,
             )
 
         m = (a + b) // 2
-        middle = interpolated(m)
-        residual = self.checker.closure_residuals(middle).max(axis=0)
         cfg = self.checker.config
-        if (
-            residual[0] <= 0.25 * cfg.closure_tolerance
-            and residual[1] <= 0.25 * cfg.closure_rotation_tolerance
-        ):
-            for k in range(a + 1, b):
-                states[k] = middle if k == m else interpolated(k)
-            return
-        states[m] = self._knot(states[a], poses[m], alphas[m], depths[m], extra_wrench, budget)
-        self._fill(states, a, m, tau, poses, alphas, depths, extra_wrench, budget)
-        self._fill(states, m, b, tau, poses, alphas, depths, extra_wrench, budget)
-
-    def _rolled(self, state: GraspState, alpha: np.ndarray) -> np.ndarray:
-        """η of state's tips rolled to the contacts alpha (k, 2) [rad]:
-        rolled_contact_coordinates with the state's squeeze depths."""
-        return rolled_contact_coordinates(
-            state.contact_coordinates, alpha, state.penetration, self.radius, self.hand.tip_radius
+        if self.contacts.ball or states[a].patches() == states[b].patches():
+            middle = interpolated(m)
+            residual = self.checker.closure_residuals(middle).max(axis=0)
+            if (
+                residual[0] <= 0.25 * cfg.closure_tolerance
+                and residual[1] <= 0.25 * cfg.closure_rotation_tolerance
+            ):
+                for k in range(a + 1, b):
+                    states[k] = middle if k == m else interpolated(k)
+                return
+        states[m] = self._knot(
+            states[a], poses[m], alphas[m], depths[m], extra_wrench, budget, patches[m]
         )
+        self._fill(states, a, m, tau, way, depths, extra_wrench, budget)
+        self._fill(states, m, b, tau, way, depths, extra_wrench, budget)
+
+    def _rolled(
+        self, state: GraspState, alpha: np.ndarray, patches: Optional[tuple] = None
+    ) -> np.ndarray:
+        """η of state's tips rolled to the contacts alpha (k, 2) [rad] (on patches, another
+        shape than the ball): rolled_contact_coordinates with the state's squeeze depths on
+        the ball, rolled_tip_contacts on another shape."""
+        if self.contacts.ball:
+            return rolled_contact_coordinates(
+                state.contact_coordinates,
+                alpha,
+                state.penetration,
+                self.radius,
+                self.hand.tip_radius,
+            )
+        rolled, _ = rolled_tip_contacts(
+            self.contacts,
+            state.contact_coordinates,
+            state.patches(),
+            alpha,
+            patches,
+            self.hand.tip_radius,
+        )
+        return rolled
 
     def _joint_speed_ratio(self, states: list[GraspState], times: np.ndarray) -> float:
         """Largest |Δθ| / (Δt θ̇_max) between consecutive samples [-]."""
