@@ -180,6 +180,28 @@ def test_a_node_added_while_spinning_is_served(context, spun):
     assert wait_for(lambda: received == [7], HANG_GUARD)
 
 
+def test_entities_created_and_destroyed_while_spinning_are_seen(fast):
+    """The fast path keeps its entities between wake-ups: one made or destroyed after the
+    first spin is served, or no longer waited on, from the next wake-up."""
+    executor, node = fast
+    executor.add_node(node)
+    publisher = node.create_publisher(Int32, 'made_late', RELIABLE)
+    executor.spin_once(timeout_sec=0.0)  # the entities are gathered without the subscription
+    received = []
+    subscription = node.create_subscription(
+        Int32, 'made_late', lambda m: received.append(m.data), RELIABLE
+    )
+    assert wait_for(lambda: publisher.get_subscription_count() == 1, HANG_GUARD)
+    publisher.publish(Int32(data=3))
+    assert spin_until(executor, lambda: received == [3])
+    node.destroy_subscription(subscription)
+    publisher.publish(Int32(data=4))
+    for _ in range(5):
+        executor.spin_once(timeout_sec=0.01)
+    assert received == [3]
+    assert executor._entities is not None and subscription not in executor._entities[0]
+
+
 def test_spin_ends_on_executor_or_context_shutdown(context):
     node = rclpy.create_node('fast_shutdown', context=context)
     try:

@@ -8,11 +8,14 @@ task. With the four composed controller nodes that is about 30 services (six par
 and a type-description service a node) and the QoS event waitables, scanned four times a sample
 to take four messages: measured here, about a quarter of the process's CPU.
 
-`FastSubscriptionExecutor` waits on the subscriptions, timers, services and clients only, takes
-the ready messages, runs the due timers and calls their callbacks directly, node by node, timers
-first (rclpy's order). The rest is served by rclpy's own executor, with subscriptions and timers
-left out of its wait set, in a full scan: at once when a service request or a client's response is
-ready (the fast path only sees that it is), when the executor is woken (`wake()`: a node added or
+`FastSubscriptionExecutor` waits on the subscriptions, timers, services and clients only, takes the
+ready messages, runs the due timers and calls their callbacks directly, node by node, timers first
+(rclpy's order). It gathers them once and again after every wake-up (rclpy wakes the executor on
+every entity created or destroyed and every node added or removed), not at every wait: measured
+with the four composed controller nodes (8 subscriptions, 28 services), 114 → 81 µs of CPU a wait
+with nothing ready. The rest is served by rclpy's own executor, with subscriptions and timers left
+out of its wait set, in a full scan: at once when a service request or a client's response is ready
+(the fast path only sees that it is), when the executor is woken (`wake()`: a node added or
 removed, an entity created, a task or a future done), and every `full_scan_period` [s, wall] for
 the waitables (QoS events, action servers and clients) and the nodes' guard conditions, which the
 fast path does not see. A full scan rebuilds rclpy's wait set of every entity in Python (measured:
@@ -71,6 +74,10 @@ class FastSubscriptionExecutor(SingleThreadedExecutor):
         self._next_full_scan_ns = 0
         self._wait_set = None
         self._wait_set_size: tuple = ()
+        # (timers and subscriptions, services, clients) of every node, gathered anew after a
+        # wake-up (rclpy wakes the executor on every entity created or destroyed, on every node
+        # added or removed).
+        self._entities: Optional[tuple] = None
         self._wake_guard = GuardCondition(
             callback=None, callback_group=None, context=self._context
         )
@@ -107,6 +114,7 @@ class FastSubscriptionExecutor(SingleThreadedExecutor):
         return done
 
     def _wake_fast_path(self) -> None:
+        self._entities = None
         with self._shutdown_lock:
             if getattr(self, '_wake_guard', None) is not None:
                 self._wake_guard.trigger()
@@ -169,34 +177,29 @@ class FastSubscriptionExecutor(SingleThreadedExecutor):
         if None in guards:  # shut down meanwhile
             return True
         entered = []
-        subscriptions, timers, order, services, clients = [], [], [], [], []
+        order, services, clients = self._entities or self._gather_entities()
         try:
             for guard in guards:
                 if not _enter(guard.handle, entered):
                     return True  # destroyed by a shutdown from another thread
-            for node in self.get_nodes():
-                for timer in node.timers:
-                    if _enter(timer.handle, entered):  # else destroyed meanwhile: skip
-                        timers.append(timer)
-                        order.append(timer)
-                for subscription in node.subscriptions:
-                    if _enter(subscription.handle, entered):
-                        subscriptions.append(subscription)
-                        order.append(subscription)
-                # Services and clients are only watched here: a ready one calls for the full
-                # scan, which serves it.
-                services += [s.handle for s in node.services if _enter(s.handle, entered)]
-                clients += [c.handle for c in node.clients if _enter(c.handle, entered)]
+            # An entity destroyed meanwhile (its handle refuses to be entered) is left out.
+            order = [e for e in order if _enter(e.handle, entered)]
+            # Services and clients are only watched here: a ready one calls for the full scan,
+            # which serves it.
+            services = [s for s in services if _enter(s, entered)]
+            clients = [c for c in clients if _enter(c, entered)]
             if not _enter(self._context.handle, entered):
                 return True
+            timers = sum(isinstance(e, Timer) for e in order)
             wait_set = self._wait_set_for(
-                len(subscriptions), len(guards), len(timers), len(clients), len(services)
+                len(order) - timers, len(guards), timers, len(clients), len(services)
             )
             wait_set.clear_entities()
-            for subscription in subscriptions:
-                wait_set.add_subscription(subscription.handle)
-            for timer in timers:
-                wait_set.add_timer(timer.handle)
+            for entity in order:
+                if isinstance(entity, Timer):
+                    wait_set.add_timer(entity.handle)
+                else:
+                    wait_set.add_subscription(entity.handle)
             for guard in guards:
                 wait_set.add_guard_condition(guard.handle)
             for service in services:
@@ -245,6 +248,18 @@ class FastSubscriptionExecutor(SingleThreadedExecutor):
             with self._tasks_lock:
                 self._tasks.append((task, None, None))
             self._wake_fast_path()
+
+    def _gather_entities(self) -> tuple:
+        """(the timers and subscriptions node by node, timers first (rclpy's order), the
+        service handles, the client handles) of every node; kept until the next wake-up."""
+        order, services, clients = [], [], []
+        for node in self.get_nodes():
+            order += node.timers
+            order += node.subscriptions
+            services += [s.handle for s in node.services]
+            clients += [c.handle for c in node.clients]
+        self._entities = (order, services, clients)
+        return self._entities
 
     def _wait_set_for(
         self, subscriptions: int, guards: int, timers: int, clients: int, services: int
