@@ -5,6 +5,7 @@ obstacles at run time. The test plays the simulator (sensors, /clock) and the co
 from dataclasses import dataclass
 import math
 import subprocess
+import threading
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Pose, PoseStamped
@@ -555,14 +556,35 @@ def test_bad_parameters_refuse_to_start(tmp_path):
     assert len(lines) == 1 and 'control_period' in lines[0]
 
 
-def test_a_model_of_another_shape_refuses_to_start(tmp_path):
+def test_a_model_of_another_shape_starts(tmp_path):
+    """The planner plans every shape of the shared model (issue 15): an egg model starts, the
+    node reaching its 'planning on' line, where it used to refuse a shape other than the
+    ball."""
     egg = models.MODEL.with_overrides({'object': models.SHAPE_GRASPS['egg'][0]})
     given = {'model_file': str(dump_model(egg, tmp_path / 'egg.yaml'))}
     args = node_command('cosam_planner', 'planner_node', PARAMS, given)
-    proc = subprocess.run(
-        args, env=isolated_env(next_domain_id()), capture_output=True, text=True, timeout=60
+    proc = subprocess.Popen(
+        args,
+        env=isolated_env(next_domain_id()),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
     )
-    assert proc.returncode == 2, proc.stdout + proc.stderr
-    lines = [line for line in proc.stdout.splitlines() if 'cannot start' in line]
-    assert len(lines) == 1 and 'plans grasps of a ball only' in lines[0], lines
-    assert 'ellipsoid' in lines[0]
+    lines = []
+    timer = threading.Timer(90.0, proc.kill)  # a node that never says either line
+    timer.start()
+    try:
+        for line in proc.stdout:
+            lines.append(line)
+            if 'planning on' in line or 'cannot start' in line:
+                break
+    finally:
+        timer.cancel()
+        proc.terminate()
+        try:
+            proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    text = ''.join(lines)
+    assert 'planning on' in text and 'cannot start' not in text, text

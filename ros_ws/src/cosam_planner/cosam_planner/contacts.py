@@ -10,8 +10,10 @@ patch may change along a path (a seam). Changes, interpolation and sampling are 
 the surface itself: a contact change is the chord between the two contact points over the
 object's length ℓ (`ObjectModel.bounding_radius`), so its unit is that of the ball's
 (a radian of arc on the ball of radius ℓ); a motion goes along the chord, each point taken to
-the surface's nearest point (`Surface.closest_point`: its patch and α on it); a sample moves
-the point in the tangent plane by σ ℓ and back onto the surface the same way.
+the surface along the ray from the object's centre (`radial`: continuous on these convex
+shapes, where the nearest surface point of a point inside jumps between faces), its patch and
+α on it from `Surface.closest_point`; a sample moves the point in the tangent plane by σ ℓ and
+back onto the surface to its nearest point (from outside, that is continuous).
 
 The quality is the controller's (`cosam_core.contact_motion.contact_quality`): footnote 1's
 triangle on the ball, the squeeze balance on other shapes; `ascend` climbs it as the
@@ -28,6 +30,10 @@ from cosam_core.exceptions import InvalidInputError, KinematicsError
 from cosam_core.model import ObjectModel
 from cosam_core.tip_contacts import closed_form
 
+# Radial projection onto the surface: Newton steps on the signed distance along the ray, to
+# this distance [m].
+RADIAL_TOLERANCE = 1e-12
+RADIAL_ITERATIONS = 50
 # Quality ascent of the goal contacts on another shape: the step of each contact on the
 # surface [ℓ] (halved when the quality falls, down to ASCENT_SMALLEST), at most ASCENT_STEPS.
 ASCENT_STEP = 0.02
@@ -75,9 +81,27 @@ class ContactSpace:
         nearest = [self.surface.closest_point(p) for p in points]
         return np.array([n.alpha for n in nearest]), tuple(int(n.patch) for n in nearest)
 
+    def radial(self, points: np.ndarray) -> tuple[np.ndarray, tuple]:
+        """(α (k, 2), patches) of the surface points on the rays from the object's centre
+        through points (k, 3) [m] (none at the centre): the zero of the signed distance along
+        each ray by Newton's method (the ray meets a convex surface about its centre once)."""
+        found = []
+        for p in np.asarray(points, dtype=float):
+            length = float(np.linalg.norm(p))
+            if length == 0.0:
+                raise InvalidInputError('a contact way through the object centre', points)
+            direction, t = p / length, length
+            for _ in range(RADIAL_ITERATIONS):
+                nearest = self.surface.closest_point(t * direction)
+                if abs(nearest.distance) <= RADIAL_TOLERANCE:
+                    break
+                t -= nearest.distance / max(float(nearest.normal @ direction), 0.1)
+            found.append(self.surface.closest_point(t * direction))
+        return np.array([n.alpha for n in found]), tuple(int(n.patch) for n in found)
+
     def interpolate(self, a_alpha, a_patches, b_alpha, b_patches, s: float) -> tuple:
         """(α, patches) at s ∈ [0, 1] of the way from contacts a to b: α linear on the ball,
-        else along the chords, onto the surface (exactly a at 0, b at 1)."""
+        else along the chords, onto the surface radially (exactly a at 0, b at 1)."""
         if self.ball:
             return a_alpha + s * (b_alpha - a_alpha), a_patches
         if s <= 0.0:
@@ -85,7 +109,7 @@ class ContactSpace:
         if s >= 1.0:
             return np.array(b_alpha, dtype=float), self.patches_of(b_patches, len(b_alpha))
         a, b = self.points(a_alpha, a_patches), self.points(b_alpha, b_patches)
-        return self.on_surface(a + s * (b - a))
+        return self.radial(a + s * (b - a))
 
     def perturbed(
         self,

@@ -312,7 +312,7 @@ class PlannerInputs:
             return None, 'joint states do not name every joint of the hand'
         lost = [c.finger for c in contacts.contacts if not c.in_contact]
         if lost or len(contacts.contacts) != self.hand.num_fingers:
-            return None, f'not grasping the ball: fingers {lost} out of contact'
+            return None, f'not grasping the object: fingers {lost} out of contact'
         try:
             T_world_object = mean_pose(self._recent_poses(list(self._poses)))
             return measured_state(checker, T_world_object, q), ''

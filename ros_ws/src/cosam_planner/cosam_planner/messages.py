@@ -1,6 +1,8 @@
 """The planner's messages: its paths' configurations (GraspConfiguration) and the run-time
 obstacles it reads (visualization_msgs/Marker)."""
 
+from collections.abc import Sequence
+
 from geometry_msgs.msg import Wrench
 import numpy as np
 from visualization_msgs.msg import Marker
@@ -23,6 +25,22 @@ def configuration_message(state: GraspState) -> GraspConfiguration:
         joint_positions=np.asarray(state.joint_positions, dtype=float).tolist(),
         object_wrench=wrench,
     )
+
+
+def unsendable_patches(states: Sequence[GraspState]) -> str:
+    """'' if a GraspPath can carry these configurations, else the one-line reason it cannot:
+    it has no object patches (cosam_msgs), the controller reads every α_o on patch 0, so
+    every contact must be on patch 0 (the ball's and the ellipsoid's one chart, a capsule's
+    side)."""
+    for k, state in enumerate(states):
+        patches = state.patches()
+        if any(patches):
+            return (
+                f'configuration {k} has contacts on object patches {list(patches)}, and a '
+                'GraspPath carries no object patches (the controller reads each alpha_o on '
+                'patch 0)'
+            )
+    return ''
 
 
 def obstacle_from_marker(marker: Marker) -> Obstacle:

@@ -32,8 +32,12 @@
   until deleted). When they change while a path runs, the samples ahead are re-checked; if
   one collides, a hold path is published and a new path planned from the measured state.
 * Model: the object and the grasp limits of Definition 1 are the shared model (`model_file`,
-  cosam_ros.model), the controller's own; a node heard with another model makes every goal
-  end ABORTED with the mismatch as the reason.
+  cosam_ros.model), the controller's own, of any shape (cosam_planner.planning); a node heard
+  with another model makes every goal end ABORTED with the mismatch as the reason. A GraspPath
+  carries no object patches (the controller reads every α_o on patch 0), so a path with a
+  contact on another patch (a capsule's cap, a rounded box's faces but the first) is not
+  published: its goal ends UNREACHABLE naming the patches (messages.unsendable_patches), a
+  hold path of such a grasp is skipped with a warning.
 * Load: nothing of the 1/T0 streams reaches the executor, and while a path runs the only one
   delivered at all is /cosam/status. A message the executor takes costs far more than its use
   here (measured with a bare node, 500 Hz of /clock alone: 85 % of a core on this
@@ -49,6 +53,7 @@
 """
 
 import contextlib
+import dataclasses
 from dataclasses import dataclass, field
 import threading
 import time
@@ -76,11 +81,16 @@ from cosam_planner.feasibility import (
     FeasibilityConfig,
 )
 from cosam_planner.inputs import FINAL_STATES, PlannerInputs, status_of_path
-from cosam_planner.messages import configuration_message, obstacle_from_marker
+from cosam_planner.messages import (
+    configuration_message,
+    obstacle_from_marker,
+    unsendable_patches,
+)
 from cosam_planner.parameters import PARAMETERS
 from cosam_planner.planning import (
     INVALID_GOAL,
     STOPPED,
+    UNREACHABLE,
     ManipulationPlanner,
     PlannedPath,
     PlannerConfig,
@@ -126,12 +136,6 @@ class PlannerNode(Node):
         p = declare_parameters(self, PARAMETERS)
         self.params = p
         self.model = declare_model(self)
-        if not self.model.object.is_ball:
-            # Contacts, feasibility and collisions are planned on the ball's closed forms.
-            raise ParameterError(
-                'model_file: the planner plans grasps of a ball only (object.shape sphere), '
-                f'not of object.shape {self.model.object.shape}'
-            )
         self.period_ns = int(round(p['control_period'] * NANOSECONDS))
         self.hand = load_hand_model()
         self.feasibility = FeasibilityConfig(
@@ -162,7 +166,7 @@ class PlannerNode(Node):
             seed=p['seed'],
         )
         self.scene = CollisionScene(
-            p['scene'], self.model.object.radius, clearance=p['collision_clearance']
+            p['scene'], object_model=self.model.object, clearance=p['collision_clearance']
         )
         self.scene_version = 0
         self.obstacles: dict = {}
@@ -311,8 +315,13 @@ class PlannerNode(Node):
         the clock of the measurement."""
         with self.inputs.sensors():
             state, _ = self.inputs.wait_measured(self.planner.checker)
-            if state is not None:
-                self._publish(self.planner.hold_path(state, self.params['control_period']))
+            if state is None:
+                return
+            refusal = unsendable_patches([state])
+            if refusal:
+                self.get_logger().warn(f'no hold path: {refusal}')
+                return
+            self._publish(self.planner.hold_path(state, self.params['control_period']))
 
     def _use_current_scene(self, execution: _Execution) -> None:
         with self._lock:
@@ -371,7 +380,7 @@ class PlannerNode(Node):
         start, why = self.inputs.wait_measured(self.planner.checker)
         if start is None:
             return None, why
-        return self.planner.plan(
+        plan = self.planner.plan(
             start,
             goal_pose,
             self.params['control_period'],
@@ -379,7 +388,11 @@ class PlannerNode(Node):
             request.max_linear_speed,
             request.max_angular_speed,
             stop=lambda: self._stop_reason(execution),
-        ), ''
+        )
+        refusal = unsendable_patches(plan.path.states) if plan.success else ''
+        if refusal:
+            return dataclasses.replace(plan, status=UNREACHABLE, reason=refusal, path=None), ''
+        return plan, ''
 
     def _stop_reason(self, execution: _Execution) -> str:
         """Why a plan under way is to stop ('' to go on): a shutdown (Ctrl-C), a cancel, a newer
