@@ -106,6 +106,37 @@ def test_an_outside_topic_is_subscribed_once_and_fanned_out_deserialised_once(co
     assert got[0][1].data == 'joint states of k'
 
 
+def test_the_dds_copy_of_a_local_topic_follows_the_delivery_that_made_it(context, nodes):
+    """Published while an outside message is being delivered (a sample in progress), the DDS
+    copy of a local topic goes out once every subscriber of that message has run: after
+    what the last one publishes (the command), in the order the copies were made."""
+    first, second, other = nodes
+    bus = IntraProcessBus([LOCAL])
+    local = bus.publisher(first, String, LOCAL, topics.COMMAND_QOS)
+    command = first.create_publisher(String, '/test/command', topics.COMMAND_QOS)
+    order = []
+    local.publisher.publish = lambda m: order.append(('dds', m.data))
+    command.publish = lambda m: order.append(('command', m.data))
+    other.create_subscription(String, LOCAL, lambda m: None, topics.INPUT_QOS)
+    assert wait_for(lambda: local.publisher.get_subscription_count() == 1, 10.0)
+    bus.subscribe(first, String, LOCAL, lambda v: order.append(('local', v)), topics.INPUT_QOS)
+
+    def first_block(msg):
+        local.publish_value('forces', lambda: String(data='forces'))
+        bus.after_delivery(lambda: order.append(('estimate', msg.data)))
+
+    bus.subscribe(first, String, OUTSIDE, first_block, topics.INPUT_QOS)
+    bus.subscribe(
+        second, String, OUTSIDE, lambda m: command.publish(String(data=m.data)), topics.INPUT_QOS
+    )
+    deliver = bus._subscriptions[OUTSIDE].callback
+    deliver(String(data='k'))
+    assert order == [('local', 'forces'), ('command', 'k'), ('dds', 'forces'), ('estimate', 'k')]
+    order.clear()
+    bus.after_delivery(lambda: order.append(('at once', None)))  # no delivery under way
+    assert order == [('at once', None)]
+
+
 def test_misuse_is_refused(nodes):
     first, second, _ = nodes
     bus = IntraProcessBus([LOCAL, '/test/never_published'])

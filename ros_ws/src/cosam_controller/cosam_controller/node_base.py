@@ -221,6 +221,17 @@ class ControllerNode(Node):
         else:
             publisher.publish(message())
 
+    def publish_after_command(self, publisher, message) -> None:
+        """Publish `message()` on DDS for observers (nothing of the sample waits for it), made
+        only while some process subscribes; in the composed process after the sample's
+        delivery (`IntraProcessBus.after_delivery`: after its command), else at once."""
+        if publisher.get_subscription_count() == 0:
+            return
+        if self.bus is None:
+            publisher.publish(message())
+        else:
+            self.bus.after_delivery(lambda: publisher.publish(message()))
+
     # -- inputs --------------------------------------------------------------------------
 
     def _on_pose(self, msg: PoseStamped) -> None:

@@ -48,10 +48,11 @@ class ObjectMotionGeneratorNode(ControllerNode):
 
     def compute(self, k, inputs, grasp, path):
         if self.estimate_publisher is not None and grasp.covariance is not None:
-            self.estimate_publisher.publish(
-                pose_with_covariance(
+            self.publish_after_command(
+                self.estimate_publisher,
+                lambda: pose_with_covariance(
                     grasp.T_world_object, grasp.covariance, self.stamp(k), topics.WORLD_FRAME
-                )
+                ),
             )
         twist = self.block.step(k, grasp.T_world_object, path)
         self.publish_output(

@@ -20,9 +20,11 @@ and deserialise every message. An `IntraProcessBus` shared by the nodes of one p
 
 QoS within the process is not applied: local delivery is immediate and lossless (reliable,
 unbounded); the QoS given is the one the DDS endpoints use. A local topic is delivered in the
-process before it goes on DDS (a recording shows compliant_motion_control's command of k
-before the grasp forces of k), and a message on it from another process is not received (the
-process is its one publisher). Callbacks run in the caller's thread: use one single-threaded
+process before it goes on DDS, and a message on it from another process is not received (the
+process is its one publisher). Its DDS copy goes out once the outside message that started the
+sample has reached every node (`after_delivery`): after the sample's command, which in lockstep is
+what the simulator waits for (a recording shows compliant_motion_control's command of k before
+the grasp forces of k). Callbacks run in the caller's thread: use one single-threaded
 executor for the process.
 """
 
@@ -42,11 +44,13 @@ class IntraProcessError(Exception):
 
 
 class IntraProcessPublisher:
-    """Publishes to the subscribers in the process and, when others listen, on DDS."""
+    """Publishes to the subscribers in the process and, when others listen, on DDS (after the
+    delivery under way: `IntraProcessBus.after_delivery`)."""
 
-    def __init__(self, publisher, subscribers: list):
+    def __init__(self, publisher, subscribers: list, after_delivery: Callable):
         self.publisher = publisher  # the rclpy publisher of the topic
         self._subscribers = subscribers  # callbacks in the process, shared with the bus
+        self._after_delivery = after_delivery
 
     @property
     def topic_name(self) -> str:
@@ -58,7 +62,7 @@ class IntraProcessPublisher:
         for callback in self._subscribers:
             callback(msg)
         if remote:
-            self.publisher.publish(msg)
+            self._after_delivery(lambda: self.publisher.publish(msg))
 
     def publish_value(self, value: Any, message: Callable[[], Any]) -> None:
         """Hand `value` to the subscribers in the process and, while another process
@@ -68,7 +72,7 @@ class IntraProcessPublisher:
         for callback in self._subscribers:
             callback(value)
         if remote:
-            self.publisher.publish(message())
+            self._after_delivery(lambda: self.publisher.publish(message()))
 
     def get_subscription_count(self) -> int:
         return self.publisher.get_subscription_count() + len(self._subscribers)
@@ -90,6 +94,8 @@ class IntraProcessBus:
         self._shared_key: Optional[tuple] = None
         self._shared_refs: tuple = ()
         self._shared_value: Any = None
+        self._delivering = 0  # deliveries of outside messages under way (nested: > 1)
+        self._after: list = []  # calls waiting for the end of the delivery
 
     def publisher(self, node: Node, msg_type: type, topic: str, qos: QoSProfile):
         """A publisher of `topic` for `node`: intra-process for local topics, else rclpy's."""
@@ -101,7 +107,7 @@ class IntraProcessBus:
         if topic in self._publishers:
             raise IntraProcessError(f'{topic} has a publisher in this process already')
         self._publishers[topic] = IntraProcessPublisher(
-            publisher, self._subscribers.setdefault(topic, [])
+            publisher, self._subscribers.setdefault(topic, []), self.after_delivery
         )
         return self._publishers[topic]
 
@@ -132,8 +138,14 @@ class IntraProcessBus:
         def deliver(msg: Any) -> None:
             if reader is not None:
                 msg = reader(msg)
-            for each in subscribers:
-                each(msg)
+            self._delivering += 1
+            try:
+                for each in subscribers:
+                    each(msg)
+            finally:
+                self._delivering -= 1
+                if not self._delivering:
+                    self._run_after_delivery()
 
         self._subscriptions[topic] = node.create_subscription(
             msg_type,
@@ -143,6 +155,21 @@ class IntraProcessBus:
             event_callbacks=subscription_events(node, topic),
             raw=reader is not None,
         )
+
+    def after_delivery(self, call: Callable[[], None]) -> None:
+        """`call()` once the delivery of the outside message under way has reached every
+        subscriber in the process (at once if none is under way). The process's DDS output that
+        no node of the sample waits for goes there, so that it follows the sample's command
+        (what the simulator waits for in lockstep) instead of preceding it."""
+        if self._delivering:
+            self._after.append(call)
+        else:
+            call()
+
+    def _run_after_delivery(self) -> None:
+        calls, self._after = self._after, []
+        for call in calls:
+            call()
 
     def check(self) -> None:
         """IntraProcessError unless every local topic got its publisher."""
