@@ -441,7 +441,7 @@ class ObjectPoseTracker:
     @property
     def ready(self) -> bool:
         """True once the estimator has an estimate (after the first camera frame)."""
-        return self.estimator.estimate is not None
+        return self.estimator.has_estimate
 
     def step(
         self,

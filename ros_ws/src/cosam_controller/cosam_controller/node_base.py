@@ -252,7 +252,14 @@ class ControllerNode(Node):
                 )
             if sample < 0:
                 raise InvalidInputError('stamp is not a control sample')
-            T = se3_from_pose(msg.pose)
+            # In the composed process every node gets the same message: converted once.
+            T = (
+                se3_from_pose(msg.pose)
+                if self.bus is None
+                else self.bus.shared(
+                    ('camera_frame', id(msg)), (msg,), lambda: se3_from_pose(msg.pose)
+                )
+            )
         except (CosamError, ValueError) as error:
             self.get_logger().warn(f'camera frame refused: {error}', throttle_duration_sec=1.0)
             return

@@ -131,10 +131,25 @@ class EstimatorConfig:
         )
 
     def camera_covariance(self) -> np.ndarray:
-        """Σ_camera (6, 6) of a camera frame [m², rad²], body frame, [v; ω]."""
-        return np.diag(
-            [self.camera_position_sigma**2] * 3 + [self.camera_orientation_sigma**2] * 3
-        )
+        """Σ_camera (6, 6) of a camera frame [m², rad²], body frame, [v; ω] (read-only; made
+        once: the estimator asks for it every sample)."""
+        covariance = self.__dict__.get('_camera_covariance')
+        if covariance is None:
+            covariance = np.diag(
+                [self.camera_position_sigma**2] * 3 + [self.camera_orientation_sigma**2] * 3
+            )
+            covariance.setflags(write=False)
+            self.__dict__['_camera_covariance'] = covariance  # frozen: not through setattr
+        return covariance
+
+    def camera_information(self) -> np.ndarray:
+        """Σ_camera⁻¹ (6, 6) [1/m², 1/rad²] (read-only, made once)."""
+        information = self.__dict__.get('_camera_information')
+        if information is None:
+            information = np.diag(1.0 / np.diag(self.camera_covariance()))
+            information.setflags(write=False)
+            self.__dict__['_camera_information'] = information
+        return information
 
 
 def checked_poses(poses: object, name: str) -> tuple[pin.SE3, ...]:

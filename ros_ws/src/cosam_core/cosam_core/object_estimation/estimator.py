@@ -110,7 +110,7 @@ class ObjectStateEstimator:
                 checked_covariance(prior[1], 'prior.covariance'),
             )
         )
-        self._camera_information = np.diag(1.0 / np.diag(config.camera_covariance()))
+        self._camera_information = config.camera_information()
         self._clones: _Clones | None = None
         self._pending: deque[_Inputs] = deque()
         self._last_sample: int | None = None
@@ -127,6 +127,11 @@ class ObjectStateEstimator:
     def status(self) -> EstimatorStatus:
         """The status of the last sample (`EstimatorStatus`)."""
         return EstimatorStatus.UNINITIALISED if self._report is None else self._report.status
+
+    @property
+    def has_estimate(self) -> bool:
+        """True once there is an estimate (`estimate` is not None), without making it."""
+        return self._clones is not None
 
     @property
     def estimate(self) -> PoseEstimate | None:

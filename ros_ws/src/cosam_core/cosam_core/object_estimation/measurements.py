@@ -251,7 +251,7 @@ def fuse_measurements(
     (T_world_object, covariance H⁻¹ (6, 6) of the last linearisation, in the object's body
     frame) and the steps taken.
     """
-    camera_information = np.diag(1.0 / np.diag(config.camera_covariance()))
+    camera_information = config.camera_information()
     prior_information = np.linalg.inv(prediction.covariance)
     ball = type(surface) is Sphere and len(points)
     if ball:
