@@ -512,8 +512,10 @@ class _CdrTemplate:
         return self.reserve(8 * count, 8)
 
     def view(self, offset: int, shape: tuple, strides: Optional[tuple] = None) -> np.ndarray:
-        """A writable float64 view of the buffer at `offset`."""
-        return np.ndarray(shape, dtype='<f8', buffer=self.buffer, offset=offset, strides=strides)
+        """A writable float64 view of the buffer at `offset`; the template is finished (its
+        buffer cannot grow once viewed)."""
+        base = np.frombuffer(self.buffer, dtype=np.uint8)
+        return np.ndarray(shape, dtype='<f8', buffer=base, offset=offset, strides=strides)
 
 
 class _CheckedWriter:
@@ -557,7 +559,8 @@ class JointStateWriter(_CheckedWriter):
         for name in self.names:
             t.string(name)
         n = len(self.names)
-        self._arrays = [t.view(t.doubles(n, sequence=True), (n,)) for _ in range(3)]
+        offsets = [t.doubles(n, sequence=True) for _ in range(3)]
+        self._arrays = [t.view(offset, (n,)) for offset in offsets]
         self._buffer = t.buffer
 
     def message(self, sec: int, nanosec: int, position, velocity, effort):
@@ -613,3 +616,104 @@ class PoseStampedWriter(_CheckedWriter):
             bytes(self._buffer),
             lambda: pose_stamped(T, Time(sec=sec, nanosec=nanosec), self.frame_id),
         )
+
+
+class ContactArraysWriter(_CheckedWriter):
+    """The CDR bytes of ContactArray messages of a fixed frame id and fixed fingers, from the
+    contacts as arrays (cosam_sim's ContactArrays, or anything with its fields: row i the
+    contact of finger `fingers[i]`), for `Publisher.publish(bytes)`: the layout is
+    `ContactArrayWriter`'s, serialised once; each message writes its numbers into the same
+    buffer with a few array assignments (no Python object a contact)."""
+
+    msg_type = ContactArray
+
+    def __init__(self, frame_id: str, fingers: tuple = FINGERS):
+        self.frame_id = frame_id
+        self.fingers = tuple(int(f) for f in fingers)
+        # The layout ContactArrayWriter checked against the message definitions.
+        self.exact = ContactArrayWriter(frame_id).exact
+        n = len(self.fingers)
+        t = _CdrTemplate()
+        self._stamp = t.reserve(8, 4)
+        t.string(frame_id)
+        self._sample = t.reserve(8, 8)
+        t.uint32(n)
+        flags, values = [], []
+        for _ in range(n):
+            flags.append(t.reserve(3, 1))  # finger, in_contact, object_patch
+            values.append(t.doubles(sum(count for _, count in _CONTACT_FLOATS)))
+        self._buffer = t.buffer
+        self._bytes = np.frombuffer(self._buffer, dtype=np.uint8)
+        self._flags = np.array(flags, dtype=np.intp)
+        self._bytes[self._flags] = self.fingers
+        # Each contact's 22 float64 at a fixed stride from the second on (the first may be
+        # padded differently): one (n, 22) view when the strides agree.
+        stride = values[1] - values[0] if n > 1 else 0
+        if all(b - a == stride for a, b in zip(values[:-1], values[1:], strict=True)):
+            self._values = [t.view(values[0], (n, 22), (stride, 8))]
+        else:
+            self._values = [t.view(offset, (1, 22)) for offset in values]
+        self._columns = []
+        column = 0
+        for name, count in _CONTACT_FLOATS:
+            self._columns.append((name, column, count))
+            column += count
+
+    def message(self, contacts, sample: int, sec: int, nanosec: int) -> ContactArray:
+        """The same as a ContactArray message (rclpy's way)."""
+        rows = [
+            _ContactRow(
+                finger,
+                contacts.in_contact[i],
+                contacts.object_patch[i],
+                *(getattr(contacts, name)[i] for name, _ in _CONTACT_FLOATS),
+            )
+            for i, finger in enumerate(self.fingers)
+        ]
+        msg = ContactArray(sample=int(sample), contacts=[contact_message(c) for c in rows])
+        msg.header.stamp = Time(sec=sec, nanosec=nanosec)
+        msg.header.frame_id = self.frame_id
+        return msg
+
+    def serialize(self, contacts, sample: int, sec: int, nanosec: int):
+        """The bytes of the ContactArray of `contacts` at `sample` stamped (sec, nanosec); a
+        ContactArray message when not `exact`."""
+        if not self.exact:
+            return self.message(contacts, sample, sec, nanosec)
+        struct.pack_into('<iI', self._buffer, self._stamp, sec, nanosec)
+        struct.pack_into('<Q', self._buffer, self._sample, sample)
+        self._bytes[self._flags + 1] = contacts.in_contact
+        self._bytes[self._flags + 2] = contacts.object_patch
+        if len(self._values) == 1:
+            np.concatenate(
+                [
+                    getattr(contacts, name) if count > 1 else getattr(contacts, name)[:, None]
+                    for name, _, count in self._columns
+                ],
+                axis=1,
+                out=self._values[0],
+            )
+        else:
+            for i, values in enumerate(self._values):
+                for name, column, count in self._columns:
+                    values[0, column : column + count] = getattr(contacts, name)[i]
+        return self._checked_bytes(
+            bytes(self._buffer), lambda: self.message(contacts, sample, sec, nanosec)
+        )
+
+
+@dataclass(frozen=True)
+class _ContactRow:
+    """One contact of a ContactArraysWriter's arrays, with the fields contact_message reads."""
+
+    finger: int
+    in_contact: bool
+    object_patch: int
+    point_world: np.ndarray
+    normal_world: np.ndarray
+    point_fingertip: np.ndarray
+    normal_fingertip: np.ndarray
+    force_contact: np.ndarray
+    contact_coordinates: np.ndarray
+    friction_use: float
+    slip_speed: float

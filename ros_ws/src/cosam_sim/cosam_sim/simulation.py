@@ -16,7 +16,6 @@ states, bit for bit.
 
 from dataclasses import dataclass, field, replace
 import hashlib
-import math
 from typing import Optional
 
 import mujoco
@@ -114,6 +113,42 @@ class TactileContact:
     slip_speed: float = 0.0  # tangential speed of tip over object at the contact [m/s]
 
 
+@dataclass
+class ContactArrays:
+    """The fingertips' tactile contacts as arrays, row i finger FINGERS[i]: the fields of
+    `TactileContact` stacked (what the simulator computes each sample, all fingers at once)."""
+
+    in_contact: np.ndarray  # (3,) bool
+    point_world: np.ndarray  # (3, 3) [m]
+    normal_world: np.ndarray  # (3, 3) unit, inward
+    point_fingertip: np.ndarray  # (3, 3) [m], tip frames
+    normal_fingertip: np.ndarray  # (3, 3) unit, tip frames
+    force_contact: np.ndarray  # (3, 3) [N], contact frames
+    contact_coordinates: np.ndarray  # (3, 5) η [rad]
+    friction_use: np.ndarray  # (3,) ||f_t|| / (μ f_n) [-]
+    object_patch: np.ndarray  # (3,) int
+    slip_speed: np.ndarray  # (3,) [m/s]
+
+    def contacts(self) -> list:
+        """The rows as TactileContact, in finger order."""
+        return [
+            TactileContact(
+                finger=finger,
+                in_contact=bool(self.in_contact[i]),
+                point_world=self.point_world[i].copy(),
+                normal_world=self.normal_world[i].copy(),
+                point_fingertip=self.point_fingertip[i].copy(),
+                normal_fingertip=self.normal_fingertip[i].copy(),
+                force_contact=self.force_contact[i].copy(),
+                contact_coordinates=self.contact_coordinates[i].copy(),
+                friction_use=float(self.friction_use[i]),
+                object_patch=int(self.object_patch[i]),
+                slip_speed=float(self.slip_speed[i]),
+            )
+            for i, finger in enumerate(FINGERS)
+        ]
+
+
 def object_geoms(spec: mujoco.MjSpec, shape: ObjectModel) -> None:
     """Make the scene's ball (body BALL_BODY, geom BALL_GEOM) the solid of `shape`, of its mass
     [kg] and the inertia `cosam_core.solid_inertia` gives (set on the body, so the geoms only
@@ -168,6 +203,7 @@ class HandSimulation:
             g for g in range(self.model.ngeom) if int(self.model.geom_bodyid[g]) == self._ball_body
         )
         self._tip_geoms = [self.model.geom(f'finger{i}_tip_collision').id for i in FINGERS]
+        self._tip_of_geom = {g: i for i, g in enumerate(self._tip_geoms)}  # finger index
         self._tip_bodies = [int(self.model.geom_bodyid[g]) for g in self._tip_geoms]
         self._tip_sites = [self.model.site(f'finger{i}_tip').id for i in FINGERS]
         self._finger_bodies = [self._bodies_of_finger(i) for i in FINGERS]
@@ -177,7 +213,8 @@ class HandSimulation:
         # ball (None: the ball's closed-form geometry).
         shape = config.object
         self._surfaces = None if shape.is_ball else (shape.surface(), Sphere(self.tip_radius))
-        self._jacp = np.zeros((2, 3, self.model.nv))  # mj_jac's output, tip and ball
+        # mj_jac's outputs: per finger, the tip's and the ball's at the contact point.
+        self._jacp = np.zeros((2, len(FINGERS), 3, self.model.nv))
         self.targets = self.joint_positions().copy()
         self._apply_spin_locks()
         mujoco.mj_forward(self.model, self.data)
@@ -296,7 +333,7 @@ class HandSimulation:
         self.set_joint_targets(q_target)
         mujoco.mj_forward(self.model, self.data)
         self.step(int(round(settle_time / self.config.timestep)))
-        if not all(c.in_contact for c in self.contacts(noisy=False)):
+        if not all(self._true_contacts()[0].in_contact):
             raise KinematicsError(
                 f'a fingertip lost the {self.config.object.shape} while settling the initial '
                 'grasp',
@@ -364,23 +401,39 @@ class HandSimulation:
 
     def ball_contact_forces_world(self) -> list:
         """Per finger, the total force its tip applies to the ball [N], world frame."""
-        forces = [np.zeros(3) for _ in FINGERS]
-        wrench = np.zeros(6)
-        for c in range(self.data.ncon):
-            contact = self.data.contact[c]
-            pair = (int(contact.geom1), int(contact.geom2))
-            if not self._object_geoms.intersection(pair):
+        return list(self._tip_forces_world())
+
+    def _tip_forces_world(self) -> np.ndarray:
+        """(3, 3): per finger, the total force its tip applies to the object [N], world frame
+        (the sum over the tip's contacts with the object's geoms, in MuJoCo's order)."""
+        forces = np.zeros((len(FINGERS), 3))
+        contact = self.data.contact
+        selected, fingers, flip = [], [], []
+        for c, (geom1, geom2) in enumerate(contact.geom.tolist()):
+            if geom1 in self._object_geoms:
+                finger = self._tip_of_geom.get(geom2)
+            elif geom2 in self._object_geoms:
+                finger = self._tip_of_geom.get(geom1)
+            else:
                 continue
-            other = pair[1] if pair[0] in self._object_geoms else pair[0]
-            if other not in self._tip_geoms:
-                continue
-            mujoco.mj_contactForce(self.model, self.data, c, wrench)
-            frame = contact.frame.reshape(3, 3)
-            # Force of geom1 on geom2, in the contact frame (normal from geom1 to geom2).
-            f_world = frame.T @ wrench[:3]
-            if pair[0] in self._object_geoms:
-                f_world = -f_world
-            forces[self._tip_geoms.index(other)] += f_world
+            if finger is not None:
+                selected.append(c)
+                fingers.append(finger)
+                flip.append(geom1 in self._object_geoms)
+        if not selected:
+            return forces
+        wrenches = np.empty((len(selected), 6))
+        for n, c in enumerate(selected):
+            mujoco.mj_contactForce(self.model, self.data, c, wrenches[n])
+        # Force of geom1 on geom2, in the contact frame (normal from geom1 to geom2).
+        frames = contact.frame[selected].reshape(-1, 3, 3)
+        f_world = np.matvec(frames.mT, wrenches[:, :3])
+        if any(flip):
+            f_world[flip] *= -1.0
+        if len(set(fingers)) == len(fingers):
+            forces[fingers] = 0.0 + f_world  # (0.0 + : the sum's zero, never -0.0)
+        else:
+            np.add.at(forces, fingers, f_world)
         return forces
 
     def non_tip_ball_contacts(self) -> list:
@@ -400,18 +453,26 @@ class HandSimulation:
         """The three fingertips' tactile contacts (TactileContact), in finger order: as the
         sensors read them (`noisy`), or the ground truth."""
         truth, frames = self._true_contacts()
-        return [self._read(c, f) for c, f in zip(truth, frames, strict=True)] if noisy else truth
+        return (self._read(truth, *frames) if noisy else truth).contacts()
 
     def contact_readings(self) -> tuple[list, list]:
         """(tactile readings with noise, ground truth) from one evaluation of the contact
-        geometry (what the simulator publishes every sample)."""
-        truth, frames = self._true_contacts()
-        return [self._read(c, f) for c, f in zip(truth, frames, strict=True)], truth
+        geometry, as lists of TactileContact."""
+        readings, truth = self.contact_arrays()
+        return readings.contacts(), truth.contacts()
 
-    def _true_contacts(self) -> tuple[list, list]:
-        """Noise-free contacts, and each fingertip's (R_world_tip, tip centre [m]); the
-        geometry of the three tips in one array evaluation."""
-        forces = self.ball_contact_forces_world()
+    def contact_arrays(self) -> tuple[ContactArrays, ContactArrays]:
+        """(tactile readings with noise, ground truth) from one evaluation of the contact
+        geometry, as ContactArrays (what the simulator publishes every sample). The readings'
+        in_contact, point_world, point_fingertip, force_contact and friction_use are their
+        own arrays (a sensor fault may overwrite them); the rest are the truth's."""
+        truth, frames = self._true_contacts()
+        return self._read(truth, *frames), truth
+
+    def _true_contacts(self) -> tuple[ContactArrays, tuple]:
+        """Noise-free contacts, and the fingertips' (R_world_tip (3, 3, 3), tip centres
+        (3, 3) [m]); the geometry of the three tips in one array evaluation."""
+        forces = self._tip_forces_world()
         R = self.config.object.radius
         r = self.tip_radius
         ball_center = self.data.xpos[self._ball_body].copy()
@@ -430,31 +491,23 @@ class HandSimulation:
         # Where a sphere touches a convex surface: along the normal, r from the tip centre.
         points = tip_centers + r * normals
         R_world_contacts = contact_frame_rotations(normals)
-        f_contacts = np.matvec(R_world_contacts.mT, np.array(forces))
+        f_contacts = np.matvec(R_world_contacts.mT, forces)
         normals_tip = np.matvec(R_world_tips.mT, normals)
-        slip = self._slip_speeds(points, normals)
-        threshold = self.config.contact_force_threshold
-        result, frames = [], []
-        for i, finger in enumerate(FINGERS):
-            f_contact = f_contacts[i]
-            in_contact = bool(f_contact[2] > threshold)
-            result.append(
-                TactileContact(
-                    finger=finger,
-                    in_contact=in_contact,
-                    point_world=points[i],
-                    normal_world=normals[i],
-                    point_fingertip=r * normals_tip[i],  # R_world_tip^T (point - tip centre)
-                    normal_fingertip=normals_tip[i],
-                    force_contact=f_contact if in_contact else np.zeros(3),
-                    contact_coordinates=etas[i],
-                    friction_use=self._friction_use(f_contact) if in_contact else 0.0,
-                    slip_speed=slip[i],
-                    object_patch=int(patches[i]),
-                )
-            )
-            frames.append((R_world_tips[i], tip_centers[i]))
-        return result, frames
+        in_contact = f_contacts[:, 2] > self.config.contact_force_threshold
+        f_contacts[~in_contact] = 0.0
+        truth = ContactArrays(
+            in_contact=in_contact,
+            point_world=points,
+            normal_world=normals,
+            point_fingertip=r * normals_tip,  # R_world_tip^T (point - tip centre)
+            normal_fingertip=normals_tip,
+            force_contact=f_contacts,
+            contact_coordinates=etas,
+            friction_use=self._friction_use(f_contacts),
+            object_patch=patches,
+            slip_speed=self._slip_speeds(points, normals),
+        )
+        return truth, (R_world_tips, tip_centers)
 
     def _shape_contacts(
         self, T_world_object: pin.SE3, R_world_tips: np.ndarray, tip_centers: np.ndarray
@@ -477,45 +530,59 @@ class HandSimulation:
             etas[i], patches[i] = contact.eta, contact.object_patch
         return normals, etas, patches
 
-    def _friction_use(self, f_contact: np.ndarray) -> float:
-        """||f_t|| / (μ f_n) of a contact force [-] (0 without a normal force)."""
-        f_n = f_contact[2]
-        return (
-            float(np.linalg.norm(f_contact[:2]) / (self.config.object.friction * f_n))
-            if f_n > 1e-9
-            else 0.0
-        )
+    def _friction_use(self, f_contacts: np.ndarray) -> np.ndarray:
+        """||f_t|| / (μ f_n) of contact forces (3, 3) [-] (0 without a normal force)."""
+        f_n = f_contacts[:, 2]
+        pushing = f_n > 1e-9
+        tangential = np.sqrt(np.vecdot(f_contacts[:, :2], f_contacts[:, :2]))
+        use = np.zeros(len(f_n))
+        use[pushing] = tangential[pushing] / (self.config.object.friction * f_n[pushing])
+        return use
 
-    def _read(self, truth: TactileContact, frame: tuple) -> TactileContact:
-        """What the tactile sensor reports of `truth`: relative force noise and point noise
-        (tactile_force_noise, tactile_position_noise); a copy either way."""
-        reading = replace(truth)
-        if self.config.tactile_force_noise > 0.0:
-            sigma = self.config.tactile_force_noise * np.linalg.norm(truth.force_contact)
-            noise = self._rng.normal(0.0, sigma, 3)
-            if truth.in_contact:
-                reading.force_contact = truth.force_contact + noise
-                reading.friction_use = self._friction_use(reading.force_contact)
-        if self.config.tactile_position_noise > 0.0:
-            R_world_tip, tip_center = frame
-            reading.point_world = truth.point_world + self._rng.normal(
-                0.0, self.config.tactile_position_noise, 3
-            )
-            reading.point_fingertip = R_world_tip.T @ (reading.point_world - tip_center)
+    def _read(
+        self, truth: ContactArrays, R_world_tips: np.ndarray, tip_centers: np.ndarray
+    ) -> ContactArrays:
+        """What the tactile sensors report of `truth`: relative force noise and point noise
+        (tactile_force_noise, tactile_position_noise), drawn finger by finger (force, then
+        point) from the simulation's generator."""
+        force_noise = self.config.tactile_force_noise
+        position_noise = self.config.tactile_position_noise
+        reading = replace(
+            truth,
+            in_contact=truth.in_contact.copy(),
+            point_world=truth.point_world.copy(),
+            point_fingertip=truth.point_fingertip.copy(),
+            force_contact=truth.force_contact.copy(),
+            friction_use=truth.friction_use.copy(),
+        )
+        draws = 3 * (force_noise > 0.0) + 3 * (position_noise > 0.0)
+        if not draws:
+            return reading
+        # Per finger: 3 force draws, then 3 point draws (the generator's stream as one
+        # normal(0, σ, 3) call for each).
+        z = self._rng.standard_normal((len(FINGERS), draws))
+        if force_noise > 0.0:
+            forces = truth.force_contact
+            sigma = force_noise * np.sqrt(np.vecdot(forces, forces))
+            noisy = forces + (0.0 + sigma[:, None] * z[:, :3])
+            touching = truth.in_contact
+            reading.force_contact[touching] = noisy[touching]
+            reading.friction_use[touching] = self._friction_use(noisy)[touching]
+        if position_noise > 0.0:
+            reading.point_world = truth.point_world + (0.0 + position_noise * z[:, draws - 3 :])
+            reading.point_fingertip = np.matvec(R_world_tips.mT, reading.point_world - tip_centers)
         return reading
 
-    def _slip_speeds(self, points: np.ndarray, normals: np.ndarray) -> list:
-        """Per finger, the tangential speed [m/s] of the tip's material point at `points[i]`
-        over the ball's (normals[i] the contact normal)."""
+    def _slip_speeds(self, points: np.ndarray, normals: np.ndarray) -> np.ndarray:
+        """(3,): per finger, the tangential speed [m/s] of the tip's material point at
+        `points[i]` over the ball's (normals[i] the contact normal)."""
         jacp = self._jacp
-        speeds = []
-        for point, normal, tip_body in zip(points, normals, self._tip_bodies, strict=True):
-            mujoco.mj_jac(self.model, self.data, jacp[0], None, point, tip_body)
-            mujoco.mj_jac(self.model, self.data, jacp[1], None, point, self._ball_body)
-            relative = (jacp[0] - jacp[1]) @ self.data.qvel
-            tangential = relative - (relative @ normal) * normal
-            speeds.append(math.sqrt(tangential @ tangential))
-        return speeds
+        for i, tip_body in enumerate(self._tip_bodies):
+            mujoco.mj_jac(self.model, self.data, jacp[0, i], None, points[i], tip_body)
+            mujoco.mj_jac(self.model, self.data, jacp[1, i], None, points[i], self._ball_body)
+        relative = np.matvec(jacp[0] - jacp[1], self.data.qvel)
+        tangential = relative - np.vecdot(relative, normals)[:, None] * normals
+        return np.sqrt(np.vecdot(tangential, tangential))
 
     # -- checks --------------------------------------------------------------------------
 

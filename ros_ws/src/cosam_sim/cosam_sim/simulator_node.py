@@ -38,7 +38,6 @@ from collections import deque
 from dataclasses import replace
 import time
 
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 import numpy as np
@@ -52,7 +51,7 @@ from cosam_msgs.msg import ContactArray
 from cosam_msgs.srv import ResetGrasp
 from cosam_ros import topics
 from cosam_ros.conversions import (
-    ContactArrayWriter,
+    ContactArraysWriter,
     JointStateWriter,
     PoseStampedWriter,
     clock_bytes,
@@ -65,7 +64,7 @@ from cosam_ros.main import run
 from cosam_ros.model import ModelAgreement, declare_model
 from cosam_ros.parameters import ParameterError, ParameterSpec, declare_parameters
 from cosam_ros.sync import vision_sample
-from cosam_sim.simulation import HandSimulation, SimulationConfig
+from cosam_sim.simulation import ContactArrays, HandSimulation, SimulationConfig
 
 PARAMETERS = [
     ParameterSpec(
@@ -288,7 +287,7 @@ class SimulatorNode(Node):
         self.model_agreement = ModelAgreement(self, self.model)
         self._joint_index = {n: i for i, n in enumerate(self.sim.joint_names)}
         # Every per-sample message is written as its CDR bytes (cosam_ros.conversions).
-        self._contacts_writer = ContactArrayWriter(topics.WORLD_FRAME)
+        self._contacts_writer = ContactArraysWriter(topics.WORLD_FRAME)
         self._joint_writer = JointStateWriter(self.sim.joint_names, topics.WORLD_FRAME)
         self._pose_writer = PoseStampedWriter(topics.WORLD_FRAME)
         try:
@@ -383,6 +382,11 @@ class SimulatorNode(Node):
     def _targets_from_command(self, msg: JointState) -> np.ndarray:
         if len(msg.name) != len(msg.position):
             raise ValueError(f'{len(msg.name)} names but {len(msg.position)} positions')
+        if msg.name == self.sim.joint_names:
+            # Every joint in the simulator's order (the controller's commands): one array.
+            targets = np.array(msg.position, dtype=float)
+            if np.isfinite(targets).all():
+                return targets
         targets = self.sim.targets.copy()
         for name, position in zip(msg.name, msg.position, strict=True):
             if name not in self._joint_index:
@@ -462,7 +466,7 @@ class SimulatorNode(Node):
         q, v, tau = self.sim.joint_state()
         self.joint_pub.publish(self._joint_writer.serialize(sec, nanosec, q, v, tau))
         stamp = (sec, nanosec)
-        readings, truth = self.sim.contact_readings()
+        readings, truth = self.sim.contact_arrays()
         self.contacts_pub.publish(self._contact_array(self._tactile(readings), stamp))
         if republish:
             if self._last_vision is not None:
@@ -506,22 +510,21 @@ class SimulatorNode(Node):
             return True
         return self.vision_loss > 0.0 and bool(self._loss_rng.random() < self.vision_loss)
 
-    def _tactile(self, contacts: list) -> list:
-        """The tactile sensors' readings, with the configured sensor dropout applied."""
+    def _tactile(self, contacts: ContactArrays) -> ContactArrays:
+        """The tactile sensors' readings, with the configured sensor dropout applied (in
+        place: the readings' own arrays)."""
         if self.dropout_finger and self.dropout[0] <= self.sample < self.dropout[1]:
-            lost = contacts[self.dropout_finger - 1]
-            lost.in_contact = False
-            lost.force_contact = np.zeros(3)
-            lost.friction_use = 0.0
+            lost = self.dropout_finger - 1
+            contacts.in_contact[lost] = False
+            contacts.force_contact[lost] = 0.0
+            contacts.friction_use[lost] = 0.0
         return contacts
 
-    def _contact_array(self, contacts: list, stamp: tuple):
+    def _contact_array(self, contacts: ContactArrays, stamp: tuple):
         """The ContactArray of `contacts` at the current sample stamped (sec, nanosec), as its
-        CDR bytes (cosam_ros.conversions.ContactArrayWriter; a message if the writer
+        CDR bytes (cosam_ros.conversions.ContactArraysWriter; a message if the writer
         cannot)."""
-        return self._contacts_writer.serialize(
-            contacts, self.sample, Time(sec=stamp[0], nanosec=stamp[1])
-        )
+        return self._contacts_writer.serialize(contacts, self.sample, *stamp)
 
     # -- reset ---------------------------------------------------------------------------
 
