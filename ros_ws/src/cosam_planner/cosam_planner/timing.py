@@ -30,7 +30,7 @@ from cosam_core.screws import sample_times
 from cosam_core.tip_contacts import TipContacts, rolling_rates, tip_surface
 from cosam_planner.contacts import ContactSpace
 from cosam_planner.feasibility import FeasibilityChecker, GraspState
-from cosam_planner.search import Node, SearchBudget
+from cosam_planner.search import Node, SearchBudget, interpolate_motion, resolution_steps
 
 if TYPE_CHECKING:
     from cosam_planner.planning import PlannerConfig
@@ -252,6 +252,47 @@ def rolled_tip_contacts(
     return rolled, contacts.patches_of(target_patches, len(eta))
 
 
+class ContactWay:
+    """The contacts (α_o, patches) of every sample of a path on another shape than the ball,
+    each computed when first asked for (at the knots: most samples interpolate θ and η).
+
+    interpolate: PathSearch._interpolate; waypoints: the path's Nodes; segments, fractions:
+    each sample's segment and its fraction s ∈ [0, 1] of it. Between two samples of a
+    segment the contacts change by the chord fraction times the segment's change
+    (`ContactSpace.change`: the chords; their radial images on the surface a little more).
+    """
+
+    def __init__(self, interpolate, waypoints: list, segments: list, fractions: list):
+        self._interpolate = interpolate
+        self._waypoints = waypoints
+        self._segments = segments
+        self._fractions = fractions
+        self._cache: dict = {}
+
+    def __call__(self, k: int) -> tuple:
+        """(α_o (k, 2), patches) of sample k."""
+        if k not in self._cache:
+            i = self._segments[k]
+            a, b = self._waypoints[i], self._waypoints[i + 1]
+            _, alpha, on = self._interpolate(
+                a.pose, a.alpha, a.patches, b.pose, b.alpha, b.patches, self._fractions[k]
+            )
+            self._cache[k] = (alpha, on)
+        return self._cache[k]
+
+    def column(self, index: int) -> '_Column':
+        """The α_o (index 0) or the patches (1) of every sample, indexed by sample."""
+        return _Column(self, index)
+
+
+class _Column:
+    def __init__(self, way: ContactWay, index: int):
+        self._way, self._index = way, index
+
+    def __getitem__(self, k: int):
+        return self._way(k)[self._index]
+
+
 class PathTiming:
     """Time parametrisation within the velocity limits (7) and sampling at T0 (eq. (11)).
 
@@ -386,20 +427,44 @@ class PathTiming:
         total = boundaries[-1]
         tau = np.array([total * profile.fraction(t * profile.duration / T) for t in times])
         K = len(times)
-        poses, alphas, patches, segments = [], [], [], []
+        ball = self.contacts.ball
+        poses, alphas, patches, segments, fractions = [], [], [], [], []
         for value in tau:
             i = int(
                 np.clip(np.searchsorted(boundaries, value, side='right') - 1, 0, len(segment) - 1)
             )
             s = float(np.clip((value - boundaries[i]) / segment[i], 0.0, 1.0))
             a, b = waypoints[i], waypoints[i + 1]
-            pose, alpha, on = self._interpolate(
-                a.pose, a.alpha, a.patches, b.pose, b.alpha, b.patches, s
-            )
+            if ball:
+                pose, alpha, on = self._interpolate(
+                    a.pose, a.alpha, a.patches, b.pose, b.alpha, b.patches, s
+                )
+                alphas.append(alpha)
+                patches.append(on)
+            else:
+                pose, _ = interpolate_motion(a.pose, a.alpha, b.pose, b.alpha, s)
             poses.append(pose)
-            alphas.append(alpha)
-            patches.append(on)
             segments.append(i)
+            fractions.append(s)
+        if not ball:
+            # The contacts on the surface only where asked (the knots): ContactWay.
+            way = ContactWay(self._interpolate, waypoints, segments, fractions)
+            alphas, patches = way.column(0), way.column(1)
+            chords = [
+                self.contacts.change(a.alpha, a.patches, b.alpha, b.patches)
+                for a, b in zip(waypoints[:-1], waypoints[1:], strict=True)
+            ]
+
+        def steps(last: int, k: int) -> float:
+            """Resolution steps from sample last to k (one segment): on another shape the
+            contacts' chord fraction (ContactWay)."""
+            if ball:
+                return self._steps(
+                    poses[last], alphas[last], patches[last], poses[k], alphas[k], patches[k]
+                )
+            change = abs(fractions[k] - fractions[last]) * chords[segments[k]]
+            return resolution_steps(self.config, poses[last], None, poses[k], None, change)
+
         # Knots: at most ik_stride samples and half a resolution step apart, and on both
         # sides of every waypoint (no interpolation across a corner of the path).
         knots, last = [0], 0
@@ -408,15 +473,7 @@ class PathTiming:
             if corner and knots[-1] != k - 1:
                 knots.append(k - 1)
                 last = k - 1
-            if (
-                corner
-                or k == K - 1
-                or k - last >= self.config.ik_stride
-                or self._steps(
-                    poses[last], alphas[last], patches[last], poses[k], alphas[k], patches[k]
-                )
-                >= 0.5
-            ):
+            if corner or k == K - 1 or k - last >= self.config.ik_stride or steps(last, k) >= 0.5:
                 knots.append(k)
                 last = k
         depths = squeeze_depths(start.penetration, depth, tau / total if total > 0.0 else tau)
