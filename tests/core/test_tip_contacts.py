@@ -197,23 +197,33 @@ def test_bad_contacts_are_refused_in_one_line() -> None:
         rolling_rates(contacts, np.zeros(3))
 
 
-def test_a_warm_start_that_fails_falls_back_to_the_default_start(monkeypatch) -> None:
-    """When Newton's method fails from the last contact (KinematicsError, e.g. after a jump of
-    the pose), the contacts are found from the default start."""
+def test_the_default_start_that_fails_falls_back_to_the_last_contact(monkeypatch) -> None:
+    """Each tip's contact is found from the object's point nearest the tip's centre, which for
+    a spherical tip is the contact (Newton's method takes no step); when that fails
+    (KinematicsError), from the last contact."""
     egg = SHAPES['egg'].surface()
     _, eta, patches = models.SHAPE_GRASPS['egg']
     rotations, positions = tips_at(egg, eta, patches, np.zeros(3))
-    solve, starts = sk.contact_coordinates, []
+    solve, starts, steps = sk.contact_coordinates, [], []
 
-    def failing_when_warm(*args, **kwargs):
+    def counted(*args, **kwargs):
+        contact = solve(*args, **kwargs)
+        steps.append(contact.iterations)
+        return contact
+
+    monkeypatch.setattr(sk, 'contact_coordinates', counted)
+    measure_tip_contacts(T_WORLD_OBJECT, rotations, positions, egg, RADII)
+    assert steps == [0, 0, 0]
+
+    def failing_when_cold(*args, **kwargs):
         warm = len(args) > 4 and args[4] is not None
         starts.append(warm)
-        if warm:
-            raise KinematicsError('did not converge', args[4])
+        if not warm:
+            raise KinematicsError('did not converge', args[1])
         return solve(*args, **kwargs)
 
-    monkeypatch.setattr(sk, 'contact_coordinates', failing_when_warm)
-    stale = TipContacts.checked(egg, RADII, eta, patches)
-    contacts, _, _ = measure_tip_contacts(T_WORLD_OBJECT, rotations, positions, egg, RADII, stale)
-    assert starts == [True, False] * 3
+    monkeypatch.setattr(sk, 'contact_coordinates', failing_when_cold)
+    last = TipContacts.checked(egg, RADII, eta, patches)
+    contacts, _, _ = measure_tip_contacts(T_WORLD_OBJECT, rotations, positions, egg, RADII, last)
+    assert starts == [False, True] * 3
     assert_same_contacts(contacts.eta, eta, 1e-10)

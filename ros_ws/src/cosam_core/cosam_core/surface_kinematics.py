@@ -48,7 +48,7 @@ import pinocchio as pin
 
 from cosam_core.contact_kinematics import wrap_angle
 from cosam_core.exceptions import InvalidInputError, KinematicsError
-from cosam_core.surfaces import PatchGeometry, Surface, SurfacePatch
+from cosam_core.surfaces import PatchGeometry, Sphere, Surface, SurfacePatch
 from cosam_core.surfaces.base import checked_vector
 
 # Largest condition number of K_f + K̃_o (or of the 6×6 closure Jacobian) treated as regular.
@@ -343,6 +343,11 @@ def continue_across_seams(
     )
 
 
+def _centred_sphere(surface: Surface) -> bool:
+    """Whether `surface` is a `Sphere` about its body frame's origin (a fingertip's)."""
+    return type(surface) is Sphere and not surface.centre.any()
+
+
 def _initial_contact(
     T_o_f: pin.SE3, object_surface: Surface, tip_surface: Surface
 ) -> SurfaceContact:
@@ -351,13 +356,17 @@ def _initial_contact(
     the object's (its support point along −n_o; the nearest point for an unbounded tip) and
     the object's point nearest that."""
     on_object = object_surface.closest_point(T_o_f.translation)
-    for _ in range(INITIAL_ALTERNATIONS):
+    # A sphere about the tip frame's origin: its point opposing the object's nearest point
+    # lies on that point's normal through the centre, so the first pair is the contact.
+    sphere_tip = _centred_sphere(tip_surface)
+    for _ in range(1 if sphere_tip else INITIAL_ALTERNATIONS):
         try:
             opposite = tip_surface.support(-(T_o_f.rotation.T @ on_object.normal))
         except InvalidInputError:
             opposite = T_o_f.actInv(on_object.point)
         on_tip = tip_surface.closest_point(opposite)
-        on_object = object_surface.closest_point(T_o_f.act(on_tip.point))
+        if not sphere_tip:
+            on_object = object_surface.closest_point(T_o_f.act(on_tip.point))
     E_o = object_surface.patches[on_object.patch].frame(on_object.alpha)
     E_f = tip_surface.patches[on_tip.patch].frame(on_tip.alpha)
     x_f = T_o_f.rotation @ E_f[:, 0]
@@ -403,14 +412,14 @@ def contact_coordinates(
         else continue_across_seams(initial, object_surface, tip_surface)
     )
 
-    def error(c: SurfaceContact) -> tuple[np.ndarray, np.ndarray]:
-        go, gf, R_psi = _geometries(
+    def error(c: SurfaceContact) -> tuple[np.ndarray, tuple]:
+        geometries = _geometries(
             c.eta, object_surface.patches[c.object_patch], tip_surface.patches[c.tip_patch]
         )
-        residual = pin.log6(_relative_pose(go, gf, R_psi, c.gap).actInv(T_o_f)).vector
-        return residual, _extended_jacobian(go, gf, R_psi, c.gap)
+        residual = pin.log6(_relative_pose(*geometries, c.gap).actInv(T_o_f)).vector
+        return residual, geometries
 
-    residual, J = error(contact)
+    residual, geometries = error(contact)
     for iteration in range(max_iterations + 1):
         norm = float(np.linalg.norm(residual))
         if norm <= tolerance:
@@ -421,6 +430,7 @@ def contact_coordinates(
             )
         if iteration == max_iterations:
             break
+        J = _extended_jacobian(*geometries, contact.gap)  # only when a step is needed
         if np.linalg.cond(J) <= MAX_CONDITION:
             step = np.linalg.solve(J, residual)
         else:
@@ -436,12 +446,12 @@ def contact_coordinates(
             )
             try:
                 trial = continue_across_seams(trial, object_surface, tip_surface)
-                trial_residual, trial_J = error(trial)
+                trial_residual, trial_geometries = error(trial)
             except (KinematicsError, InvalidInputError):
                 scale *= 0.5
                 continue
             if float(np.linalg.norm(trial_residual)) < norm:
-                contact, residual, J = trial, trial_residual, trial_J
+                contact, residual, geometries = trial, trial_residual, trial_geometries
                 break
             scale *= 0.5
         else:

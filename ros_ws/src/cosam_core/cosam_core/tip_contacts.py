@@ -12,8 +12,10 @@ surface:
 * a `Sphere` about the object's origin (the ball): the closed forms of
   `cosam_core.contact_kinematics`, every contact in one numpy call;
 * any other surface: `cosam_core.surface_kinematics`, one contact at a time
-  (`contact_coordinates` by Newton's method from the last sample's contact, its patches
-  tracked across seams; `fingertip_twist`; `rolling_contact_rates`).
+  (`contact_coordinates` from the object's point nearest the tip's centre, which for a
+  spherical tip is the contact, so Newton's method confirms it without a step: measured on
+  the egg 3.5 → 2.1 ms a sample for three contacts, capsule 3.1 → 1.1, rounded box 3.5 →
+  1.2; `fingertip_twist`; `rolling_contact_rates`).
 
 For a sphere both give the same result to rounding (tests/core/test_tip_contacts.py), so
 nothing here depends on which way was taken. Arrays are (k, …) for k contacts; lengths [m],
@@ -146,8 +148,10 @@ def measure_tip_contacts(
     the surfaces along the normal (MuJoCo's convention), and the normal from the tip into the
     object are in the world frame. On the ball: `contact_kinematics.contact_points_of_tips`
     and `contact_coordinates_of_tips`. Otherwise `surface_kinematics.contact_coordinates`
-    per tip, from `previous` (the last sample's contacts, e.g.) when given, else (or if
-    Newton's method fails from there) from its default start; KinematicsError if that fails.
+    per tip from its default start, the object's point nearest the tip's centre (for a
+    spherical tip the contact itself: Newton's method confirms it without a step), and, if
+    that fails, from `previous` (the last sample's contacts, e.g.) when given;
+    KinematicsError if both fail.
     """
     tip_radii = np.asarray(tip_radii, dtype=float)
     if closed_form(object_surface):
@@ -172,18 +176,15 @@ def measure_tip_contacts(
         tip = tip_surface(float(tip_radii[i]))
         T_world_tip = pin.SE3(np.asarray(R_world_tips[i]), np.asarray(p_world_tips[i]))
         try:
-            contact = sk.contact_coordinates(
-                T_world_object,
-                T_world_tip,
-                object_surface,
-                tip,
-                None if previous is None else previous.contact(i),
-            )
+            # From the object's point nearest the tip's centre: for a spherical tip that is
+            # the contact, so Newton's method only confirms it.
+            contact = sk.contact_coordinates(T_world_object, T_world_tip, object_surface, tip)
         except KinematicsError:
             if previous is None:
                 raise
-            # The last contact too far off (a jump of the pose): from the default start.
-            contact = sk.contact_coordinates(T_world_object, T_world_tip, object_surface, tip)
+            contact = sk.contact_coordinates(
+                T_world_object, T_world_tip, object_surface, tip, previous.contact(i)
+            )
         eta[i], gaps[i] = contact.eta, contact.gap
         patches.append(contact.object_patch)
         points[i], normals[i] = sk.contact_point_and_normal(

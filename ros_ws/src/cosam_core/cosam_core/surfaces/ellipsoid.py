@@ -25,7 +25,8 @@ from cosam_core.surfaces.base import (
 )
 from cosam_core.surfaces.spheres import MAX_LATITUDE
 
-# Bisection steps of the closest-point root (halves the bracket each; 200 reach any double).
+# Steps of the closest-point root: Newton's, kept in a shrinking bracket (a bisection where a
+# Newton step would leave it); 200 reach any double even by bisection alone.
 CLOSEST_POINT_ITERATIONS = 200
 
 
@@ -103,7 +104,9 @@ def closest_ellipsoid_point(semi_axes: np.ndarray, point: np.ndarray) -> np.ndar
 
     The nearest x satisfies x_i = a_i² p_i / (a_i² + t) with Σ (a_i p_i / (a_i² + t))² = 1
     (Lagrange), a root t in (−a_k², ∞), a_k the least semi-axis with p_k ≠ 0, found by
-    bisection in Eberly's bracket. When p has a zero component along a smaller axis a_j, the
+    Newton's method in Eberly's bracket (the function is convex and decreasing: from the
+    bracket's upper end the steps rise monotonically to the root; a step that would leave
+    the bracket is a bisection). When p has a zero component along a smaller axis a_j, the
     other stationary family t = −a_j² is a candidate too (points deep inside); the nearest
     candidate wins. Ties (the centre of a sphere) are broken towards +x_j.
     """
@@ -117,15 +120,29 @@ def closest_ellipsoid_point(semi_axes: np.ndarray, point: np.ndarray) -> np.ndar
         scaled = a * p
         lo = -a_k * a_k + a_k * float(p[nonzero][a[nonzero] == a_k].max())
         hi = -a_k * a_k + float(np.linalg.norm(scaled))
+        # Plain floats: three terms, where numpy's per-call cost would dominate.
+        (s1, s2, s3), (b1, b2, b3) = (scaled * scaled).tolist(), (a * a).tolist()
+        t = hi
         for _ in range(CLOSEST_POINT_ITERATIONS):
-            mid = 0.5 * (lo + hi)
-            if mid in (lo, hi):
+            i1, i2, i3 = 1.0 / (b1 + t), 1.0 / (b2 + t), 1.0 / (b3 + t)
+            t1, t2, t3 = s1 * i1 * i1, s2 * i2 * i2, s3 * i3 * i3
+            excess = t1 + t2 + t3 - 1.0  # f(t): > 0 below the root, < 0 above it
+            if excess == 0.0:
                 break
-            if float(((scaled / (a * a + mid)) ** 2).sum()) > 1.0:
-                lo = mid
+            if excess > 0.0:
+                lo = t
             else:
-                hi = mid
-        t = 0.5 * (lo + hi)
+                hi = t
+            slope = -2.0 * (t1 * i1 + t2 * i2 + t3 * i3)
+            step = t - excess / slope if slope < 0.0 else 0.5 * (lo + hi)
+            if abs(step - t) <= 4.0 * math.ulp(t):  # converged to rounding
+                t = step
+                break
+            if not lo < step < hi:
+                step = 0.5 * (lo + hi)
+                if step in (lo, hi):
+                    break
+            t = step
         candidates.append(np.where(nonzero, a * a * p / (a * a + t), 0.0))
     for j in np.flatnonzero(~nonzero):
         others = np.arange(3) != j
