@@ -462,7 +462,7 @@ class FeasibilityChecker:
     def object_wrench(
         self, T_world_object: pin.SE3, extra_wrench: Optional[np.ndarray] = None
     ) -> np.ndarray:
-        """F [N, N·m], object frame: the wrench that holds the ball against gravity (−m g,
+        """F [N, N·m], object frame: the wrench that holds the object against gravity (−m g,
         from the MJCF's gravity), plus extra_wrench (object frame) if given."""
         F = object_weight_wrench(T_world_object, self.model.object.mass, self.hand.gravity)
         if extra_wrench is not None:

@@ -2,7 +2,7 @@
 
 - `check_goal`: a malformed goal (non-finite values, a quaternion that is not near-unit, an
   unknown frame, a duration or speed out of range) is an INVALID_GOAL, with its reason.
-- `workspace_violation`: a well-formed goal whose ball centre is outside the workspace box is
+- `workspace_violation`: a well-formed goal whose object centre is outside the workspace box is
   UNREACHABLE at once, before the search.
 """
 
@@ -61,7 +61,7 @@ def check_goal(
 def workspace_violation(
     goal: pin.SE3, workspace_min: np.ndarray, workspace_max: np.ndarray
 ) -> str:
-    """'' if the goal's ball centre is inside the box workspace_min..workspace_max (3 values
+    """'' if the goal's object centre is inside the box workspace_min..workspace_max (3 values
     each [m], world frame, bounds included), else the reason the goal is unreachable."""
     p_goal = goal.translation
     lo, hi = np.asarray(workspace_min, dtype=float), np.asarray(workspace_max, dtype=float)

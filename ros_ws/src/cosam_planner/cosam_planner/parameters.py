@@ -15,7 +15,7 @@ PARAMETERS = [
     ParameterSpec(
         'collision_clearance',
         0.002,
-        'least distance between hand, ball and obstacles [m]',
+        'least distance between hand, object and obstacles [m]',
         0.0,
         0.05,
     ),
@@ -89,7 +89,7 @@ PARAMETERS = [
     ParameterSpec(
         'workspace_min',
         [-0.07, -0.07, 0.07],
-        'lower corner of the ball-centre box [m], world',
+        'lower corner of the object-centre box [m], world',
         -1.0,
         1.0,
         length=3,
@@ -97,7 +97,7 @@ PARAMETERS = [
     ParameterSpec(
         'workspace_max',
         [0.07, 0.07, 0.23],
-        'upper corner of the ball-centre box [m], world',
+        'upper corner of the object-centre box [m], world',
         -1.0,
         1.0,
         length=3,

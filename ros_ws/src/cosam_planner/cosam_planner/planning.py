@@ -112,11 +112,12 @@ class PlannerConfig:
     SAMPLING_BUDGETS × time_budget); max_iterations: RRT iterations of a plan, over all its
     attempts (the search's budget); rrt_step: longest RRT extension, in resolution steps [-];
     shortcut_iterations: random shortcut attempts; workspace_min, workspace_max: box of the
-    ball centre [m], world;
-    sampling_margin: the RRT samples the ball centre within this distance of the straight
+    object centre [m], world;
+    sampling_margin: the RRT samples the object centre within this distance of the straight
     path [m]; max_orientation_deviation: of a sample from the start-goal rotation [rad];
-    contact_sampling_sigma: spread of sampled contacts around the interpolated ones [rad];
-    max_contact_latitude_sample: largest |latitude| of a sampled contact [rad];
+    contact_sampling_sigma: spread of sampled contacts around the interpolated ones [rad]
+    (on another shape than the ball σ ℓ [m] on the surface, ℓ its bounding radius);
+    max_contact_latitude_sample: largest |latitude| of a sampled contact on the ball [rad];
     goal_contact_samples: random contact sets tried at the goal when the blends fail;
     ik_tolerance: tip-centre error of IK [m]; ik_iterations: IK iterations per configuration;
     ik_stride: the sampled path gets θ by IK at every ik_stride-th sample (interpolated in
