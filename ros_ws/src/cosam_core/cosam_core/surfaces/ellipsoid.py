@@ -81,7 +81,11 @@ class EllipsoidPatch(SurfacePatch):
 
     def coordinates(self, point: np.ndarray) -> np.ndarray:
         closest = closest_ellipsoid_point(self.semi_axes, checked_vector(point, 3, 'point'))
-        scaled = closest / self.semi_axes
+        return self.surface_coordinates(closest)
+
+    def surface_coordinates(self, point: np.ndarray) -> np.ndarray:
+        """α (parametric latitude, longitude) [rad] of a point (3,) [m] on the ellipsoid."""
+        scaled = point / self.semi_axes
         return np.array(
             [
                 math.atan2(scaled[2], math.hypot(scaled[0], scaled[1])),
@@ -180,7 +184,7 @@ class Ellipsoid(Surface):
         distance = float(np.linalg.norm(p - closest))
         return SurfacePoint(
             0,
-            self.patches[0].coordinates(closest),
+            self.patches[0].surface_coordinates(closest),
             closest,
             normal,
             -distance if inside else distance,
