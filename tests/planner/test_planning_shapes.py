@@ -49,9 +49,9 @@ def shape_model(shape: str):
     return models.MODEL.with_overrides({'object': models.SHAPE_GRASPS[shape][0]})
 
 
-def make_planner(shape: str, **config) -> ManipulationPlanner:
+def make_planner(shape: str, scene_name: str = 'scene', **config) -> ManipulationPlanner:
     model = shape_model(shape)
-    scene = CollisionScene('scene', object_model=model.object)
+    scene = CollisionScene(scene_name, object_model=model.object)
     checker = FeasibilityChecker(models.hand(), scene, FeasibilityConfig(model=model))
     config.setdefault('time_budget', 600.0)
     return ManipulationPlanner(checker, PlannerConfig(**config))
@@ -195,6 +195,37 @@ def test_the_rounded_box_keeps_its_faces_and_edge():
     assert all(s.patches() == (1, 3, 14) for s in path.states)
     # A GraspPath cannot carry these patches: the node refuses to send the path.
     assert 'patches [1, 3, 14]' in unsendable_patches(path.states)
+
+
+def test_the_egg_goes_round_the_obstacle():
+    """scene_obstacle's block stops the egg's straight 100 mm lift (the egg's own geom hits
+    it); RRT-Connect samples poses and contacts on the egg's surface and goes round it, every
+    sample feasible."""
+    planner = make_planner('egg', 'scene_obstacle')
+    start = start_state(planner, 'egg')
+    goal = models.ball_pose(START + [0.0, 0.0, models.SECTION5_LIFT])
+    blocked = [
+        planner.evaluate(
+            models.ball_pose(START + [0.0, 0.0, dz]),
+            start.contact_coordinates[:, 0:2],
+            None,
+            np.zeros(3),
+            patches=start.patches(),
+        )[1]
+        for dz in np.linspace(0.0, models.SECTION5_LIFT, 11)
+    ]
+    assert any(r.violated == 'collision: ball_geom-obstacle' for r in blocked)
+    result = planner.plan(start, goal, T0)
+    assert result.status == PLANNED, result.reason
+    path = result.path
+    assert path.method == 'rrt' and len(path.waypoints) >= 3
+    np.testing.assert_allclose(
+        path.states[-1].object_pose.homogeneous, goal.homogeneous, atol=1e-12
+    )
+    for k, state in enumerate(path.states):
+        check = planner.checker.check(state, check_forces=k % FORCE_STRIDE == 0)
+        assert check.feasible, f'sample {k}: {check}'
+    assert path.quality[-1] >= path.quality[0]
 
 
 def test_only_patch_0_contacts_can_be_sent():
