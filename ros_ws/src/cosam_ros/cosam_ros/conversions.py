@@ -539,6 +539,13 @@ class _CheckedWriter:
         return data
 
 
+def _joint_state_type() -> type:
+    """sensor_msgs/JointState (imported where used: only the simulator's writer and reader)."""
+    from sensor_msgs.msg import JointState
+
+    return JointState
+
+
 class JointStateWriter(_CheckedWriter):
     """The CDR bytes of sensor_msgs/JointState messages of fixed joint names and frame id
     (std_msgs/Header, string[] name, float64[] position, velocity, effort of one length), for
@@ -547,9 +554,7 @@ class JointStateWriter(_CheckedWriter):
     convert them to C to serialise them)."""
 
     def __init__(self, names: list, frame_id: str):
-        from sensor_msgs.msg import JointState  # (only the simulator's writer needs it)
-
-        self.msg_type = JointState
+        self.msg_type = _joint_state_type()
         self.names = list(names)
         self.frame_id = frame_id
         t = _CdrTemplate()
@@ -717,3 +722,89 @@ class _ContactRow:
     contact_coordinates: np.ndarray
     friction_use: float
     slip_speed: float
+
+
+class JointPositionsReader:
+    """The stamp and positions of sensor_msgs/JointState messages straight from their CDR bytes
+    (a raw subscription), when they name `names` in that order with one position each (the
+    controller's joint commands): rclpy's deserialisation builds the message, its header, its
+    stamp and a string a joint in Python.
+
+    `read` gives None for any other message (other names or order, other lengths, bytes it
+    cannot read): the caller deserialises that one with rclpy. The first message read is also
+    deserialised by rclpy and the two compared; on a difference every message is left to
+    rclpy (`exact` False)."""
+
+    def __init__(self, names: list):
+        self.names = [name.encode() for name in names]
+        # The names as rclpy serialises them (count, then each length and bytes; from an
+        # offset aligned to 4, as the count is): most messages' names compare as one block.
+        t = _CdrTemplate()
+        t.uint32(len(names))
+        for name in names:
+            t.string(name)
+        self._names_cdr = bytes(t.buffer[4:])
+        self.exact = list(_joint_state_type().get_fields_and_field_types()) == [
+            'header',
+            'name',
+            'position',
+            'velocity',
+            'effort',
+        ]
+        self._checked = False
+
+    def _parse(self, data: bytes) -> Optional[tuple]:
+        if data[1] != 1:  # encapsulation: CDR little endian
+            return None
+        payload = memoryview(data)[4:]
+        sec, nanosec, length = struct.unpack_from('<iII', payload, 0)
+        pos = 12 + length
+        pos += -pos % 4
+        end = pos + len(self._names_cdr)
+        if payload[pos:end] == self._names_cdr:
+            pos = end
+        else:  # (the same names with other padding bytes, or other names)
+            (count,) = struct.unpack_from('<I', payload, pos)
+            if count != len(self.names):
+                return None
+            pos += 4
+            for name in self.names:
+                pos += -pos % 4
+                (length,) = struct.unpack_from('<I', payload, pos)
+                if length != len(name) + 1 or payload[pos + 4 : pos + 3 + length] != name:
+                    return None
+                pos += 4 + length
+        pos += -pos % 4
+        (count,) = struct.unpack_from('<I', payload, pos)
+        if count != len(self.names):
+            return None
+        pos += 4
+        pos += -pos % 8
+        if pos + 8 * count > len(payload):
+            return None
+        positions = np.frombuffer(payload, dtype='<f8', count=count, offset=pos).astype(float)
+        return sec, nanosec, positions
+
+    def read(self, data: bytes) -> Optional[tuple]:
+        """(stamp sec, nanosec, positions (n,) [rad] in the order of `names`) of one serialised
+        JointState, or None (deserialise it with rclpy)."""
+        if not self.exact:
+            return None
+        try:
+            parsed = self._parse(data)
+        except (ValueError, struct.error, IndexError):
+            return None
+        if parsed is not None and not self._checked:
+            self._checked = True
+            msg = deserialize_message(data, _joint_state_type())
+            sec, nanosec, positions = parsed
+            if not (
+                (msg.header.stamp.sec, msg.header.stamp.nanosec) == (sec, nanosec)
+                and [name.encode() for name in msg.name] == self.names
+                and np.array_equal(
+                    np.asarray(msg.position, dtype=float), positions, equal_nan=True
+                )
+            ):
+                self.exact = False
+                return None
+        return parsed

@@ -14,7 +14,7 @@ Everything random comes from one seeded generator, so equal seeds and commands g
 states, bit for bit.
 """
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 import hashlib
 from typing import Optional
 
@@ -547,13 +547,17 @@ class HandSimulation:
         point) from the simulation's generator."""
         force_noise = self.config.tactile_force_noise
         position_noise = self.config.tactile_position_noise
-        reading = replace(
-            truth,
+        reading = ContactArrays(
             in_contact=truth.in_contact.copy(),
             point_world=truth.point_world.copy(),
+            normal_world=truth.normal_world,
             point_fingertip=truth.point_fingertip.copy(),
+            normal_fingertip=truth.normal_fingertip,
             force_contact=truth.force_contact.copy(),
+            contact_coordinates=truth.contact_coordinates,
             friction_use=truth.friction_use.copy(),
+            object_patch=truth.object_patch,
+            slip_speed=truth.slip_speed,
         )
         draws = 3 * (force_noise > 0.0) + 3 * (position_noise > 0.0)
         if not draws:

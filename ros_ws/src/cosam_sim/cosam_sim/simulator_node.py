@@ -43,6 +43,7 @@ from geometry_msgs.msg import PoseStamped
 import numpy as np
 import pinocchio as pin
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
@@ -51,7 +52,9 @@ from cosam_msgs.msg import ContactArray
 from cosam_msgs.srv import ResetGrasp
 from cosam_ros import topics
 from cosam_ros.conversions import (
+    NANOSECONDS,
     ContactArraysWriter,
+    JointPositionsReader,
     JointStateWriter,
     PoseStampedWriter,
     clock_bytes,
@@ -225,8 +228,9 @@ LOSS_STREAM = 1  # seed stream of the message losses (the noise uses the seed al
 class SimulatorNode(Node):
     """MuJoCo hand simulator on ROS topics (see the module docstring)."""
 
-    def __init__(self):
-        super().__init__('simulator')
+    def __init__(self, **kwargs):
+        """kwargs: rclpy Node's (a context, for a node in another process's graph)."""
+        super().__init__('simulator', **kwargs)
         p = declare_parameters(self, PARAMETERS)
         self.model = declare_model(self)
         self.period_ns = int(round(p['control_period'] * 1e9))
@@ -313,12 +317,16 @@ class SimulatorNode(Node):
         self.truth_contacts_pub = self._sample_publisher(
             ContactArray, topics.GROUND_TRUTH_CONTACTS, sensor
         )
+        # Commands come as CDR bytes: those of the simulator's joints in its order (the
+        # controller's) are read straight from them, any other is deserialised.
+        self._command_reader = JointPositionsReader(self.sim.joint_names)
         self.create_subscription(
             JointState,
             topics.JOINT_COMMANDS,
-            self._on_command,
+            self._on_command_data,
             topics.INPUT_QOS,
             event_callbacks=subscription_events(self, topics.JOINT_COMMANDS),
+            raw=True,
         )
         self.create_service(ResetGrasp, topics.RESET_GRASP, self._on_reset)
         if self.lockstep:
@@ -346,6 +354,15 @@ class SimulatorNode(Node):
             msg_type, topic, qos_profile, event_callbacks=publisher_events(self, topic)
         )
 
+    def _on_command_data(self, data: bytes) -> None:
+        """A serialised joint command (see `_on_command`)."""
+        read = self._command_reader.read(data)
+        if read is None or self.model_agreement.mismatch or not np.isfinite(read[2]).all():
+            self._on_command(deserialize_message(data, JointState))
+            return
+        sec, nanosec, targets = read
+        self._command(sec * NANOSECONDS + nanosec, targets)
+
     def _on_command(self, msg: JointState) -> None:
         if self.model_agreement.mismatch:
             # A controller with another model: its commands are not taken (the servos hold
@@ -360,8 +377,13 @@ class SimulatorNode(Node):
         except ValueError as error:
             self.get_logger().warn(f'joint command rejected: {error}', throttle_duration_sec=1.0)
             return
-        k = nanoseconds(msg.header.stamp) // self.period_ns
-        current = k == self.sample and nanoseconds(msg.header.stamp) % self.period_ns == 0
+        self._command(nanoseconds(msg.header.stamp), targets)
+
+    def _command(self, stamp_ns: int, targets: np.ndarray) -> None:
+        """Take the joint targets [rad] (the simulator's order) of a command stamped
+        `stamp_ns`; in lockstep, the command of the current sample advances it."""
+        k = stamp_ns // self.period_ns
+        current = k == self.sample and stamp_ns % self.period_ns == 0
         if not self._command_lost(k):
             self.sim.set_joint_targets(targets)
         if self.lockstep and current:
