@@ -15,12 +15,15 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from cosam_controller.messages import desired_path
 from cosam_core.contact_kinematics import wrap_angle
 from cosam_core.contact_motion import contact_quality
+from cosam_core.exceptions import InvalidInputError
 from cosam_core.hand_model import fingertip_poses
 from cosam_core.inverse_kinematics import grasp_configuration
 from cosam_core.model import ObjectModel
 from cosam_core.tip_contacts import measure_tip_contacts
+from cosam_msgs.msg import GraspPath
 from cosam_planner.contacts import ContactSpace
 from cosam_planner.feasibility import (
     BALL_BODY,
@@ -29,7 +32,7 @@ from cosam_planner.feasibility import (
     FeasibilityConfig,
     GraspState,
 )
-from cosam_planner.messages import unsendable_patches
+from cosam_planner.messages import configuration_message
 from cosam_planner.planning import PLANNED, ManipulationPlanner, PlannerConfig, measured_state
 from cosam_planner.timing import rolled_contact_coordinates, rolled_tip_contacts
 from cosam_sim.simulation import HandSimulation, SimulationConfig
@@ -193,8 +196,32 @@ def test_the_rounded_box_keeps_its_faces_and_edge():
     plan = planned('rounded_box')
     path = plan['result'].path
     assert all(s.patches() == (1, 3, 14) for s in path.states)
-    # A GraspPath cannot carry these patches: the node refuses to send the path.
-    assert 'patches [1, 3, 14]' in unsendable_patches(path.states)
+
+
+def test_a_paths_patches_reach_the_controller_through_its_message():
+    """Each GraspConfiguration names its contacts' object patches; the controller's
+    DesiredPath of the message has them per configuration (the ball's path names patch 0,
+    which the controller reads as no patches)."""
+    path = planned('rounded_box')['result'].path
+    msg = GraspPath(
+        sample_period=T0,
+        joint_names=list(models.hand().joint_names),
+        configurations=[configuration_message(s) for s in path.states],
+    )
+    desired = desired_path(msg, int(round(T0 * 1e9)), list(models.hand().joint_names))
+    assert desired.patches(0) == (1, 3, 14) and desired.patches(len(desired) - 1) == (1, 3, 14)
+    np.testing.assert_array_equal(
+        desired.contact_coordinates, [s.contact_coordinates for s in path.states]
+    )
+    msg.configurations = msg.configurations[:1]
+    msg.configurations[0].object_patches = [0, 0, 0]
+    assert (
+        desired_path(msg, int(round(T0 * 1e9)), list(models.hand().joint_names)).object_patches
+        is None
+    )
+    msg.configurations[0].object_patches = [1, 3]
+    with pytest.raises(InvalidInputError, match='names 2 object patches'):
+        desired_path(msg, int(round(T0 * 1e9)), list(models.hand().joint_names))
 
 
 def test_the_egg_goes_round_the_obstacle():
@@ -226,11 +253,6 @@ def test_the_egg_goes_round_the_obstacle():
         check = planner.checker.check(state, check_forces=k % FORCE_STRIDE == 0)
         assert check.feasible, f'sample {k}: {check}'
     assert path.quality[-1] >= path.quality[0]
-
-
-def test_only_patch_0_contacts_can_be_sent():
-    planner = make_planner('egg')
-    assert unsendable_patches([start_state(planner, 'egg')]) == ''
 
 
 def test_the_collision_scene_has_the_simulators_object_geoms():

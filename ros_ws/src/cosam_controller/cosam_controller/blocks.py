@@ -84,8 +84,9 @@ class DesiredPath:
     contact_coordinates: (N, 3, 5) [rad]; joint_positions: (N, 12) [rad]; wrenches: (N, 6)
     F^d = G x, the wrench the fingers apply to the object [N, N·m], object frame.
     contacts_free: the contact motion generator may move the contacts (§5). object_patches:
-    the patch of the object's surface each contact's α_o is on (None: patch 0 for all, as on
-    the ball and in a GraspPath).
+    the patch of the object's surface each contact's α_o is on: (k,) for every configuration,
+    or (N, k), one row per configuration (a path whose contacts cross seams); None: patch 0
+    for all (the ball's one chart). `patches(i)` gives those of configuration i.
     """
 
     path_id: int
@@ -109,6 +110,23 @@ class DesiredPath:
         for name in ('contact_coordinates', 'joint_positions', 'wrenches'):
             if not np.isfinite(getattr(self, name)).all():
                 raise InvalidInputError(f'path {name} must be finite')
+        if self.object_patches is not None:
+            patches = np.asarray(self.object_patches, dtype=int)
+            k = self.contact_coordinates.shape[1]
+            if patches.shape == (k,):
+                patches = np.broadcast_to(patches, (n, k))
+            if patches.shape != (n, k) or (patches < 0).any():
+                raise InvalidInputError(
+                    f'path object_patches must be {k} patch indices, or {k} per configuration'
+                )
+            self.object_patches = tuple(tuple(row) for row in patches.tolist())
+
+    def patches(self, index: int) -> tuple:
+        """The object patch of each contact's α_o at configuration `index` ((k,); patch 0
+        each without object_patches)."""
+        if self.object_patches is None:
+            return (0,) * self.contact_coordinates.shape[1]
+        return self.object_patches[index]
 
     def __len__(self) -> int:
         return len(self.poses)
@@ -245,12 +263,12 @@ class ContactMotionGenerator:
             alpha_next = self._in_measured_charts(moved, self.desired_patches, contacts)
             self._advance(moved)
         else:
-            patches = path.object_patches or (0,) * len(alpha_measured)
+            here, ahead = path.index(k), path.index(k + 1)
             alpha_desired = self._in_measured_charts(
-                path.contact_coordinates[path.index(k), :, 0:2], patches, contacts
+                path.contact_coordinates[here, :, 0:2], path.patches(here), contacts
             )
             alpha_next = self._in_measured_charts(
-                path.contact_coordinates[path.index(k + 1), :, 0:2], patches, contacts
+                path.contact_coordinates[ahead, :, 0:2], path.patches(ahead), contacts
             )
             self.desired_alpha = None
         alpha_rate = contact_rate_command(

@@ -88,7 +88,8 @@ def desired_path(msg: GraspPath, sample_period_ns: int, joint_names: list) -> De
     """A GraspPath message as a DesiredPath; InvalidInputError when it does not fit this graph.
 
     The path must be sampled at this graph's T0 and name the hand's joints; its start time is
-    rounded to the nearest control sample.
+    rounded to the nearest control sample. Each configuration's object patches (empty: patch 0
+    for every finger) become the path's `object_patches` (None when all are 0).
     """
     period_ns = int(round(msg.sample_period * 1e9))
     if period_ns != sample_period_ns:
@@ -100,7 +101,7 @@ def desired_path(msg: GraspPath, sample_period_ns: int, joint_names: list) -> De
     if list(msg.joint_names) != list(joint_names):
         raise InvalidInputError('path joint names do not match the hand')
     start_sample = int(round(nanoseconds(msg.start_time) / sample_period_ns))
-    poses, etas, thetas, wrenches = [], [], [], []
+    poses, etas, thetas, wrenches, patches = [], [], [], [], []
     for c in msg.configurations:
         poses.append(se3_from_pose(c.object_pose))
         eta = np.asarray(c.contact_coordinates, dtype=float)
@@ -111,6 +112,11 @@ def desired_path(msg: GraspPath, sample_period_ns: int, joint_names: list) -> De
         thetas.append(theta)
         w = c.object_wrench
         wrenches.append([w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z])
+        patches.append(list(c.object_patches) or [0] * 3)  # empty: patch 0 each (ball)
+        if len(patches[-1]) != 3:
+            raise InvalidInputError(
+                f'path configuration names {len(patches[-1])} object patches, not 3'
+            )
     return DesiredPath(
         int(msg.path_id),
         start_sample,
@@ -119,6 +125,7 @@ def desired_path(msg: GraspPath, sample_period_ns: int, joint_names: list) -> De
         np.array(thetas),
         np.array(wrenches),
         contacts_free=bool(msg.contacts_free),
+        object_patches=None if not any(map(any, patches)) else patches,
     )
 
 

@@ -1,8 +1,6 @@
 """The planner's messages: its paths' configurations (GraspConfiguration) and the run-time
 obstacles it reads (visualization_msgs/Marker)."""
 
-from collections.abc import Sequence
-
 from geometry_msgs.msg import Wrench
 import numpy as np
 from visualization_msgs.msg import Marker
@@ -14,7 +12,8 @@ from cosam_ros.conversions import pose_from_se3, se3_from_pose
 
 
 def configuration_message(state: GraspState) -> GraspConfiguration:
-    """c = (g_po, η, θ, F) as a GraspConfiguration (η 5 per finger, F in the object frame)."""
+    """c = (g_po, η, θ, F) as a GraspConfiguration (η 5 per finger, each α_o in the chart of
+    its object patch, F in the object frame)."""
     F = np.asarray(state.object_wrench, dtype=float)
     wrench = Wrench()
     wrench.force.x, wrench.force.y, wrench.force.z = (float(v) for v in F[:3])
@@ -24,23 +23,8 @@ def configuration_message(state: GraspState) -> GraspConfiguration:
         contact_coordinates=np.asarray(state.contact_coordinates, dtype=float).ravel().tolist(),
         joint_positions=np.asarray(state.joint_positions, dtype=float).tolist(),
         object_wrench=wrench,
+        object_patches=list(state.patches()),
     )
-
-
-def unsendable_patches(states: Sequence[GraspState]) -> str:
-    """'' if a GraspPath can carry these configurations, else the one-line reason it cannot:
-    it has no object patches (cosam_msgs), the controller reads every α_o on patch 0, so
-    every contact must be on patch 0 (the ball's and the ellipsoid's one chart, a capsule's
-    side)."""
-    for k, state in enumerate(states):
-        patches = state.patches()
-        if any(patches):
-            return (
-                f'configuration {k} has contacts on object patches {list(patches)}, and a '
-                'GraspPath carries no object patches (the controller reads each alpha_o on '
-                'patch 0)'
-            )
-    return ''
 
 
 def obstacle_from_marker(marker: Marker) -> Obstacle:

@@ -33,11 +33,8 @@
   one collides, a hold path is published and a new path planned from the measured state.
 * Model: the object and the grasp limits of Definition 1 are the shared model (`model_file`,
   cosam_ros.model), the controller's own, of any shape (cosam_planner.planning); a node heard
-  with another model makes every goal end ABORTED with the mismatch as the reason. A GraspPath
-  carries no object patches (the controller reads every α_o on patch 0), so a path with a
-  contact on another patch (a capsule's cap, a rounded box's faces but the first) is not
-  published: its goal ends UNREACHABLE naming the patches (messages.unsendable_patches), a
-  hold path of such a grasp is skipped with a warning.
+  with another model makes every goal end ABORTED with the mismatch as the reason. Each
+  configuration of a GraspPath names the object patch whose chart each α_o is in.
 * Load: nothing of the 1/T0 streams reaches the executor, and while a path runs the only one
   delivered at all is /cosam/status. A message the executor takes costs far more than its use
   here (measured with a bare node, 500 Hz of /clock alone: 85 % of a core on this
@@ -53,7 +50,6 @@
 """
 
 import contextlib
-import dataclasses
 from dataclasses import dataclass, field
 import threading
 import time
@@ -84,13 +80,11 @@ from cosam_planner.inputs import FINAL_STATES, PlannerInputs, status_of_path
 from cosam_planner.messages import (
     configuration_message,
     obstacle_from_marker,
-    unsendable_patches,
 )
 from cosam_planner.parameters import PARAMETERS
 from cosam_planner.planning import (
     INVALID_GOAL,
     STOPPED,
-    UNREACHABLE,
     ManipulationPlanner,
     PlannedPath,
     PlannerConfig,
@@ -317,10 +311,6 @@ class PlannerNode(Node):
             state, _ = self.inputs.wait_measured(self.planner.checker)
             if state is None:
                 return
-            refusal = unsendable_patches([state])
-            if refusal:
-                self.get_logger().warn(f'no hold path: {refusal}')
-                return
             self._publish(self.planner.hold_path(state, self.params['control_period']))
 
     def _use_current_scene(self, execution: _Execution) -> None:
@@ -389,9 +379,6 @@ class PlannerNode(Node):
             request.max_angular_speed,
             stop=lambda: self._stop_reason(execution),
         )
-        refusal = unsendable_patches(plan.path.states) if plan.success else ''
-        if refusal:
-            return dataclasses.replace(plan, status=UNREACHABLE, reason=refusal, path=None), ''
         return plan, ''
 
     def _stop_reason(self, execution: _Execution) -> str:
