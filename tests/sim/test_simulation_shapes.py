@@ -208,3 +208,34 @@ def test_bad_initial_grasps_of_a_shape_are_refused_in_one_line() -> None:
 def test_the_object_must_be_a_model_object() -> None:
     with pytest.raises(InvalidInputError, match='simulation parameter object must be'):
         HandSimulation(SimulationConfig(object={'shape': 'sphere', 'radius': 0.035}))
+
+
+def test_a_tip_on_a_seam_of_the_rounded_box_reads_the_sum_of_its_contacts() -> None:
+    """Finger 1 at the end of face −x's flat part touches the face's box and an edge's
+    capsule: its force is the sum of the two contacts' (in MuJoCo's order), each turned to
+    the world frame from MuJoCo's contact frame, as the tactile sensor reads it."""
+    values, eta, patches = models.SHAPE_GRASPS['rounded_box']
+    seam = eta.copy()
+    seam[0, 1] = 0.017  # the face's half-width less the edge radius [m]
+    sim = HandSimulation(SimulationConfig(object=shape(values)))
+    sim.reset_grasp(seam, object_patches=patches)
+    expected = [np.zeros(3) for _ in sim._tip_geoms]
+    touches = [0 for _ in sim._tip_geoms]
+    wrench = np.zeros(6)
+    for c in range(sim.data.ncon):
+        contact = sim.data.contact[c]
+        geom1, geom2 = int(contact.geom1), int(contact.geom2)
+        object1 = geom1 in sim._object_geoms
+        if not (object1 or geom2 in sim._object_geoms):
+            continue
+        tip = geom2 if object1 else geom1
+        if tip not in sim._tip_geoms:
+            continue
+        mujoco.mj_contactForce(sim.model, sim.data, c, wrench)
+        force = contact.frame.reshape(3, 3).T @ wrench[:3]  # of geom1 on geom2
+        expected[sim._tip_geoms.index(tip)] += -force if object1 else force
+        touches[sim._tip_geoms.index(tip)] += 1
+    assert touches[0] == 2, touches
+    for got, want in zip(sim.ball_contact_forces_world(), expected, strict=True):
+        np.testing.assert_array_equal(got, want)
+    assert all(c.in_contact for c in sim.contacts(noisy=False))
