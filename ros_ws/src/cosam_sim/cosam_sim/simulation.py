@@ -16,6 +16,7 @@ states, bit for bit.
 
 from dataclasses import dataclass, field
 import hashlib
+import math
 from typing import Optional
 
 import mujoco
@@ -39,6 +40,7 @@ JOINTS_PER_FINGER = ('abduction', 'proximal', 'distal', 'spin')
 BALL_BODY = 'ball'
 BALL_GEOM = 'ball_geom'
 BALL_JOINT = 'ball_joint'
+_XYZW = np.array([1, 2, 3, 0])  # a quaternion (w, x, y, z) reordered (x, y, z, w)
 
 # The paper's §5 initial grasp: η_i = (α_o (lat, lon), ψ, α_f (lat, lon)) [rad].
 PAPER_INITIAL_CONTACTS = np.array(
@@ -206,6 +208,7 @@ class HandSimulation:
         self._tip_of_geom = {g: i for i, g in enumerate(self._tip_geoms)}  # finger index
         self._tip_bodies = [int(self.model.geom_bodyid[g]) for g in self._tip_geoms]
         self._tip_sites = [self.model.site(f'finger{i}_tip').id for i in FINGERS]
+        self._tip_site_rows = np.array(self._tip_sites)  # (rows of MuJoCo's site arrays)
         self._finger_bodies = [self._bodies_of_finger(i) for i in FINGERS]
         self._spin_locks = [self.model.equality(f'finger{i}_spin_lock').id for i in FINGERS]
         self.tip_radius = float(self.model.geom_size[self._tip_geoms[0], 0])
@@ -391,8 +394,8 @@ class HandSimulation:
         if noisy and self.config.vision_orientation_noise > 0.0:
             rotvec = self._rng.normal(0.0, self.config.vision_orientation_noise, 3)
             mujoco.mju_quatIntegrate(quat_wxyz, rotvec, 1.0)
-        quat_wxyz /= np.linalg.norm(quat_wxyz)
-        return p, np.array([quat_wxyz[1], quat_wxyz[2], quat_wxyz[3], quat_wxyz[0]])
+        quat_wxyz /= math.sqrt(quat_wxyz @ quat_wxyz)
+        return p, quat_wxyz[_XYZW]
 
     def object_velocity(self) -> np.ndarray:
         """Ball velocity (linear [m/s], angular [rad/s]) of its centre, world frame."""
@@ -477,8 +480,8 @@ class HandSimulation:
         r = self.tip_radius
         ball_center = self.data.xpos[self._ball_body].copy()
         T_world_object = pin.SE3(self.data.xmat[self._ball_body].reshape(3, 3).copy(), ball_center)
-        tip_centers = self.data.site_xpos[self._tip_sites]  # (3, 3), copies
-        R_world_tips = self.data.site_xmat[self._tip_sites].reshape(len(FINGERS), 3, 3)
+        tip_centers = self.data.site_xpos[self._tip_site_rows]  # (3, 3), copies
+        R_world_tips = self.data.site_xmat[self._tip_site_rows].reshape(len(FINGERS), 3, 3)
         if self._surfaces is None:
             normals = ball_center - tip_centers
             normals /= np.sqrt(np.vecdot(normals, normals))[:, None]
