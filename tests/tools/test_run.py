@@ -59,6 +59,9 @@ def test_every_scenario_file_parses():
         'spin_locked',
         'hold',
         'sim_only',
+        'egg',
+        'capsule',
+        'rounded_box',
     ):
         assert required in names
     for name in names:
@@ -66,7 +69,7 @@ def test_every_scenario_file_parses():
         assert scenario.nodes and all(n.name in NODES for n in scenario.nodes), name
         if scenario.goal is not None:
             assert scenario.node('planner') is not None, name
-        assert scenario.build_model().object.radius > 0.0, name  # its model: values check
+        assert scenario.build_model().object.bounding_radius > 0.0, name  # model: values check
     s5 = load_scenario('paper_s5')
     assert s5.goal.position == (0.0, 0.0, 0.1) and s5.goal.relative
     assert [n.name for n in s5.nodes] == [n for n in NODES if n != VIEWER]
