@@ -13,6 +13,7 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
+from cosam_core.contact_kinematics import cross
 from cosam_core.exceptions import InvalidInputError, ProblemError
 from cosam_core.object_estimation._algebra import determinant_3x3
 
@@ -165,15 +166,24 @@ def checked_poses(poses: object, name: str) -> tuple[pin.SE3, ...]:
         return ()
     H = np.array([T.homogeneous for T in poses])
     R = H[:, 0:3, 0:3]
-    finite = np.isfinite(H).all(axis=(1, 2))
-    orthonormal = np.abs(R.mT @ R - _IDENTITY).max(axis=(1, 2)) <= ROTATION_TOLERANCE
-    proper = np.linalg.det(R) >= 0.0
-    if not (finite.all() and orthonormal.all() and proper.all()):
-        i = int(np.flatnonzero(~(finite & orthonormal & proper))[0])
-        what = (
-            'has NaN or infinite entries' if not finite[i] else 'rotation is not a rotation matrix'
-        )
-        raise InvalidInputError(f'{name}[{i}] {what}', poses[i])
+    # One reduction each for the usual case (every pose good); per pose only to name a bad one.
+    if not (
+        math.isfinite(np.add.reduce(H, axis=None))
+        and np.maximum.reduce(np.abs(R.mT @ R - _IDENTITY), axis=None) <= ROTATION_TOLERANCE
+        and np.minimum.reduce(np.vecdot(R[:, :, 0], cross(R[:, :, 1], R[:, :, 2]))) >= 0.0
+    ):
+        finite = np.isfinite(H).all(axis=(1, 2))
+        orthonormal = np.abs(R.mT @ R - _IDENTITY).max(axis=(1, 2)) <= ROTATION_TOLERANCE
+        proper = np.linalg.det(R) >= 0.0
+        bad = np.flatnonzero(~(finite & orthonormal & proper))
+        if bad.size:  # (else only the sum overflowed: huge but finite entries)
+            i = int(bad[0])
+            what = (
+                'has NaN or infinite entries'
+                if not finite[i]
+                else 'rotation is not a rotation matrix'
+            )
+            raise InvalidInputError(f'{name}[{i}] {what}', poses[i])
     return tuple(pin.SE3(T) for T in poses)
 
 
@@ -228,16 +238,24 @@ class TactileContacts:
                 f'points and normals must be ({n}, 3) for {n} fingers', (self.points, self.normals)
             )
         used = flags.astype(bool)
-        if not (np.isfinite(points[used]).all() and np.isfinite(normals[used]).all()):
+        every = bool(used.all())  # the usual case: no rows to select
+        used_points = points if every else points[used]
+        used_normals = normals if every else normals[used]
+        if not math.isfinite(np.add.reduce(used_points, axis=None)) or not math.isfinite(
+            np.add.reduce(used_normals, axis=None)
+        ):
             raise InvalidInputError('a contact in contact has NaN or infinite entries', points)
-        lengths = np.linalg.norm(normals[used], axis=1)
-        if (np.abs(lengths - 1.0) > NORMAL_TOLERANCE).any():
+        lengths = np.sqrt(np.vecdot(used_normals, used_normals))
+        if lengths.size and np.maximum.reduce(np.abs(lengths - 1.0)) > NORMAL_TOLERANCE:
             raise InvalidInputError(
                 f'contact normals must be unit vectors (within '
                 f'{NORMAL_TOLERANCE:g}), got lengths {lengths}',
                 normals,
             )
-        normals[used] /= lengths[:, None]
+        if every:
+            normals /= lengths[:, None]
+        else:
+            normals[used] /= lengths[:, None]
         for array in (points, normals, used):
             array.setflags(write=False)
         object.__setattr__(self, 'points', points)
