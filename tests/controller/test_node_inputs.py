@@ -16,7 +16,7 @@ from cosam_controller.messages import contact_rates_of
 from cosam_controller.object_motion_generator import ObjectMotionGeneratorNode
 from cosam_core.exceptions import InvalidInputError
 from cosam_core.model import dump_model
-from cosam_msgs.msg import Contact, ContactArray
+from cosam_msgs.msg import Contact, ContactArray, GraspConfiguration, GraspPath
 from cosam_sim.simulation import HandSimulation, SimulationConfig
 from graphutil import JOINTS
 import models
@@ -99,6 +99,23 @@ def test_a_good_measurement_is_answered_once(node):
     assert len(node.published) == 1
     assert node.published[0].header.frame_id == 'ball'
     assert node.path is not None  # holding where it first saw the object
+
+
+def test_a_path_naming_a_patch_the_object_has_not_is_rejected(node):
+    """A GraspPath whose configuration names object patch 5 of the ball (it has one) is
+    rejected in one line and not followed; the same path on patch 0 is."""
+    configuration = GraspConfiguration(
+        contact_coordinates=[0.0] * 15, joint_positions=[0.0] * 12, object_patches=[0, 5, 0]
+    )
+    configuration.object_pose.orientation.w = 1.0
+    path = GraspPath(
+        path_id=3, sample_period=0.002, joint_names=list(JOINTS), configurations=[configuration]
+    )
+    node._on_path(path)
+    assert node.path is None
+    configuration.object_patches = [0, 0, 0]
+    node._on_path(path)
+    assert node.path is not None and node.path.path_id == 3
 
 
 def frame(z: float, k: int) -> PoseStamped:

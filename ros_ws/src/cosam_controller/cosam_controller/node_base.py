@@ -318,10 +318,17 @@ class ControllerNode(Node):
 
     def _on_path(self, msg: GraspPath) -> None:
         try:
-            self.path = desired_path(msg, self.period_ns, self.joint_names)
+            path = desired_path(msg, self.period_ns, self.joint_names)
+            patches = len(self.object_surface.patches)
+            if path.object_patches is not None and max(map(max, path.object_patches)) >= patches:
+                raise InvalidInputError(
+                    f'object_patches name a patch the {self.model.object.shape} has not '
+                    f'(it has {patches})'
+                )
         except (CosamError, ValueError) as error:
             self.get_logger().error(f'path {msg.path_id} rejected: {error}')
             return
+        self.path = path
         self.on_new_path(self.path)
         self.get_logger().info(
             f'following path {msg.path_id} ({len(self.path)} samples from '

@@ -78,6 +78,7 @@ class FastSubscriptionExecutor(SingleThreadedExecutor):
         # wake-up (rclpy wakes the executor on every entity created or destroyed, on every node
         # added or removed).
         self._entities: Optional[tuple] = None
+        self._generation = 0  # wake-ups so far: a gathering older than the last one is not kept
         self._wake_guard = GuardCondition(
             callback=None, callback_group=None, context=self._context
         )
@@ -114,6 +115,7 @@ class FastSubscriptionExecutor(SingleThreadedExecutor):
         return done
 
     def _wake_fast_path(self) -> None:
+        self._generation += 1
         self._entities = None
         with self._shutdown_lock:
             if getattr(self, '_wake_guard', None) is not None:
@@ -252,14 +254,17 @@ class FastSubscriptionExecutor(SingleThreadedExecutor):
     def _gather_entities(self) -> tuple:
         """(the timers and subscriptions node by node, timers first (rclpy's order), the
         service handles, the client handles) of every node; kept until the next wake-up."""
+        generation = self._generation
         order, services, clients = [], [], []
         for node in self.get_nodes():
             order += node.timers
             order += node.subscriptions
             services += [s.handle for s in node.services]
             clients += [c.handle for c in node.clients]
-        self._entities = (order, services, clients)
-        return self._entities
+        entities = (order, services, clients)
+        if generation == self._generation:  # else woken meanwhile (another thread): gather again
+            self._entities = entities
+        return entities
 
     def _wait_set_for(
         self, subscriptions: int, guards: int, timers: int, clients: int, services: int

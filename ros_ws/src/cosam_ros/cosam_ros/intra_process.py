@@ -167,9 +167,16 @@ class IntraProcessBus:
             call()
 
     def _run_after_delivery(self) -> None:
+        """Every waiting call, in order; the first exception is raised after the others ran."""
         calls, self._after = self._after, []
+        failure = None
         for call in calls:
-            call()
+            try:
+                call()
+            except Exception as error:  # noqa: BLE001 (raised below, after the others)
+                failure = failure or error
+        if failure is not None:
+            raise failure
 
     def check(self) -> None:
         """IntraProcessError unless every local topic got its publisher."""
