@@ -194,14 +194,18 @@ def test_closest_point_is_on_the_surface_along_the_normal_and_nearest(name: str)
 
 def test_the_nearest_point_of_a_spheroid_to_a_point_on_its_axis_is_on_a_circle() -> None:
     """A point inside the egg (30, 30, 42 mm) on its z axis: the nearest points are a circle
-    round the axis, not the pole (the two equal axes' zero components are one family); the
-    same as from a point a hair off the axis."""
-    egg = Ellipsoid([0.03, 0.03, 0.042])
-    on_axis = egg.closest_point(np.array([0.0, 0.0, 0.001]))
-    off_axis = egg.closest_point(np.array([1e-12, 0.0, 0.001]))
-    assert on_axis.distance == pytest.approx(off_axis.distance, abs=1e-9)
-    assert on_axis.distance == pytest.approx(-0.02998, abs=1e-5)  # the pole is 0.041 m away
-    np.testing.assert_allclose(on_axis.point, off_axis.point, atol=1e-9)
+    round the axis (z = a₃² p_z / (a₃² − a₁²)), not the pole 41 mm away (the two equal axes'
+    zero components are one family); about where a point a hair off the axis has its nearest
+    point (that root is ill-conditioned: within 1 µm)."""
+    a1, a3, p_z = 0.03, 0.042, 0.001
+    egg = Ellipsoid([a1, a1, a3])
+    on_axis = egg.closest_point(np.array([0.0, 0.0, p_z]))
+    z = a3**2 * p_z / (a3**2 - a1**2)
+    ring = np.array([a1 * math.sqrt(1.0 - (z / a3) ** 2), 0.0, z])
+    np.testing.assert_allclose(on_axis.point, ring, atol=1e-12)
+    assert on_axis.distance == pytest.approx(-np.linalg.norm(ring - [0.0, 0.0, p_z]), abs=1e-12)
+    off_axis = egg.closest_point(np.array([1e-12, 0.0, p_z]))
+    np.testing.assert_allclose(on_axis.point, off_axis.point, atol=1e-6)
 
 
 def test_signed_distance_is_negative_inside() -> None:
