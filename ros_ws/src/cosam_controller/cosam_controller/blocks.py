@@ -387,9 +387,10 @@ class MeasuredGrasp:
 
         object_surface: the object's `Surface` (the shared model's `object.surface()`). Each
         tip sphere's contact on it is the inverse of eq. (8)
-        (`cosam_core.tip_contacts.measure_tip_contacts`: the ball's closed forms, or Newton's
-        method on any surface from `previous`, the last sample's `contacts`); the contact point
-        lies midway between the surfaces along the normal. The fingertips' forward kinematics
+        (`cosam_core.tip_contacts.measure_tip_contacts`: the ball's closed forms, or on any
+        surface the object's point nearest the tip's centre confirmed by Newton's method, with
+        `previous`, the last sample's `contacts`, the fallback start); the contact point lies
+        midway between the surfaces along the normal. The fingertips' forward kinematics
         are computed once for all blocks (`kinematics`; here unless given).
         """
         q = np.array(q, dtype=float)

@@ -128,7 +128,7 @@ class ControllerNode(Node):
         self.params = declare_parameters(self, COMMON_PARAMETERS + parameters)
         self.model = declare_model(self)
         self.object_surface = self.model.object.surface()
-        self._last_contacts = None  # the last measured contacts: the next one's warm start
+        self._last_contacts = None  # the last measured contacts: the next one's fallback start
         T0 = self.params['control_period']
         self.period_ns = int(round(T0 * 1e9))
         frame_period = max(1, _samples(self.params['vision_period'], T0, 'vision_period'))

@@ -14,8 +14,8 @@ surface:
 * any other surface: `cosam_core.surface_kinematics`, one contact at a time
   (`contact_coordinates` from the object's point nearest the tip's centre, which for a
   spherical tip is the contact, so Newton's method confirms it without a step: measured on
-  the egg 3.5 → 2.1 ms a sample for three contacts, capsule 3.1 → 1.1, rounded box 3.5 →
-  1.2; `fingertip_twist`; `rolling_contact_rates`).
+  the egg 3.5 → 1.7 ms a sample for three contacts, capsule 3.1 → 1.2, rounded box 3.5 →
+  1.2 (docs/surfaces.md); `fingertip_twist`; `rolling_contact_rates`).
 
 For a sphere both give the same result to rounding (tests/core/test_tip_contacts.py), so
 nothing here depends on which way was taken. Arrays are (k, …) for k contacts; lengths [m],

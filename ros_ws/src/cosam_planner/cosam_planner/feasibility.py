@@ -502,8 +502,8 @@ class FeasibilityChecker:
     def tip_contacts(self, state: GraspState) -> tuple:
         """(`TipContacts`, points (k, 3) [m], inward normals (k, 3), world frame) of the tips
         at θ on the object's surface: `cosam_core.tip_contacts.measure_tip_contacts` (eq. (8)
-        inverted), warm-started from the state's η and patches; KinematicsError if Newton
-        fails."""
+        inverted: from the object's point nearest each tip's centre, the state's η and
+        patches the fallback start); KinematicsError if Newton's method fails from both."""
         hand = self.hand
         tips = fingertip_poses(hand, state.joint_positions)
         previous = TipContacts.checked(

@@ -77,10 +77,7 @@ from cosam_planner.feasibility import (
     FeasibilityConfig,
 )
 from cosam_planner.inputs import FINAL_STATES, PlannerInputs, status_of_path
-from cosam_planner.messages import (
-    configuration_message,
-    obstacle_from_marker,
-)
+from cosam_planner.messages import configuration_message, obstacle_from_marker
 from cosam_planner.parameters import PARAMETERS
 from cosam_planner.planning import (
     INVALID_GOAL,
