@@ -7,9 +7,11 @@ nodes and the scene node in lockstep, the controller composed, recording.
   roll round the edges.
 
 Each goal SUCCEEDED; the object's true pose at the end within 1 mm and 2° of the path's
-goal; never dropped, every tip in contact at every sample; the lockstep exact from ready; the
-grasp quality (the squeeze balance, /cosam/status) higher at the end than at the start; the
-contacts on the patches the scenario is about.
+goal, and the object raised by the scenario's lift (within 1 mm) from where the path started;
+never dropped, every tip in contact at every sample; the lockstep exact from ready; the grasp
+quality (the squeeze balance, /cosam/status) higher at the end than at the start; the contacts
+rolled (some α_o angle changed by more than 10°) and, on the capsule and the rounded box, on
+the patches the scenario is about at every sample.
 """
 
 import json
@@ -21,6 +23,7 @@ from runutil import run_script
 from toolutil import log_text
 
 from cosam_cli import recording as rec
+from cosam_core.contact_kinematics import wrap_angle
 from rosutil import wait_for
 
 pytestmark = [pytest.mark.ros, pytest.mark.graph]
@@ -28,9 +31,11 @@ pytestmark = [pytest.mark.ros, pytest.mark.graph]
 HANG_GUARD = 900.0  # [s] wall: a hang guard only, never a speed assertion
 GOAL_POSITION_TOLERANCE = 1e-3  # [m]
 GOAL_TURN_TOLERANCE = np.radians(2.0)  # [rad]
-# The patches each scenario's contacts end on: the capsule's side (0), the rounded box's
-# vertical edges (14–17); the egg has one chart.
-END_PATCHES = {'egg': {0}, 'capsule': {0}, 'rounded_box': {14, 15, 16, 17}}
+LIFTS = {'egg': 0.06, 'capsule': 0.04, 'rounded_box': 0.03}  # the scenarios' goals [m] along z
+# The patches the contacts stay on: the capsule's side (0), the rounded box's vertical edges
+# (14–17); the egg has one chart.
+PATCHES = {'capsule': {0}, 'rounded_box': {14, 15, 16, 17}}
+ROLLED = np.radians(10.0)  # [rad] least change of some contact's α_o angle (longitude / φ)
 
 
 def se3(pose) -> pin.SE3:
@@ -39,7 +44,7 @@ def se3(pose) -> pin.SE3:
     return pin.SE3(rotation, np.array([pose.position.x, pose.position.y, pose.position.z]))
 
 
-@pytest.fixture(scope='module', params=sorted(END_PATCHES))
+@pytest.fixture(scope='module', params=sorted(LIFTS))
 def shape_run(request, tmp_path_factory) -> dict:
     """The scenario run to its end: its summary and the recording's decoded topics."""
     name = request.param
@@ -68,6 +73,12 @@ def test_the_goal_succeeds_and_the_object_ends_at_it(shape_run):
     turn = float(np.linalg.norm(pin.log3(goal.rotation.T @ end.rotation)))
     print(f'{shape_run["name"]}: {1e3 * position:.3f} mm, {np.degrees(turn):.3f} deg from goal')
     assert position < GOAL_POSITION_TOLERANCE and turn < GOAL_TURN_TOLERANCE
+    truth = decoded[rec.TRUTH_POSE]
+    started = paths[0].start_time.sec + 1e-9 * paths[0].start_time.nanosec
+    start = se3(truth.messages[int(np.searchsorted(truth.times, started))].pose)
+    raised = end.translation - start.translation
+    assert abs(raised[2] - LIFTS[shape_run['name']]) < GOAL_POSITION_TOLERANCE, raised
+    assert np.linalg.norm(raised[0:2]) < GOAL_POSITION_TOLERANCE, raised
     if shape_run['name'] == 'egg':  # the 30° turn about z of the goal was made
         start = se3(decoded[rec.TRUTH_POSE].messages[0].pose)
         turned = pin.log3(start.rotation.T @ end.rotation)
@@ -88,5 +99,13 @@ def test_the_grasp_quality_rises_and_the_contacts_are_on_their_patches(shape_run
     quality = np.array([m.grasp_quality for m in decoded[rec.STATUS].messages])
     print(f'{shape_run["name"]}: squeeze balance {quality[0]:.4f} -> {quality[-1]:.4f}')
     assert quality[-1] > quality[0] and quality[-1] > 0.99
-    last = decoded[rec.TRUTH_CONTACTS].messages[-1]
-    assert {int(c.object_patch) for c in last.contacts} <= END_PATCHES[shape_run['name']]
+    contacts = decoded[rec.TRUTH_CONTACTS].messages
+    first, last = contacts[0].contacts, contacts[-1].contacts
+    turned = [
+        abs(float(wrap_angle(b.contact_coordinates[1] - a.contact_coordinates[1])))
+        for a, b in zip(first, last, strict=True)
+    ]
+    assert max(turned) > ROLLED, np.degrees(turned)
+    if shape_run['name'] in PATCHES:
+        patches = {int(c.object_patch) for m in contacts for c in m.contacts}
+        assert patches <= PATCHES[shape_run['name']], patches
