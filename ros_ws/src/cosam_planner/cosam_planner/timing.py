@@ -202,9 +202,10 @@ def rolled_tip_contacts(
     equations with v = 0) integrated by classical Runge–Kutta steps, each towards the next
     point of the contacts' way on the surface (`ContactSpace.interpolate`, at most ROLLING_STEP
     of change a step), that point's α in the chart of the contact's current patch; after every
-    step the contacts continue across seams (`surface_kinematics.continue_across_seams`). A
-    contact whose rates fail (a chart singularity) keeps its (ψ, α_f). The result's contacts
-    are alpha_o on target_patches. tip_radius (k,) [m].
+    step the contacts continue across seams (`surface_kinematics.continue_across_seams`). If
+    the rates fail anywhere on the way (a chart singularity), every contact keeps its (ψ, α_f).
+    The rates are those of touching surfaces (gap 0; the ball's closed forms take the state's
+    penetration). The result's contacts are alpha_o on target_patches. tip_radius (k,) [m].
     """
     surface = contacts.surface
     eta = np.asarray(eta, dtype=float)
