@@ -132,6 +132,21 @@ def test_the_dds_copy_of_a_local_topic_follows_the_delivery_that_made_it(context
     deliver = bus._subscriptions[OUTSIDE].callback
     deliver(String(data='k'))
     assert order == [('local', 'forces'), ('command', 'k'), ('dds', 'forces'), ('estimate', 'k')]
+    # flush: the waiting copies go now (after the command, before what follows: the status).
+    order.clear()
+    bus._subscribers[OUTSIDE][-1] = lambda m: (
+        command.publish(String(data=m.data)),
+        bus.flush(),
+        order.append(('status', m.data)),
+    )
+    deliver(String(data='k+1'))
+    assert order == [
+        ('local', 'forces'),
+        ('command', 'k+1'),
+        ('dds', 'forces'),
+        ('estimate', 'k+1'),
+        ('status', 'k+1'),
+    ]
     order.clear()
     bus.after_delivery(lambda: order.append(('at once', None)))  # no delivery under way
     assert order == [('at once', None)]

@@ -101,6 +101,10 @@ class CompliantMotionControlNode(ControllerNode):
         command.header.stamp = self.stamp(k)
         command.header.frame_id = topics.WORLD_FRAME
         self.command_publisher.publish(command)
+        if self.bus is not None:
+            # The observers' copies of the sample's outputs now, before the status: an observer
+            # that has the status of k has everything else of k on its way.
+            self.bus.flush()
         self.publish_status(k, grasp, path, forces, fault)
 
     def publish_status(self, k, grasp, path, forces, fault):

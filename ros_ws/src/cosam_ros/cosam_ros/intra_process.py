@@ -21,11 +21,12 @@ and deserialise every message. An `IntraProcessBus` shared by the nodes of one p
 QoS within the process is not applied: local delivery is immediate and lossless (reliable,
 unbounded); the QoS given is the one the DDS endpoints use. A local topic is delivered in the
 process before it goes on DDS, and a message on it from another process is not received (the
-process is its one publisher). Its DDS copy goes out once the outside message that started the
-sample has reached every node (`after_delivery`): after the sample's command, which in lockstep is
-what the simulator waits for (a recording shows compliant_motion_control's command of k before
-the grasp forces of k). Callbacks run in the caller's thread: use one single-threaded
-executor for the process.
+process is its one publisher). Its DDS copy goes out after the sample's command, which in lockstep
+is what the simulator waits for: when compliant motion control has published the command (`flush`),
+before its status, or else once the outside message that started the sample has reached every node
+(`after_delivery`). A recording shows the command of k before the grasp forces of k, and the status
+of k after both. Callbacks run in the caller's thread: use one single-threaded executor for the
+process.
 """
 
 from collections.abc import Callable, Iterable
@@ -165,6 +166,12 @@ class IntraProcessBus:
             self._after.append(call)
         else:
             call()
+
+    def flush(self) -> None:
+        """Run the calls waiting for the end of the delivery now: once the sample's command
+        is out, so that what follows it (the status) also follows them."""
+        if self._after:
+            self._run_after_delivery()
 
     def _run_after_delivery(self) -> None:
         """Every waiting call, in order; the first exception is raised after the others ran."""
