@@ -107,14 +107,15 @@ def closest_ellipsoid_point(semi_axes: np.ndarray, point: np.ndarray) -> np.ndar
     """The point of the ellipsoid Σ (x_i/a_i)² = 1 nearest `point` (3,) [m] (any point).
 
     The nearest x satisfies x_i = a_i² p_i / (a_i² + t) with Σ (a_i p_i / (a_i² + t))² = 1
-    (Lagrange), a root t in (−a_k², ∞), a_k the least semi-axis with p_k ≠ 0, found by
-    Newton's method in Eberly's bracket (the function is convex and decreasing: from the
-    bracket's lower end the steps rise monotonically to the root; a step that would leave
-    the bracket is a bisection). When p has a zero component along a smaller axis a_j, the
-    other stationary family t = −a_j² is a candidate too (points deep inside); zero
-    components along equal axes (a spheroid's axis) are one family, a circle of nearest
-    points. The nearest candidate wins. Ties (the centre of a sphere, a point on a spheroid's
-    axis) are broken towards +x_j of the first such axis.
+    (Lagrange), a root t in (−a_k², ∞), a_k the least semi-axis with p_k ≠ 0, found by Newton's
+    method in Eberly's bracket from its upper end (the function is convex and decreasing, so a
+    step from above may fall below the root; a step that would leave the bracket is a
+    bisection). Not from the lower end: there a component near zero makes the function nearly
+    singular and the steps crawl. When p has a zero component along a smaller axis a_j, the
+    other stationary family t = −a_j² is a candidate too (points deep inside); zero components
+    along equal axes (a spheroid's axis) are one family, a circle of nearest points. The
+    nearest candidate wins. Ties (the centre of a sphere, a point on a spheroid's axis) are
+    broken towards +x_j of the first such axis.
     """
     a = np.asarray(semi_axes, dtype=float)
     signs = np.where(point < 0.0, -1.0, 1.0)
@@ -128,8 +129,7 @@ def closest_ellipsoid_point(semi_axes: np.ndarray, point: np.ndarray) -> np.ndar
         hi = -a_k * a_k + float(np.linalg.norm(scaled))
         # Plain floats: three terms, where numpy's per-call cost would dominate.
         (s1, s2, s3), (b1, b2, b3) = (scaled * scaled).tolist(), (a * a).tolist()
-        b_min = a_k * a_k
-        t = lo if lo > -b_min else hi  # (lo is the pole −a_k² itself when p_k underflows)
+        t = hi
         for _ in range(CLOSEST_POINT_ITERATIONS):
             i1, i2, i3 = 1.0 / (b1 + t), 1.0 / (b2 + t), 1.0 / (b3 + t)
             t1, t2, t3 = s1 * i1 * i1, s2 * i2 * i2, s3 * i3 * i3
