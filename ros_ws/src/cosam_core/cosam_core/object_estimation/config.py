@@ -241,9 +241,12 @@ class TactileContacts:
         every = bool(used.all())  # the usual case: no rows to select
         used_points = points if every else points[used]
         used_normals = normals if every else normals[used]
-        if not math.isfinite(np.add.reduce(used_points, axis=None)) or not math.isfinite(
-            np.add.reduce(used_normals, axis=None)
-        ):
+        # One sum each in the usual case; element by element only if a sum is not finite
+        # (NaN or infinite entries, or only huge finite ones overflowing the sum).
+        if not (
+            math.isfinite(np.add.reduce(used_points, axis=None))
+            and math.isfinite(np.add.reduce(used_normals, axis=None))
+        ) and not (np.isfinite(used_points).all() and np.isfinite(used_normals).all()):
             raise InvalidInputError('a contact in contact has NaN or infinite entries', points)
         lengths = np.sqrt(np.vecdot(used_normals, used_normals))
         if lengths.size and np.maximum.reduce(np.abs(lengths - 1.0)) > NORMAL_TOLERANCE:
