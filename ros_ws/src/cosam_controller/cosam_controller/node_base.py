@@ -224,7 +224,7 @@ class ControllerNode(Node):
     def publish_after_command(self, publisher, message) -> None:
         """Publish `message()` on DDS for observers (nothing of the sample waits for it), made
         only while some process subscribes; in the composed process after the sample's
-        delivery (`IntraProcessBus.after_delivery`: after its command), else at once."""
+        command and before its status (`IntraProcessBus.after_delivery`), else at once."""
         if publisher.get_subscription_count() == 0:
             return
         if self.bus is None:

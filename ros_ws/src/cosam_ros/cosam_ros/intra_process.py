@@ -146,7 +146,7 @@ class IntraProcessBus:
             finally:
                 self._delivering -= 1
                 if not self._delivering:
-                    self._run_after_delivery()
+                    self.flush()
 
         self._subscriptions[topic] = node.create_subscription(
             msg_type,
@@ -168,13 +168,9 @@ class IntraProcessBus:
             call()
 
     def flush(self) -> None:
-        """Run the calls waiting for the end of the delivery now: once the sample's command
-        is out, so that what follows it (the status) also follows them."""
-        if self._after:
-            self._run_after_delivery()
-
-    def _run_after_delivery(self) -> None:
-        """Every waiting call, in order; the first exception is raised after the others ran."""
+        """Run the calls waiting for the end of the delivery, in order (the first exception is
+        raised after the others ran): at its end, or sooner once the sample's command is out,
+        so that what follows the command (the status) also follows them."""
         calls, self._after = self._after, []
         failure = None
         for call in calls:
