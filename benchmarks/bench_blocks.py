@@ -83,6 +83,15 @@ class NodeLoop:
         control.command_publisher.publish = capture
         self.k = 0
         self.last_grasp = None
+        for node in self.nodes:  # whichever node computes the shared grasp, keep it
+            node.measured_grasp = self._keeping(node.measured_grasp)
+
+    def _keeping(self, measured_grasp):
+        def keep(inputs):
+            self.last_grasp = measured_grasp(inputs)
+            return self.last_grasp
+
+        return keep
 
     def messages(self) -> list:
         """[(topic, message type, serialised message)] of sample k, as the simulator sends
@@ -148,7 +157,6 @@ class NodeLoop:
         self.sim.set_joint_targets(target)
         self.sim.step(int(round(T0 / self.sim.config.timestep)))
         self.k += 1
-        self.last_grasp = self.bus._shared_value
         return target, (elapsed, 0.0, 0.0, 0.0, 0.0)
 
     def close(self) -> None:

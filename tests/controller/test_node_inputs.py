@@ -87,7 +87,7 @@ def test_a_bad_measurement_is_refused_by_name_and_not_answered(node, changes, me
     bad = inputs(**changes)
     with pytest.raises(InvalidInputError, match=message):
         node.measured_grasp(bad)
-    node._on_sample(7, bad)  # the node's own path for sample 7: logged, not raised
+    node._on_sensors(7, bad)  # the node's own path for sample 7: logged, not raised
     assert node.published == []
     assert node.path is None  # no hold path was made from the bad measurement
 
@@ -95,7 +95,7 @@ def test_a_bad_measurement_is_refused_by_name_and_not_answered(node, changes, me
 def test_a_good_measurement_is_answered_once(node):
     """The same path with valid inputs publishes the sample's twist: the refusals above are
     the measurement's doing."""
-    node._on_sample(7, inputs())
+    node._on_sensors(7, inputs())
     assert len(node.published) == 1
     assert node.published[0].header.frame_id == 'ball'
     assert node.path is not None  # holding where it first saw the object
@@ -136,7 +136,7 @@ def test_the_camera_pose_filter_smooths_frames_and_ignores_resent_ones():
         node._on_pose(frame(0.09, 1))
         node._on_pose(frame(0.10, 2))
         node._on_pose(frame(0.50, 2))  # a re-sent sample 2 (other values): no effect
-        stored = node.sync.store['pose']
+        stored = node.sensors.store['pose']
         a = 1.0 - math.exp(-0.002 / tau)
         assert stored[1].pose.position.z == pytest.approx(0.09)
         assert stored[2].pose.position.z == pytest.approx(0.09 + a * 0.01)
@@ -153,7 +153,7 @@ def test_the_estimating_node_keeps_good_camera_frames_and_refuses_bad_ones_by_na
     rclpy.init()
     node = ObjectMotionGeneratorNode()
     try:
-        assert node.estimating and 'pose' not in node.sync.store
+        assert node.estimating and 'pose' not in node.sensors.store
         node._on_pose(frame(0.09, 3))
         bad = frame(0.09, 4)
         bad.header.frame_id = 'camera'
@@ -198,7 +198,7 @@ def test_the_contact_motion_generator_node_rolls_contacts_on_an_egg(tmp_path):
         measured = node.measured_grasp(sample)
         tactile = np.array([c.contact_coordinates for c in sim.contacts(noisy=False)])
         np.testing.assert_allclose(measured.eta[:, 0:2], tactile[:, 0:2], atol=1e-3)
-        node._on_sample(7, sample)
+        node._on_sensors(7, sample)
         assert len(published) == 1
         # The hold path is the grasp measured at this sample: no contact motion.
         np.testing.assert_allclose(contact_rates_of(published[0]), 0.0, atol=1e-12)

@@ -2,7 +2,9 @@
 
 Every node ticks on the joint states of sample k, combines them with the tactile contacts
 of the same k, the object pose g_po^m(k) and (per node) the outputs of upstream blocks for k,
-and runs its block once for k. The object pose is the object state estimator's
+and runs its block once for k. The measured grasp of k is computed as soon as the sensor
+inputs of k are in, before the upstream outputs of k come (in separate processes it then runs
+while the upstream blocks compute). The object pose is the object state estimator's
 (`object_pose_source` estimate: blocks.ObjectPoseTracker, stepped once a sample in the
 measured-grasp step; camera frames are fed to it as they arrive, each at its capture sample)
 or the newest camera frame at k (`camera`). A node never mixes samples; when an
@@ -12,6 +14,7 @@ come from the shared model (`model_file`, cosam_ros.model); a node that hears an
 different model stops answering samples.
 """
 
+import functools
 import math
 from typing import Optional
 
@@ -30,8 +33,11 @@ from cosam_core.screws import low_pass_pose
 from cosam_msgs.msg import ContactArray, GraspPath
 from cosam_ros import topics
 from cosam_ros.conversions import (
+    JointPositions,
+    JointPositionsReader,
     TactileReader,
     TactileReadings,
+    joint_state_reading,
     nanoseconds,
     pose_from_se3,
     sample_from_time,
@@ -139,7 +145,7 @@ class ControllerNode(Node):
         self.path: Optional[DesiredPath] = None
         self.estimating = self.params['object_pose_source'] == 'estimate'
         self._frame_period, self._latency = frame_period, latency
-        others = {'contacts': None}
+        sensors = {'contacts': None}
         if self.estimating:
             # The estimate needs no frame at a sample: frames go to the estimator as they come.
             self.tracker = ObjectPoseTracker(
@@ -154,11 +160,18 @@ class ControllerNode(Node):
             self._frames: dict = {}  # capture sample -> pin.SE3, not yet given to the estimator
             self._waiting: Optional[tuple] = None  # (k, inputs) of a sample before the first frame
         else:
-            others['pose'] = lambda k: vision_sample(k, frame_period, latency)
-        others.update({n: None for n in self.UPSTREAM})
-        # Inputs are kept long enough for the oldest camera frame a sample can use.
+            sensors['pose'] = lambda k: vision_sample(k, frame_period, latency)
+        # Two stages: the sensor inputs of k make its measured grasp, which with the upstream
+        # outputs of k makes the sample. Inputs are kept long enough for the oldest camera
+        # frame a sample can use.
+        self.sensors = SampleSynchronizer(
+            'joint_states',
+            sensors,
+            self._on_sensors,
+            history=latency + frame_period + INPUT_HISTORY,
+        )
         self.sync = SampleSynchronizer(
-            'joint_states', others, self._on_sample, history=latency + frame_period + INPUT_HISTORY
+            'grasp', {n: None for n in self.UPSTREAM}, self._on_sample, history=INPUT_HISTORY
         )
         self._vision_filter = self.params['vision_filter_time_constant']
         self._filtered: Optional[tuple] = None  # (stamp [ns], filtered pose) of the newest
@@ -176,11 +189,14 @@ class ControllerNode(Node):
                 msg_type, topic, lambda m, n=input_name: self._add(n, m), topics.INPUT_QOS
             )
         self.subscribe_input(GraspPath, topics.PATH, self._on_path, topics.LATCHED_QOS)
+        # The joint states raw: the positions read straight from the bytes when they name the
+        # hand's joints in its order (else the message, for measured_grasp to sort or refuse).
         self.subscribe_input(
             JointState,
             topics.JOINT_STATES,
             lambda m: self._add('joint_states', m),
             topics.INPUT_QOS,
+            reader=functools.partial(joint_state_reading, JointPositionsReader(self.joint_names)),
         )
 
     # -- endpoints: DDS, or the process's intra-process bus ------------------------------
@@ -269,7 +285,7 @@ class ControllerNode(Node):
         if self._waiting is not None and not self.tracker.ready:
             k, inputs = self._waiting
             self._waiting = None
-            self._on_sample(k, inputs)
+            self._on_sensors(k, inputs)
 
     def _frames_for(self, k: int) -> list:
         """The camera frames the estimator takes at sample k: before its first estimate every
@@ -307,14 +323,17 @@ class ControllerNode(Node):
                 msg = PoseStamped(header=msg.header, pose=pose_from_se3(self._filtered[1]))
         self._add('pose', msg)
 
-    def _add(self, name: str, msg) -> None:
+    def _sample_of(self, msg) -> int:
+        """The control sample k an input is stamped with (−1: not a sample instant)."""
         if isinstance(msg, BlockOutput):
-            sample = msg.sample
-        elif isinstance(msg, TactileReadings):
-            sample = -1 if msg.stamp_ns % self.period_ns else msg.stamp_ns // self.period_ns
-        else:
-            sample = sample_from_time(msg.header.stamp, self.period_ns)
-        self.sync.add(name, sample, msg)
+            return msg.sample
+        if isinstance(msg, (TactileReadings, JointPositions)):
+            return -1 if msg.stamp_ns % self.period_ns else msg.stamp_ns // self.period_ns
+        return sample_from_time(msg.header.stamp, self.period_ns)
+
+    def _add(self, name: str, msg) -> None:
+        sample = self._sample_of(msg)
+        (self.sync if name in self.UPSTREAM else self.sensors).add(name, sample, msg)
 
     def _on_path(self, msg: GraspPath) -> None:
         try:
@@ -338,7 +357,8 @@ class ControllerNode(Node):
     def on_new_path(self, path: DesiredPath) -> None:
         """Called when a new path replaces the current one (subclasses reset block state)."""
 
-    def _on_sample(self, k: int, inputs: dict) -> None:
+    def _on_sensors(self, k: int, inputs: dict) -> None:
+        """The sensor inputs of sample k are in: its measured grasp, for the sample's stage."""
         if self.model_agreement.mismatch:
             self.get_logger().error(
                 f'sample {k} not computed: {self.model_agreement.mismatch}',
@@ -381,6 +401,13 @@ class ControllerNode(Node):
                 f'sample {k}: bad measurement, holding: {error}', throttle_duration_sec=1.0
             )
             return
+        self.sync.add('grasp', k, grasp)
+
+    def _on_sample(self, k: int, inputs: dict) -> None:
+        """The measured grasp and the upstream outputs of sample k are in: run the block."""
+        if self.model_agreement.mismatch:
+            return  # (logged by _on_sensors)
+        grasp = inputs['grasp']
         if self.path is None:
             wrench = object_weight_wrench(
                 grasp.T_world_object, self.model.object.mass, self.hand.gravity
@@ -401,7 +428,9 @@ class ControllerNode(Node):
     def measured_grasp(self, inputs: dict) -> MeasuredGrasp:
         """The grasp of sample k from joint states, camera frame and tactile contacts."""
         joint_state = inputs['joint_states']
-        if joint_state.name == self.joint_names and len(joint_state.position) == len(
+        if isinstance(joint_state, JointPositions):  # read from the bytes, in the hand's order
+            q = joint_state.position
+        elif joint_state.name == self.joint_names and len(joint_state.position) == len(
             self.joint_names
         ):
             q = np.array(joint_state.position, dtype=float)  # the hand's order already
@@ -440,7 +469,7 @@ class ControllerNode(Node):
         readings = inputs['contacts']
         if not isinstance(readings, TactileReadings):
             readings = tactile_readings(readings)
-        k = sample_from_time(inputs['joint_states'].header.stamp, self.period_ns)
+        k = self._sample_of(inputs['joint_states'])
         kinematics = fingertip_kinematics(self.hand, q)
         estimate = self.tracker.step(
             k, kinematics, readings.points, readings.normals, in_contact, self._frames_for(k)

@@ -808,3 +808,22 @@ class JointPositionsReader:
                 self.exact = False
                 return None
         return parsed
+
+
+@dataclass(frozen=True)
+class JointPositions:
+    """The stamp and joint positions of one sensor_msgs/JointState, read from its bytes
+    (`joint_state_reading`)."""
+
+    stamp_ns: int  # [ns] of the header's stamp
+    position: np.ndarray  # (n,) [rad], in the order of the reader's names
+
+
+def joint_state_reading(reader: JointPositionsReader, data: bytes):
+    """`JointPositions` of a serialised JointState naming `reader`'s joints in its order, else
+    the JointState deserialised by rclpy (other names, order or lengths)."""
+    parsed = reader.read(data)
+    if parsed is None:
+        return deserialize_message(data, _joint_state_type())
+    sec, nanosec, position = parsed
+    return JointPositions(sec * 1_000_000_000 + nanosec, position)
