@@ -40,7 +40,7 @@ from cosam_core.model import Model, ObjectModel
 from cosam_msgs.action import Manipulate
 from cosam_msgs.msg import ContactArray, ManipulationStatus
 from cosam_ros import topics
-from cosam_ros.conversions import ContactArrayLayout
+from cosam_ros.cdr import ContactArrayLayout
 from cosam_ros.model import model_message, parse_model_message
 from cosam_ros.on_demand import OnDemandGroup, unused
 

@@ -1,4 +1,4 @@
-"""cosam_ros.conversions.TactileReader (pure logic on CDR bytes): the controller's contact
+"""cosam_ros.cdr.TactileReader (pure logic on CDR bytes): the controller's contact
 readings straight from serialised ContactArray messages equal those of rclpy's
 deserialisation, for any frame id, finger order and bad message; an unknown layout falls back
 to rclpy."""
@@ -8,7 +8,8 @@ import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 
 from cosam_msgs.msg import Contact, ContactArray
-from cosam_ros.conversions import TactileReader, tactile_readings
+from cosam_ros.cdr import TactileReader
+from cosam_ros.conversions import tactile_readings
 
 
 def contact_array(frame_id='world', fingers=(1, 2, 3), forces=None, stamp=(3, 4_000_000)):

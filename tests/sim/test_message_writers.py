@@ -15,16 +15,15 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from cosam_msgs.msg import ContactArray
-from cosam_ros.conversions import (
+from cosam_ros.cdr import (
     ContactArraysWriter,
     JointPositionsReader,
     JointStateWriter,
     PoseStampedWriter,
     clock_bytes,
-    pose_stamped,
     sample_stamp,
-    time_from_sample,
 )
+from cosam_ros.conversions import pose_stamped, time_from_sample
 
 FRAME_IDS = ('', 'w', 'wo', 'wor', 'world', 'a_longer_frame')
 NAMES = ['finger1_abduction', 'b', 'cc', 'ddd', 'eeee']

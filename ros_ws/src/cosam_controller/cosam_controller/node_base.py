@@ -32,12 +32,9 @@ from cosam_core.object_estimation import CameraFrame, EstimatorConfig, Estimator
 from cosam_core.screws import low_pass_pose
 from cosam_msgs.msg import ContactArray, GraspPath
 from cosam_ros import topics
+from cosam_ros.cdr import JointPositions, JointPositionsReader, TactileReader, joint_state_reading
 from cosam_ros.conversions import (
-    JointPositions,
-    JointPositionsReader,
-    TactileReader,
     TactileReadings,
-    joint_state_reading,
     nanoseconds,
     pose_from_se3,
     sample_from_time,

@@ -51,17 +51,15 @@ from cosam_core.exceptions import CosamError
 from cosam_msgs.msg import ContactArray
 from cosam_msgs.srv import ResetGrasp
 from cosam_ros import topics
-from cosam_ros.conversions import (
-    NANOSECONDS,
+from cosam_ros.cdr import (
     ContactArraysWriter,
     JointPositionsReader,
     JointStateWriter,
     PoseStampedWriter,
     clock_bytes,
-    nanoseconds,
     sample_stamp,
-    time_from_sample,
 )
+from cosam_ros.conversions import NANOSECONDS, nanoseconds, time_from_sample
 from cosam_ros.events import publisher_events, subscription_events
 from cosam_ros.main import run
 from cosam_ros.model import ModelAgreement, declare_model
@@ -544,7 +542,7 @@ class SimulatorNode(Node):
 
     def _contact_array(self, contacts: ContactArrays, stamp: tuple):
         """The ContactArray of `contacts` at the current sample stamped (sec, nanosec), as its
-        CDR bytes (cosam_ros.conversions.ContactArraysWriter; a message if the writer
+        CDR bytes (cosam_ros.cdr.ContactArraysWriter; a message if the writer
         cannot)."""
         return self._contacts_writer.serialize(contacts, self.sample, *stamp)
 
