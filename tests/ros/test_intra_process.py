@@ -1,18 +1,14 @@
 """cosam_ros.intra_process with nodes in this process (tier 2): local topics are delivered as
 objects, and on DDS only while someone outside listens; an outside topic is subscribed once
-and fanned out in order; misuse is refused; shared values are computed once per key; one
-/clock subscription drives every node's clock."""
+and fanned out in order; misuse is refused; shared values are computed once per key."""
 
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.parameter import Parameter
-from rclpy.time import Time
-from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
 from cosam_ros import topics
-from cosam_ros.intra_process import IntraProcessBus, IntraProcessError, share_time_source
+from cosam_ros.intra_process import IntraProcessBus, IntraProcessError
 from rosutil import wait_for
 
 pytestmark = pytest.mark.ros
@@ -186,38 +182,3 @@ def test_a_shared_value_is_computed_once_per_key_and_a_failure_is_not_kept():
         with pytest.raises(ValueError, match='bad measurement'):
             bus.shared(('bad',), (), fail)
     assert bus.shared(('grasp', 0, 0), (), compute) == 2
-
-
-def test_one_clock_subscription_drives_every_node_of_the_process(context):
-    made = [
-        rclpy.create_node(
-            name, context=context, parameter_overrides=[Parameter('use_sim_time', value=True)]
-        )
-        for name in ('first', 'second', 'third')
-    ]
-    other = rclpy.create_node('clock_source', context=context)
-    executor = SingleThreadedExecutor(context=context)
-    try:
-        share_time_source(made)
-        subscribers = {i.node_name for i in made[0].get_subscriptions_info_by_topic('/clock')}
-        assert subscribers == {'first'}
-        publisher = other.create_publisher(Clock, '/clock', topics.CLOCK_QOS)
-        for node in [*made, other]:
-            executor.add_node(node)
-        assert wait_for(lambda: publisher.get_subscription_count() == 1, 10.0)
-        stamp = Time(seconds=12, nanoseconds=500).to_msg()
-        publisher.publish(Clock(clock=stamp))
-        assert wait_for(
-            lambda: (
-                executor.spin_once(timeout_sec=0.05),
-                all(n.get_clock().now().nanoseconds == 12_000_000_500 for n in made),
-            )[1],
-            10.0,
-        )
-        refused = made[1].set_parameters([Parameter('use_sim_time', value=False)])[0]
-        assert not refused.successful and 'first' in refused.reason
-        assert made[1].get_clock().ros_time_is_active
-    finally:
-        executor.shutdown()
-        for node in [*made, other]:
-            node.destroy_node()

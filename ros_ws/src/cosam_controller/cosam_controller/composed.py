@@ -5,8 +5,8 @@ The same four nodes as `object_motion_generator`, `contact_motion_generator`,
 in one process on one single-threaded executor, like an rclcpp component container with
 intra-process communication (cosam_ros.intra_process):
 
-- the sensor inputs, the path and /clock are deserialised once for the four nodes, and the
-  measured grasp of a sample is computed once;
+- the sensor inputs and the path are deserialised once for the four nodes, and the measured
+  grasp of a sample is computed once;
 - the blocks' outputs (object twist, contact velocities, grasp forces) reach compliant motion
   control as Python objects, within the callback of the sample's last input; they are also
   published on DDS while anything outside the process subscribes (a recorder, `cosam echo`).
@@ -15,8 +15,7 @@ So a sample costs two DDS hops (simulator → controller → simulator) instead 
 in series. Run it instead of the four node executables (`scripts/run --composed`), with the
 same parameter file: `python -m cosam_controller.composed --ros-args --params-file
 config/controller.yaml [-p compliant_motion_control:damping:=0.001 ...]`. A node of this
-process cannot be renamed with `-r __node:=`; that would rename all four. `use_sim_time` is
-object_motion_generator's for all four (they share its clock).
+process cannot be renamed with `-r __node:=`; that would rename all four.
 """
 
 from cosam_controller.compliant_motion_control import CompliantMotionControlNode
@@ -24,7 +23,7 @@ from cosam_controller.contact_motion_generator import ContactMotionGeneratorNode
 from cosam_controller.grasp_force_optimizer import GraspForceOptimizerNode
 from cosam_controller.object_motion_generator import ObjectMotionGeneratorNode
 from cosam_ros import topics
-from cosam_ros.intra_process import IntraProcessBus, share_time_source
+from cosam_ros.intra_process import IntraProcessBus
 from cosam_ros.main import run
 
 # In dataflow order: the three blocks, then the node that combines their outputs.
@@ -45,7 +44,6 @@ def composed_nodes() -> list:
         for node_class in NODE_CLASSES:
             nodes.append(node_class(bus=bus))
         bus.check()
-        share_time_source(nodes)
     except BaseException:
         for node in reversed(nodes):
             node.destroy_node()

@@ -11,7 +11,8 @@ or the newest camera frame at k (`camera`). A node never mixes samples; when an
 input of k is missing it does not answer k (the simulator then holds the last command).
 Without a path it holds the object where it first saw it. The object and the grasp limits
 come from the shared model (`model_file`, cosam_ros.model); a node that hears another with a
-different model stops answering samples.
+different model stops answering samples. A node's ROS time is the time of its newest sample
+(cosam_ros.sample_clock): it takes no /clock.
 """
 
 import functools
@@ -47,6 +48,7 @@ from cosam_ros.intra_process import IntraProcessBus, IntraProcessPublisher
 from cosam_ros.main import run
 from cosam_ros.model import ModelAgreement, declare_model
 from cosam_ros.parameters import ParameterError, ParameterSpec, declare_parameters
+from cosam_ros.sample_clock import SampleClock
 from cosam_ros.sync import SampleSynchronizer, vision_sample
 
 COMMON_PARAMETERS = [
@@ -137,6 +139,7 @@ class ControllerNode(Node):
         frame_period = max(1, _samples(self.params['vision_period'], T0, 'vision_period'))
         latency = _samples(self.params['vision_latency'], T0, 'vision_latency')
         self.hand = load_hand_model()
+        self.sample_clock = SampleClock(self)  # ROS time from the samples, no /clock
         self.model_agreement = ModelAgreement(self, self.model)
         self.joint_names = list(self.hand.joint_names)
         self.path: Optional[DesiredPath] = None
@@ -356,6 +359,7 @@ class ControllerNode(Node):
 
     def _on_sensors(self, k: int, inputs: dict) -> None:
         """The sensor inputs of sample k are in: its measured grasp, for the sample's stage."""
+        self.sample_clock.advance(k * self.period_ns)
         if self.model_agreement.mismatch:
             self.get_logger().error(
                 f'sample {k} not computed: {self.model_agreement.mismatch}',

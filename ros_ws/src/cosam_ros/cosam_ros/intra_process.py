@@ -14,9 +14,7 @@ and deserialise every message. An `IntraProcessBus` shared by the nodes of one p
   deserialised once, is handed to every subscriber in the process, in the order they
   subscribed;
 - `shared(key, refs, compute)` lets the nodes compute a value of the same inputs once (the
-  measured grasp of sample k);
-- `share_time_source(nodes)` lets one /clock subscription drive the clocks of all the nodes
-  (rclpy gives every node its own, so each /clock message cost a callback per node).
+  measured grasp of sample k).
 
 QoS within the process is not applied: local delivery is immediate and lossless (reliable,
 unbounded); the QoS given is the one the DDS endpoints use. A local topic is delivered in the
@@ -32,10 +30,8 @@ process.
 from collections.abc import Callable, Iterable
 from typing import Any, Optional
 
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
-from rclpy.time_source import USE_SIM_TIME_NAME
 
 from cosam_ros.events import publisher_events, subscription_events
 
@@ -198,28 +194,3 @@ class IntraProcessBus:
             value = compute()
             self._shared_key, self._shared_refs, self._shared_value = key, refs, value
         return self._shared_value
-
-
-def share_time_source(nodes: list) -> None:
-    """Drive the clocks of `nodes` from the first node's time source: one /clock subscription
-    for the process. The first node's `use_sim_time` then rules all of them; setting it on
-    another node is refused (it would no longer take effect).
-    """
-    source = nodes[0]._time_source  # rclpy offers no public accessor
-    for node in nodes[1:]:
-        node._time_source.detach_node()  # drops this node's /clock subscription
-        source.attach_clock(node.get_clock())
-        node.add_on_set_parameters_callback(_refuse_use_sim_time(nodes[0].get_name()))
-
-
-def _refuse_use_sim_time(owner: str) -> Callable:
-    def check(parameters: list) -> SetParametersResult:
-        if any(p.name == USE_SIM_TIME_NAME for p in parameters):
-            return SetParametersResult(
-                successful=False,
-                reason=f'{USE_SIM_TIME_NAME} of this process is set on '
-                f'{owner} (the nodes share its clock subscription)',
-            )
-        return SetParametersResult(successful=True)
-
-    return check
