@@ -3,17 +3,30 @@
 The blocks' outputs of sample k also exist as plain values (`BlockOutput`): within the
 composed process they reach compliant motion control as such (`IntraProcessPublisher.
 publish_value`), and the message is made only for a subscriber in another process; the nodes
-of the separate layout send and receive the messages. `*_of` read either.
+of the separate layout send the messages, and compliant motion control reads the values
+straight from their bytes (`BlockOutputReader`). `*_of` read either.
 """
 
+from collections.abc import Callable
 from dataclasses import dataclass
+import math
+import struct
+from typing import Any
 
 from geometry_msgs.msg import TwistStamped
 import numpy as np
+from rclpy.serialization import deserialize_message
 
 from cosam_controller.blocks import DesiredPath
 from cosam_core.exceptions import InvalidInputError
-from cosam_msgs.msg import ContactArray, ContactVelocities, ContactVelocity, GraspPath
+from cosam_msgs.msg import (
+    ContactArray,
+    ContactVelocities,
+    ContactVelocity,
+    GraspForces,
+    GraspPath,
+)
+from cosam_ros.cdr import CdrCursor
 from cosam_ros.conversions import (
     TactileReadings,
     nanoseconds,
@@ -176,3 +189,118 @@ def contact_rates_from_message(msg: ContactVelocities) -> np.ndarray:
     if not np.isfinite(rates).all():
         raise InvalidInputError('contact velocities are not finite')
     return rates
+
+
+# -- the blocks' outputs straight from their CDR bytes ---------------------------------------
+
+
+def _twist_fields(cursor: CdrCursor) -> tuple:
+    """(stamp [ns], V (6,)) of a TwistStamped's bytes (Header, Twist)."""
+    stamp = cursor.stamp_ns()
+    cursor.string()  # frame_id
+    return stamp, ObjectTwistOutput, (cursor.float64s(6),)
+
+
+def _rates_fields(cursor: CdrCursor) -> tuple:
+    """(stamp, η̇ (3, 5)) of a ContactVelocities' bytes, or None unless it lists fingers
+    1, 2, 3 in order (rclpy's reading sorts them)."""
+    stamp = cursor.stamp_ns()
+    cursor.string()
+    cursor.uint64()  # sample (the stamp's)
+    cursor.uint8()  # baseline
+    if cursor.uint32() != 3:
+        return None
+    rows = []
+    for finger in (1, 2, 3):
+        if cursor.uint8() != finger:
+            return None
+        rows.append(cursor.float64s(5))
+    return stamp, ContactRatesOutput, (np.array(rows),)
+
+
+def _forces_fields(cursor: CdrCursor) -> tuple:
+    """(stamp, forces (3, 3), efforts, feasible, held, friction margin) of a GraspForces'
+    bytes, or None unless it has nine contact forces."""
+    stamp = cursor.stamp_ns()
+    cursor.string()
+    cursor.uint64()
+    cursor.uint8_sequence()  # contact_models
+    forces = cursor.float64_sequence()
+    if forces.size != 9:
+        return None
+    cursor.string_sequence()  # joint_names
+    efforts = cursor.float64_sequence()
+    cursor.float64s(12)  # object_wrench, desired_wrench
+    feasible, held = bool(cursor.uint8()), bool(cursor.uint8())
+    margin = cursor.float64()
+    return stamp, GraspForcesOutput, (forces.reshape(3, 3), efforts, feasible, held, margin)
+
+
+_OUTPUT_FIELDS = {
+    TwistStamped: (_twist_fields, twist_of),
+    ContactVelocities: (_rates_fields, contact_rates_of),
+    GraspForces: (_forces_fields, grasp_forces_of),
+}
+
+
+class BlockOutputReader:
+    """A block's output of sample k (`BlockOutput`) straight from the CDR bytes of its message
+    (a raw subscription): rclpy's deserialisation builds every nested message, string and
+    stamp in Python, and compliant motion control takes three such messages a sample.
+
+    Its sample is its stamp's (−1 off the sample grid), as the node reads a message's. A message
+    this reader leaves to rclpy (values not finite, other sizes or finger order, bytes it cannot
+    read) is deserialised and returned as the message, which the `*_of` functions read (and
+    refuse) as before. The first output read is compared with the `*_of` reading of rclpy's
+    message; on a difference every message is left to rclpy (`exact` False).
+    """
+
+    def __init__(self, msg_type: type, sample_period_ns: int):
+        self.msg_type = msg_type
+        self._fields, self._of = _OUTPUT_FIELDS[msg_type]
+        self._period_ns = sample_period_ns
+        self.exact = True
+        self._checked = False
+
+    def _parse(self, data: bytes):
+        parsed = self._fields(CdrCursor(data))
+        if parsed is None:
+            return None
+        stamp, output_type, values = parsed
+        if not all(
+            math.isfinite(np.add.reduce(v, axis=None)) if isinstance(v, np.ndarray) else True
+            for v in values
+        ):
+            return None
+        sample = -1 if stamp % self._period_ns else stamp // self._period_ns
+        return output_type(sample, *values)
+
+    def read(self, data: bytes) -> Any:
+        """The `BlockOutput` of one serialised message, or the message itself."""
+        if self.exact:
+            try:
+                parsed = self._parse(data)
+            except (ValueError, struct.error, UnicodeDecodeError):
+                parsed = None
+            if parsed is not None and self._checked:
+                return parsed
+        msg = deserialize_message(data, self.msg_type)
+        if self.exact and parsed is not None:
+            self._checked = True
+            self.exact = _same_output(self._of(parsed), self._of(msg))
+        return msg
+
+
+def _same_output(a, b) -> bool:
+    if isinstance(a, GraspForcesOutput):
+        return (
+            np.array_equal(a.forces, b.forces)
+            and np.array_equal(a.efforts, b.efforts)
+            and (a.feasible, a.held, a.friction_margin) == (b.feasible, b.held, b.friction_margin)
+        )
+    return np.array_equal(a, b)
+
+
+def output_reader(msg_type: type, sample_period_ns: int) -> Callable[[bytes], Any]:
+    """The `read` of a `BlockOutputReader` for `msg_type`."""
+    return BlockOutputReader(msg_type, sample_period_ns).read

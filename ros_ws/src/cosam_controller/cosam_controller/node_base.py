@@ -25,7 +25,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from cosam_controller.blocks import DesiredPath, MeasuredGrasp, ObjectPoseTracker
-from cosam_controller.messages import BlockOutput, contact_forces, desired_path
+from cosam_controller.messages import BlockOutput, contact_forces, desired_path, output_reader
 from cosam_core.exceptions import CosamError, InvalidInputError
 from cosam_core.grasp_model import object_weight_wrench
 from cosam_core.hand_model import fingertip_kinematics, load_hand_model
@@ -184,9 +184,14 @@ class ControllerNode(Node):
             topics.INPUT_QOS,
             reader=TactileReader().read,
         )
+        # The upstream blocks' outputs raw: their values read straight from the bytes.
         for input_name, (msg_type, topic) in self.UPSTREAM.items():
             self.subscribe_input(
-                msg_type, topic, lambda m, n=input_name: self._add(n, m), topics.INPUT_QOS
+                msg_type,
+                topic,
+                lambda m, n=input_name: self._add(n, m),
+                topics.INPUT_QOS,
+                reader=output_reader(msg_type, self.period_ns),
             )
         self.subscribe_input(GraspPath, topics.PATH, self._on_path, topics.LATCHED_QOS)
         # The joint states raw: the positions read straight from the bytes when they name the

@@ -664,3 +664,69 @@ def joint_state_reading(reader: JointPositionsReader, data: bytes):
         return deserialize_message(data, _joint_state_type())
     sec, nanosec, position = parsed
     return JointPositions(sec * 1_000_000_000 + nanosec, position)
+
+
+class CdrCursor:
+    """Reads the CDR payload (little endian) of a serialised message field by field, in
+    order, each primitive aligned to its size from the payload's start. Reading past the end
+    raises struct.error or ValueError; bytes of another encoding, ValueError."""
+
+    def __init__(self, data: bytes):
+        if len(data) < 4 or data[1] != 1:
+            raise ValueError('not little-endian CDR')
+        self.payload = memoryview(data)[4:]
+        self.pos = 0
+
+    def _unpack(self, fmt: str, size: int) -> tuple:
+        self.pos += -self.pos % size
+        values = struct.unpack_from(fmt, self.payload, self.pos)
+        self.pos += struct.calcsize(fmt)
+        return values
+
+    def uint8(self) -> int:
+        return self._unpack('<B', 1)[0]
+
+    def uint32(self) -> int:
+        return self._unpack('<I', 4)[0]
+
+    def uint64(self) -> int:
+        return self._unpack('<Q', 8)[0]
+
+    def float64(self) -> float:
+        return self._unpack('<d', 8)[0]
+
+    def stamp_ns(self) -> int:
+        """A builtin_interfaces/Time (int32 sec, uint32 nanosec) [ns]."""
+        sec, nanosec = self._unpack('<iI', 4)
+        return sec * NANOSECONDS + nanosec
+
+    def string(self) -> str:
+        length = self.uint32()  # with the terminating NUL
+        if length == 0 or self.pos + length > len(self.payload):
+            raise ValueError('bad string length')
+        text = bytes(self.payload[self.pos : self.pos + length - 1]).decode()
+        self.pos += length
+        return text
+
+    def float64s(self, count: int) -> np.ndarray:
+        """`count` float64 (a fixed array, or a sequence's elements), copied."""
+        self.pos += -self.pos % 8
+        if self.pos + 8 * count > len(self.payload):
+            raise ValueError('array past the end')
+        values = np.frombuffer(self.payload, dtype='<f8', count=count, offset=self.pos)
+        self.pos += 8 * count
+        return values.astype(float)
+
+    def float64_sequence(self) -> np.ndarray:
+        return self.float64s(self.uint32())
+
+    def uint8_sequence(self) -> bytes:
+        count = self.uint32()
+        if self.pos + count > len(self.payload):
+            raise ValueError('sequence past the end')
+        values = bytes(self.payload[self.pos : self.pos + count])
+        self.pos += count
+        return values
+
+    def string_sequence(self) -> list:
+        return [self.string() for _ in range(self.uint32())]
