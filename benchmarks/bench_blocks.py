@@ -131,6 +131,7 @@ class NodeLoop:
 
     def step(self, profile=None, clock=time.thread_time) -> tuple:
         from rclpy.serialization import deserialize_message  # noqa: PLC0415
+        from sensor_msgs.msg import JointState  # noqa: PLC0415
 
         messages = self.messages()
         if profile is not None:
@@ -147,6 +148,8 @@ class NodeLoop:
         if profile is not None:
             profile.disable()
         command = self.commands[-1] if self.commands else None
+        if isinstance(command, bytes):  # written as CDR bytes
+            command = deserialize_message(command, JointState)
         if (
             command is None
             or (command.header.stamp.sec * 1_000_000_000 + command.header.stamp.nanosec)

@@ -5,10 +5,11 @@ model's object measures its grasp on the egg's surface."""
 
 import math
 
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, TwistStamped
 import numpy as np
 import pytest
 import rclpy
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 from cosam_controller.contact_motion_generator import ContactMotionGeneratorNode
@@ -97,7 +98,8 @@ def test_a_good_measurement_is_answered_once(node):
     the measurement's doing."""
     node._on_sensors(7, inputs())
     assert len(node.published) == 1
-    assert node.published[0].header.frame_id == 'ball'
+    twist = deserialize_message(node.published[0], TwistStamped)  # written as CDR bytes
+    assert twist.header.frame_id == 'ball' and twist.header.stamp.nanosec == 7 * 2_000_000
     assert node.path is not None  # holding where it first saw the object
 
 

@@ -14,10 +14,10 @@ from cosam_controller.messages import (
     contact_rates_of,
     contact_velocities_message,
     grasp_forces_of,
-    twist_message,
     twist_of,
 )
 from cosam_msgs.msg import ContactVelocity, GraspForces
+from cosam_ros.cdr import TwistStampedWriter, sample_stamp
 from cosam_ros.conversions import time_from_sample
 
 PERIOD_NS = 2_000_000  # T0 [ns]
@@ -27,7 +27,7 @@ JOINTS = [f'finger{f}_joint{j}' for f in (1, 2, 3) for j in (1, 2, 3, 4)]
 def twist(k: int, values=None):
     rng = np.random.default_rng(k)
     v = rng.normal(size=6) if values is None else np.asarray(values, dtype=float)
-    return twist_message(v, time_from_sample(k, PERIOD_NS), 'ball')
+    return TwistStampedWriter('ball').message(v, *sample_stamp(k, PERIOD_NS))
 
 
 def rates(k: int):

@@ -22,6 +22,7 @@ from cosam_controller.servo import servo_gains
 from cosam_core.contact_motion import contact_quality
 from cosam_msgs.msg import ContactVelocities, GraspForces, ManipulationStatus
 from cosam_ros import topics
+from cosam_ros.cdr import JointStateWriter, sample_stamp
 from cosam_ros.parameters import ParameterSpec
 
 PARAMETERS = [
@@ -79,6 +80,10 @@ class CompliantMotionControlNode(ControllerNode):
         self.command_publisher = self.output_publisher(
             JointState, topics.JOINT_COMMANDS, topics.COMMAND_QOS
         )
+        # The command written as CDR bytes (cosam_ros.cdr), not built as a message.
+        self.command_writer = JointStateWriter(
+            self.joint_names, topics.WORLD_FRAME, positions_only=True
+        )
         self.status_publisher = self.output_publisher(
             ManipulationStatus, topics.STATUS, topics.SENSOR_QOS
         )
@@ -97,10 +102,9 @@ class CompliantMotionControlNode(ControllerNode):
         target = self.block.step(
             grasp, twist, rates, forces.forces, forces.efforts, hold=fault is not None
         )
-        command = JointState(name=self.joint_names, position=target.tolist())
-        command.header.stamp = self.stamp(k)
-        command.header.frame_id = topics.WORLD_FRAME
-        self.command_publisher.publish(command)
+        self.command_publisher.publish(
+            self.command_writer.serialize(*sample_stamp(k, self.period_ns), target)
+        )
         if self.bus is not None:
             # The observers' copies of the sample's outputs now, before the status: an observer
             # that has the status of k has everything else of k on its way.

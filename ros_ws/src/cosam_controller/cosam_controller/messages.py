@@ -150,16 +150,6 @@ def contact_forces(msg: ContactArray | TactileReadings) -> tuple:
     return readings.checked()
 
 
-def twist_message(twist: np.ndarray, stamp, frame_id: str) -> TwistStamped:
-    """V_po^d as TwistStamped: body twist of the object, in the object frame `frame_id`."""
-    msg = TwistStamped()
-    msg.header.stamp = stamp
-    msg.header.frame_id = frame_id
-    msg.twist.linear.x, msg.twist.linear.y, msg.twist.linear.z = (float(v) for v in twist[:3])
-    msg.twist.angular.x, msg.twist.angular.y, msg.twist.angular.z = (float(v) for v in twist[3:])
-    return msg
-
-
 def twist_from_message(msg: TwistStamped) -> np.ndarray:
     t = msg.twist
     twist = np.array([t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z])

@@ -5,10 +5,10 @@ the node being the one that uses it in eq. (12))."""
 from geometry_msgs.msg import PoseWithCovarianceStamped, TwistStamped
 
 from cosam_controller.blocks import ObjectMotionGenerator
-from cosam_controller.messages import ObjectTwistOutput, twist_message
+from cosam_controller.messages import ObjectTwistOutput
 from cosam_controller.node_base import ControllerNode, run_node
 from cosam_ros import topics
-from cosam_ros.conversions import pose_with_covariance
+from cosam_ros.cdr import PoseWithCovarianceWriter, TwistStampedWriter, sample_stamp
 from cosam_ros.parameters import ParameterSpec
 
 PARAMETERS = [
@@ -45,20 +45,24 @@ class ObjectMotionGeneratorNode(ControllerNode):
             if self.estimating
             else None
         )
+        # Both written as CDR bytes (cosam_ros.cdr), not built as messages.
+        self.twist_writer = TwistStampedWriter(topics.OBJECT_FRAME)
+        self.estimate_writer = PoseWithCovarianceWriter(topics.WORLD_FRAME)
 
     def compute(self, k, inputs, grasp, path):
+        stamp = sample_stamp(k, self.period_ns)
         if self.estimate_publisher is not None and grasp.covariance is not None:
             self.publish_after_command(
                 self.estimate_publisher,
-                lambda: pose_with_covariance(
-                    grasp.T_world_object, grasp.covariance, self.stamp(k), topics.WORLD_FRAME
+                lambda: self.estimate_writer.serialize(
+                    grasp.T_world_object, grasp.covariance, *stamp
                 ),
             )
         twist = self.block.step(k, grasp.T_world_object, path)
         self.publish_output(
             self.publisher,
             ObjectTwistOutput(k, twist),
-            lambda: twist_message(twist, self.stamp(k), topics.OBJECT_FRAME),
+            lambda: self.twist_writer.serialize(twist, *stamp),
         )
 
 

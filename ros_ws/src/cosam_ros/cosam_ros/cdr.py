@@ -15,7 +15,7 @@ import struct
 from typing import Optional
 
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, TwistStamped
 import numpy as np
 import pinocchio as pin
 from rclpy.serialization import deserialize_message
@@ -26,7 +26,9 @@ from cosam_ros.conversions import (
     NANOSECONDS,
     TactileReadings,
     contact_message,
+    covariance_in_frame_axes,
     pose_stamped,
+    pose_with_covariance,
     tactile_readings,
     tactile_readings_from,
 )
@@ -390,10 +392,12 @@ class JointStateWriter(_CheckedWriter):
     same buffer each message (rclpy would build the message and its lists in Python and
     convert them to C to serialise them)."""
 
-    def __init__(self, names: list, frame_id: str):
+    def __init__(self, names: list, frame_id: str, positions_only: bool = False):
+        """positions_only: velocity and effort are left empty (a joint command)."""
         self.msg_type = _joint_state_type()
         self.names = list(names)
         self.frame_id = frame_id
+        self.positions_only = positions_only
         t = _CdrTemplate()
         self._stamp = t.reserve(8, 4)
         t.string(frame_id)
@@ -401,11 +405,16 @@ class JointStateWriter(_CheckedWriter):
         for name in self.names:
             t.string(name)
         n = len(self.names)
-        offsets = [t.doubles(n, sequence=True) for _ in range(3)]
+        offsets = [t.doubles(n, sequence=True)]
+        if positions_only:
+            t.uint32(0)  # velocity, effort: empty
+            t.uint32(0)
+        else:
+            offsets += [t.doubles(n, sequence=True) for _ in range(2)]
         self._arrays = [t.view(offset, (n,)) for offset in offsets]
         self._buffer = t.buffer
 
-    def message(self, sec: int, nanosec: int, position, velocity, effort):
+    def message(self, sec: int, nanosec: int, position, velocity=(), effort=()):
         """The same as a JointState message (rclpy's way)."""
         msg = self.msg_type(
             name=self.names,
@@ -417,13 +426,14 @@ class JointStateWriter(_CheckedWriter):
         msg.header.frame_id = self.frame_id
         return msg
 
-    def serialize(self, sec: int, nanosec: int, position, velocity, effort):
+    def serialize(self, sec: int, nanosec: int, position, velocity=(), effort=()):
         """The bytes of the JointState stamped (sec, nanosec) of position [rad], velocity
-        [rad/s] and effort [N·m] (each one value a name); a JointState when not `exact`."""
+        [rad/s] and effort [N·m] (each one value a name; none of the last two when
+        `positions_only`); a JointState when not `exact`."""
         if not self.exact:
             return self.message(sec, nanosec, position, velocity, effort)
         struct.pack_into('<iI', self._buffer, self._stamp, sec, nanosec)
-        for array, values in zip(self._arrays, (position, velocity, effort), strict=True):
+        for array, values in zip(self._arrays, (position, velocity, effort), strict=False):
             array[:] = values
         return self._checked_bytes(
             bytes(self._buffer), lambda: self.message(sec, nanosec, position, velocity, effort)
@@ -458,6 +468,77 @@ class PoseStampedWriter(_CheckedWriter):
             bytes(self._buffer),
             lambda: pose_stamped(T, Time(sec=sec, nanosec=nanosec), self.frame_id),
         )
+
+
+class PoseWithCovarianceWriter(_CheckedWriter):
+    """The CDR bytes of geometry_msgs/PoseWithCovarianceStamped messages of one frame id: the
+    same message as `pose_with_covariance` (a pose estimate and its body-frame covariance),
+    without building it."""
+
+    msg_type = PoseWithCovarianceStamped
+
+    def __init__(self, frame_id: str):
+        self.frame_id = frame_id
+        t = _CdrTemplate()
+        self._stamp = t.reserve(8, 4)
+        t.string(frame_id)
+        pose, covariance = t.doubles(7), t.doubles(36)
+        self._pose = t.view(pose, (7,))
+        self._covariance = t.view(covariance, (6, 6))
+        self._buffer = t.buffer
+
+    def serialize(self, T: pin.SE3, covariance: np.ndarray, sec: int, nanosec: int):
+        """The bytes of the estimate T with `covariance` (6, 6) of T · exp6(δ) stamped
+        (sec, nanosec); a PoseWithCovarianceStamped when not `exact`."""
+
+        def message():
+            return pose_with_covariance(
+                T, covariance, Time(sec=sec, nanosec=nanosec), self.frame_id
+            )
+
+        if not self.exact:
+            return message()
+        q = pin.Quaternion(T.rotation)
+        struct.pack_into('<iI', self._buffer, self._stamp, sec, nanosec)
+        self._pose[0:3] = T.translation
+        self._pose[3:7] = (q.x, q.y, q.z, q.w)
+        self._covariance[:] = covariance_in_frame_axes(T, covariance)
+        return self._checked_bytes(bytes(self._buffer), message)
+
+
+class TwistStampedWriter(_CheckedWriter):
+    """The CDR bytes of geometry_msgs/TwistStamped messages of one frame id (linear, then
+    angular), without building them."""
+
+    msg_type = TwistStamped
+
+    def __init__(self, frame_id: str):
+        self.frame_id = frame_id
+        t = _CdrTemplate()
+        self._stamp = t.reserve(8, 4)
+        t.string(frame_id)
+        self._twist = t.view(t.doubles(6), (6,))
+        self._buffer = t.buffer
+
+    def message(self, twist: np.ndarray, sec: int, nanosec: int) -> TwistStamped:
+        """The same as a TwistStamped message (rclpy's way)."""
+        msg = TwistStamped()
+        msg.header.stamp = Time(sec=sec, nanosec=nanosec)
+        msg.header.frame_id = self.frame_id
+        t = msg.twist
+        t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z = (
+            float(v) for v in twist
+        )
+        return msg
+
+    def serialize(self, twist: np.ndarray, sec: int, nanosec: int):
+        """The bytes of the twist (6,) [m/s, rad/s] stamped (sec, nanosec); a TwistStamped
+        when not `exact`."""
+        if not self.exact:
+            return self.message(twist, sec, nanosec)
+        struct.pack_into('<iI', self._buffer, self._stamp, sec, nanosec)
+        self._twist[:] = twist
+        return self._checked_bytes(bytes(self._buffer), lambda: self.message(twist, sec, nanosec))
 
 
 class ContactArraysWriter(_CheckedWriter):

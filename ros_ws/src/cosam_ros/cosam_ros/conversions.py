@@ -94,10 +94,16 @@ def pose_with_covariance(
     msg.header.stamp = stamp
     msg.header.frame_id = frame_id
     msg.pose.pose = pose_from_se3(T)
+    msg.pose.covariance = covariance_in_frame_axes(T, covariance).reshape(-1).tolist()
+    return msg
+
+
+def covariance_in_frame_axes(T: pin.SE3, covariance: np.ndarray) -> np.ndarray:
+    """The covariance (6, 6) of the body-frame perturbation T · exp6(δ) of a pose T in the axes
+    of T's parent frame, as ROS messages carry it: blockdiag(R, R) Σ blockdiag(R, R)ᵀ."""
     rotate = np.zeros((6, 6))
     rotate[0:3, 0:3] = rotate[3:6, 3:6] = T.rotation
-    msg.pose.covariance = (rotate @ covariance @ rotate.T).reshape(-1).tolist()
-    return msg
+    return rotate @ covariance @ rotate.T
 
 
 def contact_message(contact) -> Contact:
