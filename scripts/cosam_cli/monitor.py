@@ -19,7 +19,6 @@ are decoded only when looked at, once. The latched topics (/cosam/model, /diagno
 tick too, without waiting (`record.serve_ready`)."""
 
 import math
-import struct
 import time
 from typing import NamedTuple, Optional
 
@@ -40,7 +39,7 @@ from cosam_core.model import Model, ObjectModel
 from cosam_msgs.action import Manipulate
 from cosam_msgs.msg import ContactArray, ManipulationStatus
 from cosam_ros import topics
-from cosam_ros.cdr import ContactArrayLayout
+from cosam_ros.cdr import CheckedReader, ContactArrayLayout
 from cosam_ros.model import model_message, parse_model_message
 from cosam_ros.on_demand import OnDemandGroup, unused
 
@@ -119,7 +118,7 @@ class ContactSample(NamedTuple):
     fingers: tuple  # ((finger, in_contact), ...) in message order
 
 
-class ContactFlags:
+class ContactFlags(CheckedReader):
     """`ContactSample`s straight from the CDR bytes of ContactArray messages, without building
     the Python message: rclpy's deserialisation of one takes about 0.3 ms (22 floats and five
     nested messages a finger), which at every sample would be most of the run script's work.
@@ -130,10 +129,11 @@ class ContactFlags:
     know, or a difference, and every message is deserialised instead (`self.exact` False).
     """
 
+    msg_type = ContactArray
+
     def __init__(self):
         self._layout = ContactArrayLayout(('finger', 'in_contact'))
         self.exact = self._layout.known
-        self._checked = False
 
     def _parse(self, data: bytes) -> ContactSample:
         sec, nanosec, sample, payload, elements = self._layout.parse(data)
@@ -142,29 +142,12 @@ class ContactFlags:
         )
         return ContactSample(sec + 1e-9 * nanosec, sample, fingers)
 
-    @staticmethod
-    def _from_message(msg: ContactArray) -> ContactSample:
+    def _from_message(self, msg: ContactArray) -> ContactSample:
         return ContactSample(
             msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec,
             msg.sample,
             tuple((c.finger, bool(c.in_contact)) for c in msg.contacts),
         )
-
-    def read(self, data: bytes) -> ContactSample:
-        """The sample of one serialised ContactArray."""
-        if self.exact:
-            try:
-                parsed = self._parse(data)
-            except (ValueError, struct.error, IndexError):
-                parsed = None
-            if self._checked and parsed is not None:
-                return parsed
-            reference = self._from_message(deserialize_message(data, ContactArray))
-            self._checked = True
-            if parsed != reference:
-                self.exact = False
-            return reference
-        return self._from_message(deserialize_message(data, ContactArray))
 
 
 class Monitor(Node):

@@ -10,12 +10,10 @@ straight from their bytes (`BlockOutputReader`). `*_of` read either.
 from collections.abc import Callable
 from dataclasses import dataclass
 import math
-import struct
 from typing import Any
 
 from geometry_msgs.msg import TwistStamped
 import numpy as np
-from rclpy.serialization import deserialize_message
 
 from cosam_controller.blocks import DesiredPath
 from cosam_core.exceptions import InvalidInputError
@@ -26,7 +24,7 @@ from cosam_msgs.msg import (
     GraspForces,
     GraspPath,
 )
-from cosam_ros.cdr import CdrCursor
+from cosam_ros.cdr import CdrCursor, CheckedReader
 from cosam_ros.conversions import (
     TactileReadings,
     nanoseconds,
@@ -233,24 +231,21 @@ _OUTPUT_FIELDS = {
 }
 
 
-class BlockOutputReader:
+class BlockOutputReader(CheckedReader):
     """A block's output of sample k (`BlockOutput`) straight from the CDR bytes of its message
     (a raw subscription): rclpy's deserialisation builds every nested message, string and
     stamp in Python, and compliant motion control takes three such messages a sample.
 
     Its sample is its stamp's (−1 off the sample grid), as the node reads a message's. A message
-    this reader leaves to rclpy (values not finite, other sizes or finger order, bytes it cannot
-    read) is deserialised and returned as the message, which the `*_of` functions read (and
-    refuse) as before. The first output read is compared with the `*_of` reading of rclpy's
-    message; on a difference every message is left to rclpy (`exact` False).
+    this reader leaves to rclpy (values not finite, other sizes or finger order) is deserialised
+    and returned as the message, which the `*_of` functions read (and refuse) as before. The
+    first output read is compared with the `*_of` reading of rclpy's message (CheckedReader).
     """
 
     def __init__(self, msg_type: type, sample_period_ns: int):
         self.msg_type = msg_type
         self._fields, self._of = _OUTPUT_FIELDS[msg_type]
         self._period_ns = sample_period_ns
-        self.exact = True
-        self._checked = False
 
     def _parse(self, data: bytes):
         parsed = self._fields(CdrCursor(data))
@@ -265,20 +260,11 @@ class BlockOutputReader:
         sample = -1 if stamp % self._period_ns else stamp // self._period_ns
         return output_type(sample, *values)
 
-    def read(self, data: bytes) -> Any:
-        """The `BlockOutput` of one serialised message, or the message itself."""
-        if self.exact:
-            try:
-                parsed = self._parse(data)
-            except (ValueError, struct.error, UnicodeDecodeError):
-                parsed = None
-            if parsed is not None and self._checked:
-                return parsed
-        msg = deserialize_message(data, self.msg_type)
-        if self.exact and parsed is not None:
-            self._checked = True
-            self.exact = _same_output(self._of(parsed), self._of(msg))
+    def _from_message(self, msg):
         return msg
+
+    def _same(self, parsed, reference) -> bool:
+        return _same_output(self._of(parsed), self._of(reference))
 
 
 def _same_output(a, b) -> bool:

@@ -136,7 +136,48 @@ class ContactArrayLayout:
         return sec, nanosec, sample, payload, elements
 
 
-class TactileReader:
+class CheckedReader:
+    """A reader of the CDR bytes of one message type (a raw subscription), checked once.
+
+    `read(data)` gives `_parse(data)`, what the node takes of the message, read straight from
+    its bytes. The first message it parses is also deserialised by rclpy, read by
+    `_from_message`, and the two compared (`_same`); on a difference, or on bytes `_parse`
+    cannot read (a layout it does not know), every message from then on is deserialised by
+    rclpy instead (`exact` False). `_parse` returns None for a message it leaves to rclpy,
+    that one alone.
+    """
+
+    msg_type: type
+    exact = True
+    _checked = False
+
+    def _parse(self, data: bytes):
+        raise NotImplementedError
+
+    def _from_message(self, msg):
+        raise NotImplementedError
+
+    def _same(self, parsed, reference) -> bool:
+        return parsed == reference
+
+    def read(self, data: bytes):
+        """What the node takes of one serialised message."""
+        parsed = None
+        if self.exact:
+            try:
+                parsed = self._parse(data)
+            except (ValueError, struct.error, IndexError, UnicodeDecodeError):
+                self.exact = False
+            if self._checked and parsed is not None:
+                return parsed
+        reference = self._from_message(deserialize_message(data, self.msg_type))
+        if parsed is not None:
+            self._checked = True
+            self.exact = self._same(parsed, reference)
+        return reference
+
+
+class TactileReader(CheckedReader):
     """`TactileReadings` straight from the CDR bytes of ContactArray messages (a raw
     subscription): rclpy's deserialisation builds some thirty Python objects a message (five
     nested messages a finger) of which the controller reads nine numbers and three flags.
@@ -148,12 +189,13 @@ class TactileReader:
     False).
     """
 
+    msg_type = ContactArray
+
     def __init__(self):
         self._layout = ContactArrayLayout(
             ('finger', 'in_contact', 'force_contact', 'point_world', 'normal_world')
         )
         self.exact = self._layout.known
-        self._checked = False
 
     def _parse(self, data: bytes) -> TactileReadings:
         sec, nanosec, _, payload, elements = self._layout.parse(data)
@@ -170,21 +212,11 @@ class TactileReader:
             sec * 1_000_000_000 + nanosec, fingers, in_contact, forces, geometry
         )
 
-    def read(self, data: bytes) -> TactileReadings:
-        """The readings of one serialised ContactArray."""
-        if self.exact:
-            try:
-                parsed = self._parse(data)
-            except (ValueError, struct.error, IndexError):
-                parsed = None
-            if self._checked and parsed is not None:
-                return parsed
-            reference = tactile_readings(deserialize_message(data, ContactArray))
-            self._checked = True
-            if parsed is None or not _same_readings(parsed, reference):
-                self.exact = False
-            return reference
-        return tactile_readings(deserialize_message(data, ContactArray))
+    def _from_message(self, msg: ContactArray) -> TactileReadings:
+        return tactile_readings(msg)
+
+    def _same(self, parsed: TactileReadings, reference: TactileReadings) -> bool:
+        return _same_readings(parsed, reference)
 
 
 def _same_readings(a: TactileReadings, b: TactileReadings) -> bool:
