@@ -14,6 +14,7 @@ from cosam_controller.messages import (
     contact_rates_of,
     contact_velocities_message,
     grasp_forces_of,
+    outputs_equal,
     twist_of,
 )
 from cosam_msgs.msg import ContactVelocity, GraspForces
@@ -61,16 +62,6 @@ CASES = [
 ]
 
 
-def same(a, b) -> bool:
-    if isinstance(a, GraspForcesOutput):
-        return (
-            np.array_equal(a.forces, b.forces)
-            and np.array_equal(a.efforts, b.efforts)
-            and (a.feasible, a.held, a.friction_margin) == (b.feasible, b.held, b.friction_margin)
-        )
-    return np.array_equal(a, b)
-
-
 @pytest.mark.parametrize('make, output_type, of', CASES)
 def test_outputs_read_from_the_bytes_equal_rclpys(make, output_type, of):
     reader = BlockOutputReader(type(make(0)), PERIOD_NS)
@@ -81,7 +72,7 @@ def test_outputs_read_from_the_bytes_equal_rclpys(make, output_type, of):
         msg = make(k)
         got = reader.read(serialize_message(msg))
         assert isinstance(got, output_type) and got.sample == k
-        assert same(of(got), of(msg))
+        assert outputs_equal(of(got), of(msg))
 
 
 def test_a_stamp_off_the_sample_grid_is_sample_minus_one():

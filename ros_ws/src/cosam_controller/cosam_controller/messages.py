@@ -264,10 +264,11 @@ class BlockOutputReader(CheckedReader):
         return msg
 
     def _same(self, parsed, reference) -> bool:
-        return _same_output(self._of(parsed), self._of(reference))
+        return outputs_equal(self._of(parsed), self._of(reference))
 
 
-def _same_output(a, b) -> bool:
+def outputs_equal(a, b) -> bool:
+    """Whether two readings of a block's output (`*_of`) are the same, value for value."""
     if isinstance(a, GraspForcesOutput):
         return (
             np.array_equal(a.forces, b.forces)
