@@ -33,13 +33,22 @@ from cosam_core.object_estimation import CameraFrame, EstimatorConfig, Estimator
 from cosam_core.screws import low_pass_pose
 from cosam_msgs.msg import ContactArray, GraspPath
 from cosam_ros import topics
-from cosam_ros.cdr import JointPositions, JointPositionsReader, TactileReader, joint_state_reading
+from cosam_ros.cdr import (
+    CameraPose,
+    CameraPoseReader,
+    JointPositions,
+    JointPositionsReader,
+    TactileReader,
+    camera_pose,
+    joint_state_reading,
+)
 from cosam_ros.conversions import (
     TactileReadings,
     nanoseconds,
     pose_from_se3,
     sample_from_time,
     se3_from_pose,
+    se3_from_position_quaternion,
     tactile_readings,
     time_from_sample,
 )
@@ -175,7 +184,14 @@ class ControllerNode(Node):
         )
         self._vision_filter = self.params['vision_filter_time_constant']
         self._filtered: Optional[tuple] = None  # (stamp [ns], filtered pose) of the newest
-        self.subscribe_input(PoseStamped, topics.OBJECT_POSE, self._on_pose, topics.INPUT_QOS)
+        # The camera frames raw: stamp, frame id and pose read straight from the bytes.
+        self.subscribe_input(
+            PoseStamped,
+            topics.OBJECT_POSE,
+            self._on_pose,
+            topics.INPUT_QOS,
+            reader=CameraPoseReader().read,
+        )
         # The contacts raw: the nine forces and three flags read straight from the bytes.
         self.subscribe_input(
             ContactArray,
@@ -255,31 +271,34 @@ class ControllerNode(Node):
 
     # -- inputs --------------------------------------------------------------------------
 
-    def _on_pose(self, msg: PoseStamped) -> None:
+    def _on_pose(self, msg: CameraPose | PoseStamped) -> None:
+        """A camera frame: read from its bytes (`CameraPose`), or a PoseStamped."""
         if self.estimating:
-            self._on_frame(msg)
+            self._on_frame(msg if isinstance(msg, CameraPose) else camera_pose(msg))
         else:
-            self._on_camera_pose(msg)
+            self._on_camera_pose(msg.message() if isinstance(msg, CameraPose) else msg)
 
-    def _on_frame(self, msg: PoseStamped) -> None:
+    def _on_frame(self, frame: CameraPose) -> None:
         """A camera frame for the estimator, kept under its capture sample until a sample
         takes it; a bad one is refused here with one line. A sample that waited for the
         first frame is computed when it comes."""
-        sample = sample_from_time(msg.header.stamp, self.period_ns)
+        sample = self._sample_of(frame)
         try:
-            if msg.header.frame_id != topics.WORLD_FRAME:
+            if frame.frame_id != topics.WORLD_FRAME:
                 raise InvalidInputError(
-                    f'frame id {msg.header.frame_id!r}, expected {topics.WORLD_FRAME!r}'
+                    f'frame id {frame.frame_id!r}, expected {topics.WORLD_FRAME!r}'
                 )
             if sample < 0:
                 raise InvalidInputError('stamp is not a control sample')
-            # In the composed process every node gets the same message: converted once.
+
+            def convert():
+                return se3_from_position_quaternion(frame.position, frame.quaternion)
+
+            # In the composed process every node gets the same frame: converted once.
             T = (
-                se3_from_pose(msg.pose)
+                convert()
                 if self.bus is None
-                else self.bus.shared(
-                    ('camera_frame', id(msg)), (msg,), lambda: se3_from_pose(msg.pose)
-                )
+                else self.bus.shared(('camera_frame', id(frame)), (frame,), convert)
             )
         except (CosamError, ValueError) as error:
             self.get_logger().warn(f'camera frame refused: {error}', throttle_duration_sec=1.0)
@@ -332,7 +351,7 @@ class ControllerNode(Node):
         """The control sample k an input is stamped with (−1: not a sample instant)."""
         if isinstance(msg, BlockOutput):
             return msg.sample
-        if isinstance(msg, (TactileReadings, JointPositions)):
+        if isinstance(msg, (TactileReadings, JointPositions, CameraPose)):
             return -1 if msg.stamp_ns % self.period_ns else msg.stamp_ns // self.period_ns
         return sample_from_time(msg.header.stamp, self.period_ns)
 

@@ -136,6 +136,72 @@ class ContactArrayLayout:
         return sec, nanosec, sample, payload, elements
 
 
+class CdrCursor:
+    """Reads the CDR payload (little endian) of a serialised message field by field, in
+    order, each primitive aligned to its size from the payload's start. Reading past the end
+    raises struct.error or ValueError; bytes of another encoding, ValueError."""
+
+    def __init__(self, data: bytes):
+        if len(data) < 4 or data[1] != 1:
+            raise ValueError('not little-endian CDR')
+        self.payload = memoryview(data)[4:]
+        self.pos = 0
+
+    def _unpack(self, fmt: str, size: int) -> tuple:
+        self.pos += -self.pos % size
+        values = struct.unpack_from(fmt, self.payload, self.pos)
+        self.pos += struct.calcsize(fmt)
+        return values
+
+    def uint8(self) -> int:
+        return self._unpack('<B', 1)[0]
+
+    def uint32(self) -> int:
+        return self._unpack('<I', 4)[0]
+
+    def uint64(self) -> int:
+        return self._unpack('<Q', 8)[0]
+
+    def float64(self) -> float:
+        return self._unpack('<d', 8)[0]
+
+    def stamp_ns(self) -> int:
+        """A builtin_interfaces/Time (int32 sec, uint32 nanosec) [ns]."""
+        sec, nanosec = self._unpack('<iI', 4)
+        return sec * NANOSECONDS + nanosec
+
+    def string(self) -> str:
+        length = self.uint32()  # with the terminating NUL
+        if length == 0 or self.pos + length > len(self.payload):
+            raise ValueError('bad string length')
+        text = bytes(self.payload[self.pos : self.pos + length - 1]).decode()
+        self.pos += length
+        return text
+
+    def float64s(self, count: int) -> np.ndarray:
+        """`count` float64 (a fixed array, or a sequence's elements), copied."""
+        self.pos += -self.pos % 8
+        if self.pos + 8 * count > len(self.payload):
+            raise ValueError('array past the end')
+        values = np.frombuffer(self.payload, dtype='<f8', count=count, offset=self.pos)
+        self.pos += 8 * count
+        return values.astype(float)
+
+    def float64_sequence(self) -> np.ndarray:
+        return self.float64s(self.uint32())
+
+    def uint8_sequence(self) -> bytes:
+        count = self.uint32()
+        if self.pos + count > len(self.payload):
+            raise ValueError('sequence past the end')
+        values = bytes(self.payload[self.pos : self.pos + count])
+        self.pos += count
+        return values
+
+    def string_sequence(self) -> list:
+        return [self.string() for _ in range(self.uint32())]
+
+
 class CheckedReader:
     """A reader of the CDR bytes of one message type (a raw subscription), checked once.
 
@@ -175,6 +241,67 @@ class CheckedReader:
             self._checked = True
             self.exact = self._same(parsed, reference)
         return reference
+
+
+@dataclass(frozen=True)
+class CameraPose:
+    """What a node takes of a geometry_msgs/PoseStamped (a camera frame): its stamp [ns], frame
+    id and the pose's position (3,) [m] and quaternion (4,) (x, y, z, w), unchecked
+    (`cosam_ros.conversions.se3_from_position_quaternion` checks them)."""
+
+    stamp_ns: int
+    frame_id: str
+    position: np.ndarray
+    quaternion: np.ndarray
+
+    def __eq__(self, other) -> bool:
+        return (
+            isinstance(other, CameraPose)
+            and (self.stamp_ns, self.frame_id) == (other.stamp_ns, other.frame_id)
+            and np.array_equal(self.position, other.position, equal_nan=True)
+            and np.array_equal(self.quaternion, other.quaternion, equal_nan=True)
+        )
+
+    def message(self) -> PoseStamped:
+        """The PoseStamped it was read from."""
+        msg = PoseStamped()
+        msg.header.stamp = Time(
+            sec=self.stamp_ns // NANOSECONDS, nanosec=self.stamp_ns % NANOSECONDS
+        )
+        msg.header.frame_id = self.frame_id
+        p, o = msg.pose.position, msg.pose.orientation
+        p.x, p.y, p.z = (float(v) for v in self.position)
+        o.x, o.y, o.z, o.w = (float(v) for v in self.quaternion)
+        return msg
+
+
+def camera_pose(msg: PoseStamped) -> CameraPose:
+    """The `CameraPose` of a PoseStamped message."""
+    p, o = msg.pose.position, msg.pose.orientation
+    return CameraPose(
+        msg.header.stamp.sec * NANOSECONDS + msg.header.stamp.nanosec,
+        msg.header.frame_id,
+        np.array([p.x, p.y, p.z]),
+        np.array([o.x, o.y, o.z, o.w]),
+    )
+
+
+class CameraPoseReader(CheckedReader):
+    """`CameraPose`s straight from the CDR bytes of PoseStamped messages (a raw subscription):
+    rclpy's deserialisation builds the message, its header, stamp, pose, point and quaternion in
+    Python; every controller node takes one a sample."""
+
+    msg_type = PoseStamped
+
+    def _parse(self, data: bytes) -> CameraPose:
+        cursor = CdrCursor(data)
+        stamp = cursor.stamp_ns()
+        frame_id = cursor.string()
+        values = cursor.float64s(7)
+        return CameraPose(stamp, frame_id, values[0:3], values[3:7])
+
+    def _from_message(self, msg: PoseStamped) -> CameraPose:
+        return camera_pose(msg)
 
 
 class TactileReader(CheckedReader):
@@ -777,69 +904,3 @@ def joint_state_reading(reader: JointPositionsReader, data: bytes):
         return deserialize_message(data, _joint_state_type())
     sec, nanosec, position = parsed
     return JointPositions(sec * 1_000_000_000 + nanosec, position)
-
-
-class CdrCursor:
-    """Reads the CDR payload (little endian) of a serialised message field by field, in
-    order, each primitive aligned to its size from the payload's start. Reading past the end
-    raises struct.error or ValueError; bytes of another encoding, ValueError."""
-
-    def __init__(self, data: bytes):
-        if len(data) < 4 or data[1] != 1:
-            raise ValueError('not little-endian CDR')
-        self.payload = memoryview(data)[4:]
-        self.pos = 0
-
-    def _unpack(self, fmt: str, size: int) -> tuple:
-        self.pos += -self.pos % size
-        values = struct.unpack_from(fmt, self.payload, self.pos)
-        self.pos += struct.calcsize(fmt)
-        return values
-
-    def uint8(self) -> int:
-        return self._unpack('<B', 1)[0]
-
-    def uint32(self) -> int:
-        return self._unpack('<I', 4)[0]
-
-    def uint64(self) -> int:
-        return self._unpack('<Q', 8)[0]
-
-    def float64(self) -> float:
-        return self._unpack('<d', 8)[0]
-
-    def stamp_ns(self) -> int:
-        """A builtin_interfaces/Time (int32 sec, uint32 nanosec) [ns]."""
-        sec, nanosec = self._unpack('<iI', 4)
-        return sec * NANOSECONDS + nanosec
-
-    def string(self) -> str:
-        length = self.uint32()  # with the terminating NUL
-        if length == 0 or self.pos + length > len(self.payload):
-            raise ValueError('bad string length')
-        text = bytes(self.payload[self.pos : self.pos + length - 1]).decode()
-        self.pos += length
-        return text
-
-    def float64s(self, count: int) -> np.ndarray:
-        """`count` float64 (a fixed array, or a sequence's elements), copied."""
-        self.pos += -self.pos % 8
-        if self.pos + 8 * count > len(self.payload):
-            raise ValueError('array past the end')
-        values = np.frombuffer(self.payload, dtype='<f8', count=count, offset=self.pos)
-        self.pos += 8 * count
-        return values.astype(float)
-
-    def float64_sequence(self) -> np.ndarray:
-        return self.float64s(self.uint32())
-
-    def uint8_sequence(self) -> bytes:
-        count = self.uint32()
-        if self.pos + count > len(self.payload):
-            raise ValueError('sequence past the end')
-        values = bytes(self.payload[self.pos : self.pos + count])
-        self.pos += count
-        return values
-
-    def string_sequence(self) -> list:
-        return [self.string() for _ in range(self.uint32())]

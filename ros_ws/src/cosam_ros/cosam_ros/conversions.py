@@ -67,12 +67,19 @@ def pose_from_se3(T: pin.SE3) -> Pose:
 
 def se3_from_pose(pose: Pose) -> pin.SE3:
     """geometry_msgs/Pose to SE3; raises InvalidInputError on NaN or a non-unit quaternion."""
-    o = pose.orientation
-    x, y, z, w = checked_quaternion(np.array([o.x, o.y, o.z, o.w], dtype=float))
-    p = pose.position
-    if not math.isfinite(p.x + p.y + p.z):
-        raise InvalidInputError('pose position is not finite', array3(p))
-    return pin.SE3(pin.Quaternion(w, x, y, z).toRotationMatrix(), np.array([p.x, p.y, p.z]))
+    o, p = pose.orientation, pose.position
+    return se3_from_position_quaternion(
+        np.array([p.x, p.y, p.z], dtype=float), np.array([o.x, o.y, o.z, o.w], dtype=float)
+    )
+
+
+def se3_from_position_quaternion(position: np.ndarray, quaternion: np.ndarray) -> pin.SE3:
+    """A pose from its position (3,) [m] and quaternion (4,) (x, y, z, w), as a Pose message
+    carries them; raises InvalidInputError on NaN or a non-unit quaternion."""
+    x, y, z, w = checked_quaternion(quaternion)
+    if not math.isfinite(np.add.reduce(position)):
+        raise InvalidInputError('pose position is not finite', position)
+    return pin.SE3(pin.Quaternion(w, x, y, z).toRotationMatrix(), position)
 
 
 def pose_stamped(T: pin.SE3, stamp: Time, frame_id: str) -> PoseStamped:
