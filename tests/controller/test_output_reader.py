@@ -18,7 +18,7 @@ from cosam_controller.messages import (
     twist_of,
 )
 from cosam_msgs.msg import ContactVelocity, GraspForces
-from cosam_ros.cdr import TwistStampedWriter, sample_stamp
+from cosam_ros.cdr_writers import TwistStampedWriter, sample_stamp
 from cosam_ros.conversions import time_from_sample
 
 PERIOD_NS = 2_000_000  # T0 [ns]

@@ -1,4 +1,4 @@
-"""cosam_ros.cdr.ContactArrayWriter (pure logic on CDR bytes): the simulator's
+"""cosam_ros.cdr_writers.ContactArrayWriter (pure logic on CDR bytes): the simulator's
 ContactArray bytes, written without building the message, deserialise with rclpy to the message
 rclpy would have built, for any frame id, sample, stamp, number and order of contacts; the
 controller's TactileReader reads them; a message the writer cannot match is built by rclpy."""
@@ -10,8 +10,9 @@ import pytest
 from rclpy.serialization import deserialize_message
 
 from cosam_msgs.msg import ContactArray
-from cosam_ros import cdr
-from cosam_ros.cdr import ContactArrayWriter, TactileReader
+from cosam_ros import cdr_writers
+from cosam_ros.cdr import TactileReader
+from cosam_ros.cdr_writers import ContactArrayWriter
 from cosam_ros.conversions import time_from_sample
 
 
@@ -86,14 +87,14 @@ def test_the_controller_reads_the_written_bytes():
 
 def test_bytes_that_do_not_decode_to_rclpys_message_switch_the_writer_to_rclpy(monkeypatch):
     # As if the writer's layout were wrong: its first message decodes to another message.
-    real = cdr.deserialize_message
+    real = cdr_writers.deserialize_message
 
     def decoded_wrong(data, msg_type):
         msg = real(data, msg_type)
         msg.contacts[0].point_world.x += 1.0
         return msg
 
-    monkeypatch.setattr(cdr, 'deserialize_message', decoded_wrong)
+    monkeypatch.setattr(cdr_writers, 'deserialize_message', decoded_wrong)
     writer = ContactArrayWriter('world')
     given = contacts((1, 2, 3), seed=5)
     stamp = time_from_sample(7, 2_000_000)
@@ -104,7 +105,7 @@ def test_bytes_that_do_not_decode_to_rclpys_message_switch_the_writer_to_rclpy(m
 
 
 def test_a_definition_the_writer_does_not_know_is_built_by_rclpy(monkeypatch):
-    monkeypatch.setattr(cdr, '_CONTACT_FLOATS', cdr._CONTACT_FLOATS[:-1])
+    monkeypatch.setattr(cdr_writers, '_CONTACT_FLOATS', cdr_writers._CONTACT_FLOATS[:-1])
     writer = ContactArrayWriter('world')
     assert not writer.exact
     assert isinstance(

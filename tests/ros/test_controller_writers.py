@@ -1,6 +1,6 @@
-"""The controller's message writers (cosam_ros.cdr, pure logic on CDR bytes): the joint command,
-the object twist and the pose estimate it writes deserialise to the messages rclpy would build,
-for frame ids and names of every length modulo the CDR alignments."""
+"""The controller's message writers (cosam_ros.cdr_writers, pure logic on CDR bytes): the joint
+command, the object twist and the pose estimate it writes deserialise to the messages rclpy would
+build, for frame ids and names of every length modulo the CDR alignments."""
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseWithCovarianceStamped, TwistStamped
@@ -10,7 +10,7 @@ import pytest
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
-from cosam_ros.cdr import JointStateWriter, PoseWithCovarianceWriter, TwistStampedWriter
+from cosam_ros.cdr_writers import JointStateWriter, PoseWithCovarianceWriter, TwistStampedWriter
 from cosam_ros.conversions import pose_with_covariance
 
 FRAME_IDS = ('', 'w', 'wo', 'wor', 'world', 'a_longer_frame')

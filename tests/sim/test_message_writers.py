@@ -1,7 +1,7 @@
-"""The simulator's message writers and command reader (cosam_ros.conversions, pure logic on CDR
-bytes): what they write deserialises to the message rclpy would build, for frame ids and names
-of every length modulo the CDR alignments; the reader gives the stamp and positions of the
-commands it knows and leaves every other one to rclpy."""
+"""The simulator's message writers and command reader (cosam_ros.cdr_writers, cosam_ros.cdr;
+pure logic on CDR bytes): what they write deserialises to the message rclpy would build, for
+frame ids and names of every length modulo the CDR alignments; the reader gives the stamp and
+positions of the commands it knows and leaves every other one to rclpy."""
 
 from types import SimpleNamespace
 
@@ -15,9 +15,9 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from cosam_msgs.msg import ContactArray
-from cosam_ros.cdr import (
+from cosam_ros.cdr import JointPositionsReader
+from cosam_ros.cdr_writers import (
     ContactArraysWriter,
-    JointPositionsReader,
     JointStateWriter,
     PoseStampedWriter,
     clock_bytes,

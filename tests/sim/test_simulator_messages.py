@@ -24,7 +24,7 @@ from sensor_msgs.msg import JointState
 
 from cosam_msgs.msg import ContactArray
 from cosam_ros import topics
-from cosam_ros.cdr import ContactArrayWriter
+from cosam_ros.cdr_writers import ContactArrayWriter
 from cosam_ros.conversions import pose_stamped, time_from_sample
 from cosam_sim.simulation import HandSimulation, SimulationConfig
 from graphutil import CONFIG_DIRS

@@ -22,7 +22,7 @@ from cosam_controller.servo import servo_gains
 from cosam_core.contact_motion import contact_quality
 from cosam_msgs.msg import ContactVelocities, GraspForces, ManipulationStatus
 from cosam_ros import topics
-from cosam_ros.cdr import JointStateWriter, sample_stamp
+from cosam_ros.cdr_writers import JointStateWriter, sample_stamp
 from cosam_ros.parameters import ParameterSpec
 
 PARAMETERS = [

@@ -8,7 +8,7 @@ from cosam_controller.blocks import ObjectMotionGenerator
 from cosam_controller.messages import ObjectTwistOutput
 from cosam_controller.node_base import ControllerNode, run_node
 from cosam_ros import topics
-from cosam_ros.cdr import PoseWithCovarianceWriter, TwistStampedWriter, sample_stamp
+from cosam_ros.cdr_writers import PoseWithCovarianceWriter, TwistStampedWriter, sample_stamp
 from cosam_ros.parameters import ParameterSpec
 
 PARAMETERS = [

@@ -51,9 +51,9 @@ from cosam_core.exceptions import CosamError
 from cosam_msgs.msg import ContactArray
 from cosam_msgs.srv import ResetGrasp
 from cosam_ros import topics
-from cosam_ros.cdr import (
+from cosam_ros.cdr import JointPositionsReader
+from cosam_ros.cdr_writers import (
     ContactArraysWriter,
-    JointPositionsReader,
     JointStateWriter,
     PoseStampedWriter,
     clock_bytes,
@@ -542,7 +542,7 @@ class SimulatorNode(Node):
 
     def _contact_array(self, contacts: ContactArrays, stamp: tuple):
         """The ContactArray of `contacts` at the current sample stamped (sec, nanosec), as its
-        CDR bytes (cosam_ros.cdr.ContactArraysWriter; a message if the writer
+        CDR bytes (cosam_ros.cdr_writers.ContactArraysWriter; a message if the writer
         cannot)."""
         return self._contacts_writer.serialize(contacts, self.sample, *stamp)
 
