@@ -212,7 +212,35 @@ class JointStateWriter(_CheckedWriter):
         )
 
 
-class PoseStampedWriter(_CheckedWriter):
+class _StampedDoublesWriter(_CheckedWriter):
+    """A writer of messages made of a std_msgs/Header of one frame id and then float64 fields
+    alone (`sizes`: their numbers of values, in order), like PoseStamped and TwistStamped."""
+
+    def __init__(self, frame_id: str, *sizes: int):
+        self.frame_id = frame_id
+        t = CdrTemplate()
+        self._stamp = t.reserve(8, 4)
+        t.string(frame_id)
+        offsets = [t.doubles(size) for size in sizes]
+        self._fields = [t.view(o, (n,)) for o, n in zip(offsets, sizes, strict=True)]
+        self._buffer = t.buffer
+
+    def _written(self, sec: int, nanosec: int, message, *values) -> bytes:
+        """The bytes of the fields' `values` stamped (sec, nanosec), checked once against
+        `message()`."""
+        struct.pack_into('<iI', self._buffer, self._stamp, sec, nanosec)
+        for field_values, given in zip(self._fields, values, strict=True):
+            field_values[:] = given
+        return self._checked_bytes(bytes(self._buffer), message)
+
+
+def _pose_values(T: pin.SE3) -> np.ndarray:
+    """A Pose's seven numbers of T: position, then the quaternion (x, y, z, w) of its rotation."""
+    q = pin.Quaternion(T.rotation)
+    return np.concatenate((T.translation, (q.x, q.y, q.z, q.w)))
+
+
+class PoseStampedWriter(_StampedDoublesWriter):
     """The CDR bytes of geometry_msgs/PoseStamped messages of one frame id, for
     `Publisher.publish(bytes)`: the same message as `pose_stamped` (the orientation the
     quaternion of T's rotation), without building it."""
@@ -220,29 +248,21 @@ class PoseStampedWriter(_CheckedWriter):
     msg_type = PoseStamped
 
     def __init__(self, frame_id: str):
-        self.frame_id = frame_id
-        t = CdrTemplate()
-        self._stamp = t.reserve(8, 4)
-        t.string(frame_id)
-        self._pose = t.view(t.doubles(7), (7,))
-        self._buffer = t.buffer
+        super().__init__(frame_id, 7)
 
     def serialize(self, T: pin.SE3, sec: int, nanosec: int):
         """The bytes of the PoseStamped of T stamped (sec, nanosec); a PoseStamped when not
         `exact`."""
-        if not self.exact:
+
+        def message():
             return pose_stamped(T, Time(sec=sec, nanosec=nanosec), self.frame_id)
-        q = pin.Quaternion(T.rotation)
-        struct.pack_into('<iI', self._buffer, self._stamp, sec, nanosec)
-        self._pose[0:3] = T.translation
-        self._pose[3:7] = (q.x, q.y, q.z, q.w)
-        return self._checked_bytes(
-            bytes(self._buffer),
-            lambda: pose_stamped(T, Time(sec=sec, nanosec=nanosec), self.frame_id),
-        )
+
+        if not self.exact:
+            return message()
+        return self._written(sec, nanosec, message, _pose_values(T))
 
 
-class PoseWithCovarianceWriter(_CheckedWriter):
+class PoseWithCovarianceWriter(_StampedDoublesWriter):
     """The CDR bytes of geometry_msgs/PoseWithCovarianceStamped messages of one frame id: the
     same message as `pose_with_covariance` (a pose estimate and its body-frame covariance),
     without building it."""
@@ -250,14 +270,7 @@ class PoseWithCovarianceWriter(_CheckedWriter):
     msg_type = PoseWithCovarianceStamped
 
     def __init__(self, frame_id: str):
-        self.frame_id = frame_id
-        t = CdrTemplate()
-        self._stamp = t.reserve(8, 4)
-        t.string(frame_id)
-        pose, covariance = t.doubles(7), t.doubles(36)
-        self._pose = t.view(pose, (7,))
-        self._covariance = t.view(covariance, (6, 6))
-        self._buffer = t.buffer
+        super().__init__(frame_id, 7, 36)
 
     def serialize(self, T: pin.SE3, covariance: np.ndarray, sec: int, nanosec: int):
         """The bytes of the estimate T with `covariance` (6, 6) of T · exp6(δ) stamped
@@ -270,27 +283,18 @@ class PoseWithCovarianceWriter(_CheckedWriter):
 
         if not self.exact:
             return message()
-        q = pin.Quaternion(T.rotation)
-        struct.pack_into('<iI', self._buffer, self._stamp, sec, nanosec)
-        self._pose[0:3] = T.translation
-        self._pose[3:7] = (q.x, q.y, q.z, q.w)
-        self._covariance[:] = covariance_in_frame_axes(T, covariance)
-        return self._checked_bytes(bytes(self._buffer), message)
+        in_frame_axes = covariance_in_frame_axes(T, covariance).reshape(-1)
+        return self._written(sec, nanosec, message, _pose_values(T), in_frame_axes)
 
 
-class TwistStampedWriter(_CheckedWriter):
+class TwistStampedWriter(_StampedDoublesWriter):
     """The CDR bytes of geometry_msgs/TwistStamped messages of one frame id (linear, then
     angular), without building them."""
 
     msg_type = TwistStamped
 
     def __init__(self, frame_id: str):
-        self.frame_id = frame_id
-        t = CdrTemplate()
-        self._stamp = t.reserve(8, 4)
-        t.string(frame_id)
-        self._twist = t.view(t.doubles(6), (6,))
-        self._buffer = t.buffer
+        super().__init__(frame_id, 6)
 
     def message(self, twist: np.ndarray, sec: int, nanosec: int) -> TwistStamped:
         """The same as a TwistStamped message (rclpy's way)."""
@@ -308,9 +312,7 @@ class TwistStampedWriter(_CheckedWriter):
         when not `exact`."""
         if not self.exact:
             return self.message(twist, sec, nanosec)
-        struct.pack_into('<iI', self._buffer, self._stamp, sec, nanosec)
-        self._twist[:] = twist
-        return self._checked_bytes(bytes(self._buffer), lambda: self.message(twist, sec, nanosec))
+        return self._written(sec, nanosec, lambda: self.message(twist, sec, nanosec), twist)
 
 
 class ContactArraysWriter(_CheckedWriter):
