@@ -24,7 +24,7 @@ def test_camera_frames_read_from_the_bytes_are_rclpys(frame_id):
         got = reader.read(serialize_message(msg))
         assert isinstance(got, CameraPose) and got == camera_pose(msg)
         assert got.stamp_ns == k * 2_000_000 and got.frame_id == frame_id
-        assert got.message() == msg
+        assert got.message == msg and got.message is got.message
     assert reader.exact
 
 

@@ -276,7 +276,7 @@ class ControllerNode(Node):
         if self.estimating:
             self._on_frame(msg if isinstance(msg, CameraPose) else camera_pose(msg))
         else:
-            self._on_camera_pose(msg.message() if isinstance(msg, CameraPose) else msg)
+            self._on_camera_pose(msg.message if isinstance(msg, CameraPose) else msg)
 
     def _on_frame(self, frame: CameraPose) -> None:
         """A camera frame for the estimator, kept under its capture sample until a sample

@@ -11,6 +11,7 @@ them.
 """
 
 from dataclasses import dataclass
+import functools
 import importlib
 import struct
 from typing import Optional
@@ -257,8 +258,10 @@ class CameraPose:
             and np.array_equal(self.quaternion, other.quaternion, equal_nan=True)
         )
 
+    @functools.cached_property
     def message(self) -> PoseStamped:
-        """The PoseStamped it was read from."""
+        """The PoseStamped it was read from, made once (the nodes of one process get the same
+        frame, and the composed process shares what it computes of the same message)."""
         msg = PoseStamped()
         msg.header.stamp = Time(
             sec=self.stamp_ns // NANOSECONDS, nanosec=self.stamp_ns % NANOSECONDS
