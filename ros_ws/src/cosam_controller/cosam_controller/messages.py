@@ -7,10 +7,8 @@ of the separate layout send the messages, and compliant motion control reads the
 straight from their bytes (`BlockOutputReader`). `*_of` read either.
 """
 
-from collections.abc import Callable
 from dataclasses import dataclass
 import math
-from typing import Any
 
 from geometry_msgs.msg import TwistStamped
 import numpy as np
@@ -28,6 +26,7 @@ from cosam_ros.cdr import CdrCursor, CheckedReader
 from cosam_ros.conversions import (
     TactileReadings,
     nanoseconds,
+    sample_from_nanoseconds,
     se3_from_pose,
     tactile_readings,
 )
@@ -257,8 +256,7 @@ class BlockOutputReader(CheckedReader):
             for v in values
         ):
             return None
-        sample = -1 if stamp % self._period_ns else stamp // self._period_ns
-        return output_type(sample, *values)
+        return output_type(sample_from_nanoseconds(stamp, self._period_ns), *values)
 
     def _from_message(self, msg):
         return msg
@@ -276,8 +274,3 @@ def outputs_equal(a, b) -> bool:
             and (a.feasible, a.held, a.friction_margin) == (b.feasible, b.held, b.friction_margin)
         )
     return np.array_equal(a, b)
-
-
-def output_reader(msg_type: type, sample_period_ns: int) -> Callable[[bytes], Any]:
-    """The `read` of a `BlockOutputReader` for `msg_type`."""
-    return BlockOutputReader(msg_type, sample_period_ns).read

@@ -25,7 +25,12 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from cosam_controller.blocks import DesiredPath, MeasuredGrasp, ObjectPoseTracker
-from cosam_controller.messages import BlockOutput, contact_forces, desired_path, output_reader
+from cosam_controller.messages import (
+    BlockOutput,
+    BlockOutputReader,
+    contact_forces,
+    desired_path,
+)
 from cosam_core.exceptions import CosamError, InvalidInputError
 from cosam_core.grasp_model import object_weight_wrench
 from cosam_core.hand_model import fingertip_kinematics, load_hand_model
@@ -46,6 +51,7 @@ from cosam_ros.conversions import (
     TactileReadings,
     nanoseconds,
     pose_from_se3,
+    sample_from_nanoseconds,
     sample_from_time,
     se3_from_pose,
     se3_from_position_quaternion,
@@ -207,7 +213,7 @@ class ControllerNode(Node):
                 topic,
                 lambda m, n=input_name: self._add(n, m),
                 topics.INPUT_QOS,
-                reader=output_reader(msg_type, self.period_ns),
+                reader=BlockOutputReader(msg_type, self.period_ns).read,
             )
         self.subscribe_input(GraspPath, topics.PATH, self._on_path, topics.LATCHED_QOS)
         # The joint states raw: the positions read straight from the bytes when they name the
@@ -352,7 +358,7 @@ class ControllerNode(Node):
         if isinstance(msg, BlockOutput):
             return msg.sample
         if isinstance(msg, (TactileReadings, JointPositions, CameraPose)):
-            return -1 if msg.stamp_ns % self.period_ns else msg.stamp_ns // self.period_ns
+            return sample_from_nanoseconds(msg.stamp_ns, self.period_ns)
         return sample_from_time(msg.header.stamp, self.period_ns)
 
     def _add(self, name: str, msg) -> None:

@@ -16,7 +16,6 @@ import importlib
 import struct
 from typing import Optional
 
-from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
 import numpy as np
 from rclpy.serialization import deserialize_message
@@ -25,8 +24,10 @@ from cosam_msgs.msg import Contact, ContactArray
 from cosam_ros.conversions import (
     NANOSECONDS,
     TactileReadings,
+    nanoseconds,
     tactile_readings,
     tactile_readings_from,
+    time_from_nanoseconds,
 )
 
 _PRIMITIVE_SIZES = {
@@ -263,9 +264,7 @@ class CameraPose:
         """The PoseStamped it was read from, made once (the nodes of one process get the same
         frame, and the composed process shares what it computes of the same message)."""
         msg = PoseStamped()
-        msg.header.stamp = Time(
-            sec=self.stamp_ns // NANOSECONDS, nanosec=self.stamp_ns % NANOSECONDS
-        )
+        msg.header.stamp = time_from_nanoseconds(self.stamp_ns)
         msg.header.frame_id = self.frame_id
         p, o = msg.pose.position, msg.pose.orientation
         p.x, p.y, p.z = (float(v) for v in self.position)
@@ -277,7 +276,7 @@ def camera_pose(msg: PoseStamped) -> CameraPose:
     """The `CameraPose` of a PoseStamped message."""
     p, o = msg.pose.position, msg.pose.orientation
     return CameraPose(
-        msg.header.stamp.sec * NANOSECONDS + msg.header.stamp.nanosec,
+        nanoseconds(msg.header.stamp),
         msg.header.frame_id,
         np.array([p.x, p.y, p.z]),
         np.array([o.x, o.y, o.z, o.w]),

@@ -29,7 +29,11 @@ NANOSECONDS = 1_000_000_000
 
 def time_from_sample(sample: int, sample_period_ns: int) -> Time:
     """Stamp of control sample k: t = k T0 (eq. (11)), exact in integer nanoseconds."""
-    total = int(sample) * int(sample_period_ns)
+    return time_from_nanoseconds(int(sample) * int(sample_period_ns))
+
+
+def time_from_nanoseconds(total: int) -> Time:
+    """A stamp of `total` integer nanoseconds."""
     return Time(sec=total // NANOSECONDS, nanosec=total % NANOSECONDS)
 
 
@@ -40,7 +44,12 @@ def nanoseconds(stamp: Time) -> int:
 
 def sample_from_time(stamp: Time, sample_period_ns: int) -> int:
     """The control sample k whose stamp is `stamp`, or -1 when it is not a sample instant."""
-    total = nanoseconds(stamp)
+    return sample_from_nanoseconds(nanoseconds(stamp), sample_period_ns)
+
+
+def sample_from_nanoseconds(total: int, sample_period_ns: int) -> int:
+    """The control sample k of a stamp of `total` nanoseconds, or -1 when it is not a sample
+    instant."""
     if total % int(sample_period_ns):
         return -1
     return total // int(sample_period_ns)
