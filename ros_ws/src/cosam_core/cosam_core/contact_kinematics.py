@@ -493,7 +493,7 @@ def rolling_contact_rates(
     eta: np.ndarray | GaussFrames,
     alpha_o_rate: np.ndarray,
     normal_spin_rate: float | np.ndarray,
-    object_radius: float,
+    object_radius: float | np.ndarray,
     tip_radius: float | np.ndarray,
 ) -> np.ndarray:
     """η̇ [rad/s] of a pure rolling motion that moves the contact on the object at α̇_o.
@@ -501,7 +501,7 @@ def rolling_contact_rates(
     alpha_o_rate: (u̇_o, v̇_o) [rad/s]; normal_spin_rate: ω_z [rad/s], the tip's spin about the
     contact normal (free under a point contact). Rolling fixes the other rates: the relative
     angular velocity must be ω = z_o × ṗ / r for the tip centre velocity ṗ the contact motion
-    needs. Radii [m]. For k contacts: η (k, 5), α̇_o (k, 2), ω_z and r scalars or (k,).
+    needs. Radii [m]. For k contacts: η (k, 5), α̇_o (k, 2), ω_z, R and r scalars or (k,).
     """
     frames = gauss_frames(eta)
     rate = np.asarray(alpha_o_rate, dtype=float)

@@ -100,7 +100,8 @@ def grasp_tip_poses(
 
 
 def _damped_pinv(J: np.ndarray, damping: float) -> np.ndarray:
-    return J.T @ np.linalg.inv(J @ J.T + damping**2 * np.eye(J.shape[0]))
+    """Jᵀ (J Jᵀ + λ² I)⁻¹ of J (..., m, n), damping λ."""
+    return J.mT @ np.linalg.inv(J @ J.mT + damping**2 * np.eye(J.shape[-2]))
 
 
 def _initial_finger_guess(hand: HandModel, finger: int, p_world_tip: np.ndarray) -> np.ndarray:
@@ -149,37 +150,42 @@ def grasp_configuration(
             q[hand.finger_q[i]] = _initial_finger_guess(hand, i, target.translation)
     else:
         q = np.clip(checked_configuration(hand, q_init), hand.q_lower, hand.q_upper)
-    errors = np.full(hand.num_fingers, np.inf)
+    # Every finger's step at once: (k, ...) stacks of its tip errors and its 6 × 4 Jacobian.
+    joints = hand.finger_indices
+    lower, upper = hand.q_lower[joints], hand.q_upper[joints]
+    count = hand.num_fingers
+    e_p, e_R = np.empty((count, 3)), np.empty((count, 3))
+    J = np.empty((count, 6, joints.shape[1]))
     for _ in range(max_iterations):
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
-        v = np.zeros(hand.nv)
         for i, (fid, target) in enumerate(zip(hand.tip_frame_ids, targets, strict=True)):
-            sl = hand.finger_q[i]
             oMf = data.oMf[fid]
-            e_p = target.translation - oMf.translation
-            e_R = oMf.rotation @ pin.log3(oMf.rotation.T @ target.rotation)
-            errors[i] = np.linalg.norm(e_p)
-            J = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-            J = J[:, sl].copy()
-            # Freeze joints sitting on a limit (their column is dropped from both tasks).
-            J_p, J_R = J[0:3], J[3:6]
-            step_p = _damped_pinv(J_p, damping) @ e_p
-            at_lower = (q[sl] <= hand.q_lower[sl] + 1e-12) & (step_p < 0.0)
-            at_upper = (q[sl] >= hand.q_upper[sl] - 1e-12) & (step_p > 0.0)
-            free = ~(at_lower | at_upper)
-            J_p = J_p * free
-            J_R = J_R * free
-            J_p_pinv = _damped_pinv(J_p, damping)
-            dq1 = J_p_pinv @ e_p
-            N = (np.eye(len(free)) - J_p_pinv @ J_p) * free
-            dq2 = _damped_pinv(J_R @ N, 1e-3) @ (e_R - J_R @ dq1)
-            dq = dq1 + N @ dq2
-            # Trust region: keep Newton steps small far from the solution.
-            norm = np.linalg.norm(dq)
-            if norm > 0.3:
-                dq *= 0.3 / norm
-            v[sl] = dq
+            e_p[i] = target.translation - oMf.translation
+            e_R[i] = oMf.rotation @ pin.log3(oMf.rotation.T @ target.rotation)
+            J[i] = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[
+                :, joints[i]
+            ]
+        errors = np.sqrt(np.vecdot(e_p, e_p))
+        J_p, J_R = J[:, 0:3], J[:, 3:6]
+        # Freeze joints sitting on a limit (their column is dropped from both tasks).
+        step_p = np.matvec(_damped_pinv(J_p, damping), e_p)
+        q_fingers = q[joints]
+        at_lower = (q_fingers <= lower + 1e-12) & (step_p < 0.0)
+        at_upper = (q_fingers >= upper - 1e-12) & (step_p > 0.0)
+        free = ~(at_lower | at_upper)[:, None, :]
+        J_p = J_p * free
+        J_R = J_R * free
+        J_p_pinv = _damped_pinv(J_p, damping)
+        dq1 = np.matvec(J_p_pinv, e_p)
+        N = (np.eye(joints.shape[1]) - J_p_pinv @ J_p) * free
+        dq2 = np.matvec(_damped_pinv(J_R @ N, 1e-3), e_R - np.matvec(J_R, dq1))
+        dq = dq1 + np.matvec(N, dq2)
+        # Trust region: keep Newton steps small far from the solution.
+        norm = np.sqrt(np.vecdot(dq, dq))
+        dq *= np.minimum(1.0, 0.3 / np.maximum(norm, 1e-300))[:, None]
+        v = np.zeros(hand.nv)
+        v[joints] = dq
         if np.all(errors < tol) and np.linalg.norm(v) < 1e-9:
             break
         q = np.clip(pin.integrate(model, q, v), hand.q_lower, hand.q_upper)

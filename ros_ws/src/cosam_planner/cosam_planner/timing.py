@@ -14,6 +14,7 @@
 """
 
 from collections.abc import Callable
+import contextlib
 from dataclasses import dataclass
 import math
 from typing import TYPE_CHECKING, Optional
@@ -161,29 +162,43 @@ def rolled_contact_coordinates(
     """
     eta = np.asarray(eta, dtype=float)
     alpha_o = np.asarray(alpha_o, dtype=float)
-    rolled = eta.copy()
-    for i in range(len(eta)):
-        step = wrap_angle(alpha_o[i] - eta[i, 0:2])
-        n = max(1, math.ceil(float(np.max(np.abs(step))) / ROLLING_STEP))
-        radius = object_radius - float(penetration[i])
-        r = float(tip_radius[i])
-
-        def rate(e: np.ndarray, step=step, radius=radius, r=r) -> np.ndarray:
-            return rolling_contact_rates(e, step, 0.0, radius, r)
-
-        e, h = eta[i].copy(), 1.0 / n
-        try:
-            for _ in range(n):
-                k1 = rate(e)
-                k2 = rate(e + 0.5 * h * k1)
-                k3 = rate(e + 0.5 * h * k2)
-                k4 = rate(e + h * k3)
-                e = e + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        except InvalidInputError:
-            continue
-        rolled[i] = wrap_angle(e)
+    steps = wrap_angle(alpha_o - eta[:, 0:2])
+    radii = object_radius - np.asarray(penetration, dtype=float)
+    tip_radius = np.asarray(tip_radius, dtype=float)
+    # All fingers in one integration, with as many steps as the largest roll needs (more steps
+    # for the others only make them more exact); a finger at a pole goes alone, as it fails.
+    try:
+        rolled = _rolled_along(eta, steps, radii, tip_radius)
+    except InvalidInputError:
+        rolled = eta.copy()
+        for i in range(len(eta)):
+            with contextlib.suppress(InvalidInputError):
+                rolled[i] = _rolled_along(
+                    eta[i : i + 1], steps[i : i + 1], radii[i : i + 1], tip_radius[i : i + 1]
+                )[0]
     rolled[:, 0:2] = alpha_o
     return rolled
+
+
+def _rolled_along(
+    eta: np.ndarray, steps: np.ndarray, radii: np.ndarray, tip_radius: np.ndarray
+) -> np.ndarray:
+    """η (k, 5) rolled from eta by the contact steps (k, 2) [rad]: classical Runge–Kutta steps
+    of at most ROLLING_STEP on rolling_contact_rates; radii: the shrunk ball's (k,) [m];
+    raises InvalidInputError where a rate is undefined (a chart pole)."""
+    n = max(1, math.ceil(float(np.max(np.abs(steps))) / ROLLING_STEP))
+
+    def rate(e: np.ndarray) -> np.ndarray:
+        return rolling_contact_rates(e, steps, 0.0, radii, tip_radius)
+
+    e, h = eta.copy(), 1.0 / n
+    for _ in range(n):
+        k1 = rate(e)
+        k2 = rate(e + 0.5 * h * k1)
+        k3 = rate(e + 0.5 * h * k2)
+        k4 = rate(e + h * k3)
+        e = e + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return wrap_angle(e)
 
 
 def rolled_tip_contacts(
