@@ -70,6 +70,28 @@ def test_closure_residual_measures_the_error() -> None:
     assert np.linalg.norm(residual[:3]) == pytest.approx(0.002, rel=1e-9)
 
 
+def test_closure_residual_of_a_stack_is_each_contact_s() -> None:
+    rng = np.random.default_rng(3)
+    ball = pin.SE3(pin.utils.rpyToMatrix(0.3, -0.2, 1.0), np.array([0.01, -0.02, 0.1]))
+    eta = np.array([_random_eta(rng) for _ in range(3)])
+    radii, gaps = np.array([0.01, 0.012, 0.009]), np.array([0.0, -0.001, 0.002])
+    # Tips off their contacts by a random motion each: the residuals differ per contact.
+    tips = [
+        pin.exp6(rng.normal(0.0, 0.01, 6)) * tip_pose_from_contact(ball, e, R, t, g)
+        for e, t, g in zip(eta, radii, gaps, strict=True)
+    ]
+    stacked = closure_residual(ball, tips, eta, R, radii, gaps)
+    assert stacked.shape == (3, 6)
+    for i in range(3):
+        single = closure_residual(ball, tips[i], eta[i], R, float(radii[i]), float(gaps[i]))
+        np.testing.assert_allclose(stacked[i], single, rtol=0.0, atol=1e-15)
+        assert np.linalg.norm(single) > 1e-3
+    with pytest.raises(InvalidInputError):
+        closure_residual(ball, tips[:2], eta, R, radii, gaps)
+    with pytest.raises(InvalidInputError):
+        closure_residual(ball, tips[0], eta, R, radii, gaps)
+
+
 def test_relative_pose_jacobian_and_contact_map_match_finite_differences() -> None:
     rng = np.random.default_rng(2)
     for _ in range(30):

@@ -26,6 +26,7 @@ tip and object-in-tip velocities expressed in their own moving frame), as in Mur
 The gap is the distance between the two surfaces [m] (negative: penetration).
 """
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 import math
 
@@ -562,16 +563,25 @@ def fingertip_twist(
 
 def closure_residual(
     T_world_object: pin.SE3,
-    T_world_tip: pin.SE3,
+    T_world_tip: pin.SE3 | Sequence[pin.SE3],
     eta: np.ndarray,
     object_radius: float,
-    tip_radius: float,
-    gap: float = 0.0,
+    tip_radius: float | np.ndarray,
+    gap: float | np.ndarray = 0.0,
 ) -> np.ndarray:
     """Closure constraint (8) as a residual: log6((g_pf g_fo(η))⁻¹ g_po) [m, rad], zero when met.
 
-    T_world_object = g_po, T_world_tip = g_pf (palm = world frame); radii and gap [m].
+    T_world_object = g_po, T_world_tip = g_pf (palm = world frame); radii and gap [m]. For k
+    contacts: k tip poses, η (k, 5), r and gap scalars or (k,); the residuals (k, 6).
     """
-    T_object_tip = relative_pose(eta, object_radius, tip_radius, gap)
-    predicted = T_world_tip * T_object_tip.inverse()
-    return pin.log6(predicted.actInv(T_world_object)).vector
+    R_o_f, p_o_f = relative_poses(eta, object_radius, tip_radius, gap)
+    if R_o_f.ndim == 2:
+        return pin.log6(pin.SE3(R_o_f, p_o_f) * T_world_tip.actInv(T_world_object)).vector
+    if isinstance(T_world_tip, pin.SE3) or len(T_world_tip) != len(R_o_f):
+        raise InvalidInputError(f'one tip pose per contact: {len(R_o_f)} contacts', T_world_tip)
+    return np.array(
+        [
+            pin.log6(pin.SE3(R, p) * tip.actInv(T_world_object)).vector
+            for R, p, tip in zip(R_o_f, p_o_f, T_world_tip, strict=True)
+        ]
+    )

@@ -528,28 +528,23 @@ class FeasibilityChecker:
         ball `surface_kinematics.closure_residual` on each contact's patch), shape (k, 2)."""
         tips = fingertip_poses(self.hand, state.joint_positions)
         eta = np.asarray(state.contact_coordinates, dtype=float)
+        gaps = -np.asarray(state.penetration, dtype=float)
+        if self.is_ball:
+            residuals = closure_residual(
+                state.object_pose, tips, eta, self.config.ball_radius, self.hand.tip_radius, gaps
+            ).reshape(len(tips), 2, 3)
+            return np.sqrt(np.vecdot(residuals, residuals))
         patches = state.patches()
         out = np.zeros((len(tips), 2))
         for i, tip in enumerate(tips):
-            gap = -float(state.penetration[i])
-            if self.is_ball:
-                residual = closure_residual(
-                    state.object_pose,
-                    tip,
-                    eta[i],
-                    self.config.ball_radius,
-                    self.hand.tip_radius[i],
-                    gap=gap,
-                )
-            else:
-                residual = sk.closure_residual(
-                    state.object_pose,
-                    tip,
-                    eta[i],
-                    self.surface.patches[patches[i]],
-                    tip_surface(float(self.hand.tip_radius[i])).patches[0],
-                    gap=gap,
-                )
+            residual = sk.closure_residual(
+                state.object_pose,
+                tip,
+                eta[i],
+                self.surface.patches[patches[i]],
+                tip_surface(float(self.hand.tip_radius[i])).patches[0],
+                gap=float(gaps[i]),
+            )
             out[i] = np.linalg.norm(residual[:3]), np.linalg.norm(residual[3:])
         return out
 
