@@ -110,22 +110,17 @@ class Plotter:
         self.output = output
         self.notes = []
         self.written = []
-        decoded = {
-            topic: rec.Decoded(entries, self.notes, topic)
-            for topic, entries in raw.messages.items()
-        }
-        self.decoded = {t: d for t, d in decoded.items() if len(d)}
-        measured = self.decoded.get(rec.CONTACTS)
-        truth = self.decoded.get(rec.TRUTH_CONTACTS)
-        self.contacts = rec.contacts_series(measured) if measured else None
-        self.contacts_topic = rec.CONTACTS
-        if self.contacts is None and truth is not None:
-            self.contacts = rec.contacts_series(truth)
-            self.contacts_topic = rec.TRUTH_CONTACTS
-        pose_topic = rec.TRUTH_POSE if rec.TRUTH_POSE in self.decoded else rec.OBJECT_POSE
-        self.pose = (
-            rec.pose_series(self.decoded[pose_topic]) if pose_topic in self.decoded else None
-        )
+        self.decoded = rec.DecodedTopics(raw, self.notes)
+        # The measured contacts, else the ground truth's.
+        self.contacts, self.contacts_topic = None, rec.CONTACTS
+        for topic in (rec.CONTACTS, rec.TRUTH_CONTACTS):
+            self.contacts = rec.contacts_of(self.decoded, topic)
+            if self.contacts is not None:
+                self.contacts_topic = topic
+                break
+        self.truth_poses = rec.poses_of(self.decoded, rec.TRUTH_POSE)
+        # The object's pose: the ground truth, else the camera's.
+        self.pose = self.truth_poses or rec.poses_of(self.decoded, rec.OBJECT_POSE)
         self.model = self._model(model_file)
         self.is_ball = self.model.object.is_ball
         self.radius = self.model.object.radius  # R [m]; None for other shapes
@@ -458,22 +453,22 @@ class Plotter:
         """The object state estimate (/object/pose_estimate) and the raw camera (/object/pose)
         against the ground truth over time: the estimate's position and orientation error
         along each world axis with its ±2σ band (its covariance), the camera's error size."""
-        estimate = self.decoded.get(rec.OBJECT_POSE_ESTIMATE)
-        if estimate is None or rec.TRUTH_POSE not in self.decoded:
+        estimate = rec.estimates_of(self.decoded, rec.OBJECT_POSE_ESTIMATE)
+        if estimate is None or self.truth_poses is None:
             return self.skip(
                 'estimate error', 'no /object/pose_estimate with a ground-truth pose to compare'
             )
-        errors = rec.estimate_errors(estimate, self.decoded[rec.TRUTH_POSE])
+        errors = rec.estimate_errors(estimate, self.truth_poses)
         if errors is None:
             return self.skip('estimate error', 'no /object/pose_estimate messages')
         t, sigma = errors.times, errors.sigma
         position_error, orientation_error = errors.position, errors.orientation
         plt = _pyplot()
         fig, (ax_p, ax_o) = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
-        camera = self.decoded.get(rec.OBJECT_POSE)
+        camera = rec.poses_of(self.decoded, rec.OBJECT_POSE)
         if camera is not None:
-            t_cam, p_cam, q_cam = rec.pose_series(camera)
-            t_truth, p_truth, q_truth = rec.pose_series(self.decoded[rec.TRUTH_POSE])
+            t_cam, p_cam, q_cam = camera
+            t_truth, p_truth, q_truth = self.truth_poses
             at_camera = rec.index_at_or_after(t_truth, t_cam)
             p_ref, q_ref = p_truth[at_camera], q_truth[at_camera]
             ax_p.plot(
@@ -515,9 +510,9 @@ class Plotter:
 
     def _error_against_path(self):
         paths = self.decoded.get(rec.PATH)
-        if paths is None or rec.TRUTH_POSE not in self.decoded:
+        if paths is None or self.truth_poses is None:
             return None
-        t, positions, quats = rec.pose_series(self.decoded[rec.TRUTH_POSE])
+        t, positions, quats = self.truth_poses
         plans = sorted(
             (
                 (m.start_time.sec + 1e-9 * m.start_time.nanosec, m)

@@ -1,9 +1,13 @@
 """Read a recording (MCAP, as `cosam record` writes it) into numpy time series for plots.
 
 Streaming read with CRC checks, so a truncated or damaged file yields what precedes the damage
-(and says so); messages are decoded with mcap_ros2 from the schemas in the file.
+(and says so); messages are decoded with mcap_ros2 from the schemas in the file, each topic when
+it is first used (`DecodedTopics`). The tactile contacts, two streams at 1/T0 of three nested
+contacts each, are read as arrays straight from their bytes where every message has the same
+layout (`contacts_of`), checked against mcap_ros2's decoding of the first and the last.
 """
 
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 import struct
@@ -18,6 +22,7 @@ import zstandard
 
 from cosam_core.exceptions import InvalidInputError
 from cosam_ros import topics
+from cosam_ros.cdr import CDR_LITTLE_ENDIAN, ContactArrayLayout
 from cosam_ros.model import parse_model_message
 
 from .graph import CliError
@@ -147,6 +152,39 @@ class Decoded:
         return len(self.messages)
 
 
+class DecodedTopics(Mapping):
+    """topic -> `Decoded` of a `Raw` read, each topic decoded when first asked for (a figure
+    that is not drawn does not pay for its topics); a topic with no decodable message is
+    absent. Decoding notes go to `notes`."""
+
+    def __init__(self, raw: Raw, notes: list):
+        self.raw = raw
+        self.notes = notes
+        self._decoded: dict = {}
+
+    def _get(self, topic: str) -> Optional[Decoded]:
+        if topic not in self._decoded:
+            entries = self.raw.messages.get(topic)
+            decoded = Decoded(entries, self.notes, topic) if entries else None
+            self._decoded[topic] = decoded if decoded is not None and len(decoded) else None
+        return self._decoded[topic]
+
+    def __getitem__(self, topic: str) -> Decoded:
+        decoded = self._get(topic) if isinstance(topic, str) else None
+        if decoded is None:
+            raise KeyError(topic)
+        return decoded
+
+    def __contains__(self, topic) -> bool:
+        return isinstance(topic, str) and self._get(topic) is not None
+
+    def __iter__(self) -> Iterator[str]:
+        return iter([t for t in self.raw.messages if t in self])
+
+    def __len__(self) -> int:
+        return sum(1 for _ in self)
+
+
 @dataclass
 class Contacts:
     """Per-sample contact data, fingers in message order."""
@@ -187,6 +225,82 @@ def contacts_series(decoded: Decoded) -> Optional[Contacts]:
     return Contacts(times, fingers, eta, points, forces, touching)
 
 
+CONTACT_FIELDS = ('finger', 'in_contact', 'contact_coordinates', 'point_world', 'force_contact')
+CONTACT_ARRAY_SCHEMA = 'cosam_msgs/msg/ContactArray'
+
+
+def contacts_of(decoded: DecodedTopics, topic: str) -> Optional[Contacts]:
+    """The contact series of a ContactArray topic: `contacts_from_bytes` where it applies,
+    else `contacts_series` of its decoded messages; None if it has none of three contacts."""
+    entries = decoded.raw.messages.get(topic)
+    if not entries:
+        return None
+    fast = contacts_from_bytes(entries)
+    if fast is not None:
+        return fast
+    messages = decoded.get(topic)
+    return contacts_series(messages) if messages is not None else None
+
+
+def contacts_from_bytes(entries: list) -> Optional[Contacts]:
+    """`contacts_series` of ContactArray messages [(schema, log time [ns], CDR bytes)] read as
+    numpy columns of their bytes, or None where that does not apply: a schema other than this
+    package's ContactArray, messages of different lengths or layouts (frame id, number of
+    contacts), other than three contacts, or a first or last message that reads otherwise than
+    mcap_ros2 decodes it."""
+    layout = ContactArrayLayout(CONTACT_FIELDS)
+    rows = _equal_rows(entries, CONTACT_ARRAY_SCHEMA) if layout.known else None
+    if rows is None:
+        return None
+    first = entries[0][2]
+    try:
+        _, _, _, _, elements = layout.parse(first)
+    except (ValueError, struct.error):
+        return None
+    if len(elements) != 3:
+        return None
+    # Everything before the first contact but the stamp (4 + 8 bytes) and the sample number (8
+    # bytes just before the count) is the same in every message: the same layout.
+    start = 4 + elements[0][0]
+    fixed = np.concatenate([rows[:, 12 : start - 12], rows[:, start - 4 : start]], 1)
+    if np.any(fixed != fixed[0]):
+        return None
+
+    def column(offset: int, dtype: str, count: int = 1) -> np.ndarray:
+        size = np.dtype(dtype).itemsize * count
+        return rows[:, 4 + offset : 4 + offset + size].copy().view(dtype)
+
+    stamps = _stamps(rows, entries)
+    per_contact = [
+        [column(pos + o, dtype, n) for o, (dtype, n) in zip(offsets, _CONTACT_DTYPES, strict=True)]
+        for pos, offsets in elements
+    ]
+    finger, flag, eta, point, force = (np.stack(f, axis=1) for f in zip(*per_contact, strict=True))
+    contacts = Contacts(
+        stamps,
+        [int(f) for f in finger[0, :, 0]],
+        eta,
+        point,
+        force,
+        flag[..., 0] != 0,
+    )
+    reference = contacts_series(Decoded([entries[0], entries[-1]], [], CONTACT_ARRAY_SCHEMA))
+    ends = [0, len(entries) - 1]
+    if (
+        reference is None
+        or reference.fingers != contacts.fingers
+        or not all(
+            np.array_equal(getattr(reference, name), getattr(contacts, name)[ends])
+            for name in ('times', 'eta', 'points', 'forces', 'in_contact')
+        )
+    ):
+        return None
+    return contacts
+
+
+_CONTACT_DTYPES = (('u1', 1), ('u1', 1), ('<f8', 5), ('<f8', 3), ('<f8', 3))  # CONTACT_FIELDS
+
+
 def recorded_models(decoded: Optional[Decoded], notes: list) -> list:
     """[(node name, cosam_core.model.Model)] of the /cosam/model messages, first heard first,
     one per node; a message that does not hold a valid model is left out with a note."""
@@ -218,6 +332,115 @@ def pose_series(decoded: Decoded) -> tuple:
         ]
     ).reshape(-1, 4)
     return decoded.times, positions, quats
+
+
+def _pose_values(pose) -> list:
+    p, o = pose.position, pose.orientation
+    return [p.x, p.y, p.z, o.x, o.y, o.z, o.w]
+
+
+POSE_STAMPED_SCHEMA = 'geometry_msgs/msg/PoseStamped'
+POSE_WITH_COVARIANCE_SCHEMA = 'geometry_msgs/msg/PoseWithCovarianceStamped'
+
+
+def poses_of(decoded: 'DecodedTopics', topic: str) -> Optional[tuple]:
+    """`pose_series` of a PoseStamped topic, read from the bytes where that applies
+    (`stamped_doubles_from_bytes`); None without messages."""
+    entries = decoded.raw.messages.get(topic)
+    if not entries:
+        return None
+    fast = stamped_doubles_from_bytes(
+        entries, POSE_STAMPED_SCHEMA, 7, lambda m: _pose_values(m.pose)
+    )
+    if fast is not None:
+        times, values = fast
+        return times, values[:, 0:3], values[:, 3:7]
+    return pose_series(decoded[topic]) if topic in decoded else None
+
+
+def estimates_of(decoded: 'DecodedTopics', topic: str) -> Optional[tuple]:
+    """(times (N,) [s], positions (N, 3) [m], quaternions (N, 4) xyzw, covariances (N, 6, 6))
+    of a PoseWithCovarianceStamped topic (read from the bytes where that applies); None
+    without messages."""
+    entries = decoded.raw.messages.get(topic)
+    if not entries:
+        return None
+    fast = stamped_doubles_from_bytes(
+        entries,
+        POSE_WITH_COVARIANCE_SCHEMA,
+        43,
+        lambda m: _pose_values(m.pose.pose) + list(m.pose.covariance),
+    )
+    if fast is None:
+        if topic not in decoded:
+            return None
+        messages = decoded[topic]
+        times = messages.times
+        values = np.array(
+            [_pose_values(m.pose.pose) + list(m.pose.covariance) for m in messages.messages]
+        ).reshape(-1, 43)
+    else:
+        times, values = fast
+    return times, values[:, 0:3], values[:, 3:7], values[:, 7:43].reshape(-1, 6, 6)
+
+
+def stamped_doubles_from_bytes(
+    entries: list, schema_name: str, count: int, reference: Callable
+) -> Optional[tuple]:
+    """(times (N,) [s], values (N, count)) of messages [(schema, log time [ns], CDR bytes)] of
+    a std_msgs/Header followed by `count` float64 (PoseStamped: 7, PoseWithCovarianceStamped:
+    43), read as numpy columns of their bytes; `reference(msg)`: the values of a message as
+    mcap_ros2 decodes it, for the check. None where this does not apply: another schema,
+    messages of other lengths or frame ids, or a first or last message that reads otherwise
+    than mcap_ros2 decodes it."""
+    rows = _equal_rows(entries, schema_name)
+    if rows is None:
+        return None
+    length = int(rows[0, 12:16].view('<u4')[0])
+    start = 4 + 12 + length
+    start += -(start - 4) % 8
+    if rows.shape[1] != start + 8 * count or np.any(
+        rows[:, 12 : 16 + length] != rows[0, 12 : 16 + length]
+    ):
+        return None
+    values = rows[:, start:].copy().view('<f8')
+    times = _stamps(rows, entries)
+    ends = [0, len(entries) - 1]
+    check = Decoded([entries[0], entries[-1]], [], schema_name)
+    if len(check) != 2 or not np.array_equal(check.times, times[ends]):
+        return None
+    expected = np.array([reference(m) for m in check.messages], dtype=float)
+    if not np.array_equal(expected, values[ends], equal_nan=True):
+        return None
+    return times, values
+
+
+def _equal_rows(entries: list, schema_name: str) -> Optional[np.ndarray]:
+    """The messages' CDR bytes as rows (N, L) of uint8 when all are of the schema named
+    schema_name, little-endian CDR and L bytes long; else None."""
+    schema = entries[0][0]
+    if schema is None or schema.name != schema_name:
+        return None
+    length = len(entries[0][2])
+    if length < 16 or any(
+        e[0] is not schema and (e[0] is None or e[0].id != schema.id) or len(e[2]) != length
+        for e in entries
+    ):
+        return None
+    rows = np.frombuffer(b''.join(e[2] for e in entries), dtype=np.uint8).reshape(len(entries), -1)
+    if np.any(rows[:, 0:4] != np.frombuffer(CDR_LITTLE_ENDIAN, dtype=np.uint8)):
+        return None
+    return rows
+
+
+def _stamps(rows: np.ndarray, entries: list) -> np.ndarray:
+    """The header stamps [s] of CDR rows (`Decoded.times`: the log times from the first when
+    the stamps are all zero)."""
+    stamps = rows[:, 4:8].copy().view('<i4')[:, 0] + 1e-9 * rows[:, 8:12].copy().view('<u4')[:, 0]
+    if stamps.size and not np.any(stamps):
+        log_times = np.array([e[1] for e in entries], dtype=float)
+        stamps = 1e-9 * (log_times - log_times[0])
+    return stamps
 
 
 def index_at_or_after(series_times: np.ndarray, times: np.ndarray) -> np.ndarray:
@@ -255,35 +478,30 @@ class EstimateErrors:
         }
 
 
-def estimate_errors(estimate: Decoded, truth: Decoded) -> Optional[EstimateErrors]:
-    """The errors of /object/pose_estimate (PoseWithCovarianceStamped) against the ground
-    truth pose at the same (or the next recorded) time; None if either is empty."""
-    if not len(estimate) or not len(truth):
+def estimate_errors(estimate: Optional[tuple], truth: Optional[tuple]) -> Optional[EstimateErrors]:
+    """The errors of the object state estimate (`estimates_of` /object/pose_estimate) against
+    the ground truth pose (`poses_of`) at the same (or the next recorded) time; None if either
+    is missing or empty."""
+    if estimate is None or truth is None or not len(estimate[0]) or not len(truth[0]):
         return None
     import pinocchio as pin
 
-    t_truth, p_truth, q_truth = pose_series(truth)
-    index = index_at_or_after(t_truth, estimate.times)
-    poses = [m.pose.pose for m in estimate.messages]
-    p_est = np.array([[p.position.x, p.position.y, p.position.z] for p in poses])
+    t_est, p_est, q_est, covariance = estimate
+    t_truth, p_truth, q_truth = truth
+    index = index_at_or_after(t_truth, t_est)
 
     def rotation(x, y, z, w) -> np.ndarray:
         return pin.Quaternion(w, x, y, z).normalized().matrix()
 
     orientation = np.array(
         [
-            pin.log3(
-                rotation(p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w)
-                @ rotation(*q_truth[i]).T
-            )
-            for p, i in zip(poses, index, strict=True)
+            pin.log3(rotation(*q) @ rotation(*q_truth[i]).T)
+            for q, i in zip(q_est.tolist(), index, strict=True)
         ]
     )
-    variances = np.array(
-        [np.diag(np.reshape(m.pose.covariance, (6, 6))) for m in estimate.messages]
-    )
+    variances = np.diagonal(covariance, axis1=1, axis2=2)
     return EstimateErrors(
-        estimate.times, p_est - p_truth[index], orientation, np.sqrt(np.maximum(variances, 0.0))
+        t_est, p_est - p_truth[index], orientation, np.sqrt(np.maximum(variances, 0.0))
     )
 
 

@@ -384,11 +384,8 @@ def recording_metrics(mcap: Path) -> tuple:
     them); and the estimate's error summary (EstimateErrors.summary, or None)."""
     raw = rec.read_raw(mcap, (rec.TRUTH_CONTACTS, rec.TRUTH_POSE, rec.OBJECT_POSE_ESTIMATE))
     notes: list = []
-
-    def decoded(topic: str) -> rec.Decoded:
-        return rec.Decoded(raw.messages.get(topic, []), notes, topic)
-
-    contacts = decoded(rec.TRUTH_CONTACTS)
+    decoded = rec.DecodedTopics(raw, notes)
+    contacts = decoded.get(rec.TRUTH_CONTACTS, ())
     slip = friction_use = None
     if len(contacts) >= 2:
         speeds = np.array([[c.slip_speed for c in m.contacts] for m in contacts.messages])
@@ -396,7 +393,9 @@ def recording_metrics(mcap: Path) -> tuple:
         dt = np.diff(contacts.times)[:, None]
         slip = float(np.max(np.sum(0.5 * (speeds[1:] + speeds[:-1]) * dt, axis=0)))
         friction_use = float(np.max(uses))
-    errors = rec.estimate_errors(decoded(rec.OBJECT_POSE_ESTIMATE), decoded(rec.TRUTH_POSE))
+    errors = rec.estimate_errors(
+        rec.estimates_of(decoded, rec.OBJECT_POSE_ESTIMATE), rec.poses_of(decoded, rec.TRUTH_POSE)
+    )
     return slip, friction_use, (errors.summary() if errors is not None else None)
 
 
