@@ -24,7 +24,7 @@ planner:
     workspace_min: [-0.07, -0.07, 0.07]   # [m] (Example 1 moves the ball 60 mm along y)
     workspace_max: [0.07, 0.07, 0.23]     # [m]
     sampling_margin: 0.03          # [m]
-    ik_stride: 10
+    ik_stride: 20
     verify_stride: 4
     seed: 0
     start_lead: 0.1                # [s, sim]

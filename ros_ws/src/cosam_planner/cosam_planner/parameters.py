@@ -110,7 +110,7 @@ PARAMETERS = [
         0.5,
     ),
     ParameterSpec(
-        'ik_stride', 10, 'IK at every n-th sample of a path (interpolated between)', 1, 1000
+        'ik_stride', 20, 'IK at every n-th sample of a path (interpolated between)', 1, 1000
     ),
     ParameterSpec(
         'verify_stride', 4, 'closure (8) checked on every n-th sample of a path', 1, 1000

@@ -148,7 +148,7 @@ class PlannerConfig:
     goal_contact_samples: int = 30
     ik_tolerance: float = 1e-7
     ik_iterations: int = 30
-    ik_stride: int = 10
+    ik_stride: int = 20
     verify_stride: int = 4
     max_penetration: float = 0.002
     seed: int = 0
