@@ -198,6 +198,66 @@ def test_bad_inputs_are_reported_not_raised(checker):
     )
 
 
+def test_a_path_s_first_infeasible_sample_is_the_one_check_finds(checker):
+    """first_infeasible_sample checks the limits of all samples stacked: it reports the
+    sample and the violation that checking each in turn (check, no forces, the closure on every
+    stride-th and the last) reports first, whatever comes first."""
+    hand = checker.hand
+    good = grasp(checker)
+    j = hand.joint_names.index('finger2_distal')
+
+    def changed(**values) -> GraspState:
+        return dataclasses.replace(good, **values)
+
+    q_limit, q_closure, eta_latitude, q_nan = (good.joint_positions.copy() for _ in range(4))
+    q_limit[j] = hand.q_upper[j] + 0.01
+    q_closure[hand.joint_names.index('finger1_proximal')] += 0.01
+    eta_latitude = good.contact_coordinates.copy()
+    eta_latitude[2, 0] = 1.2  # beyond max_contact_latitude
+    q_nan[3] = np.nan
+    bad = {
+        'joint_limit': changed(joint_positions=q_limit),
+        'closure': changed(joint_positions=q_closure),
+        'contact_limit': changed(contact_coordinates=eta_latitude),
+        'not finite': changed(joint_positions=q_nan),
+        'shapes': changed(penetration=np.zeros(2)),
+        'collision': grasp(checker, center=[0.0, 0.0, 0.14]),
+    }
+    stride = 3
+
+    def one_by_one(states):
+        for k, state in enumerate(states):
+            closure = k % stride == 0 or k == len(states) - 1
+            result = checker.check(state, check_forces=False, check_closure=closure)
+            if not result.feasible:
+                return k, result
+        return None
+
+    assert checker.first_infeasible_sample([good] * 7, stride) is None
+    ticks, kinds = [], set()
+    for first in bad:
+        for second in bad:
+            for where in ((2, 5), (6, 3), (3, 3)):
+                states = [good] * 8
+                states[where[1]] = bad[second]
+                states[where[0]] = bad[first]
+                found = checker.first_infeasible_sample(states, stride, lambda: ticks.append(1))
+                expected = one_by_one(states)
+                if expected is None:  # the closure only, on samples it is not checked on
+                    assert found is None and {first, second} == {'closure'}
+                    continue
+                assert found is not None, (first, second, where)
+                assert found[0] == expected[0], (first, second, where)
+                assert str(found[1]) == str(expected[1]), (first, second, where)
+                kinds.add(found[1].kind)
+    assert kinds == {'joint_limit', 'closure', 'contact_limit', 'input', 'collision'}
+    assert ticks  # the budget's tick before each closure and collision check
+    # The closure is checked on the stride's samples only: an unchecked one passes.
+    states = [good] * 5
+    states[1] = bad['closure']
+    assert checker.first_infeasible_sample(states, stride) is None
+
+
 def test_obstacles_and_configs_are_validated():
     pose = pin.SE3.Identity()
     with pytest.raises(InvalidInputError):

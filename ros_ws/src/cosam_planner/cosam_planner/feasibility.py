@@ -24,7 +24,7 @@ Frames: world = palm frame (z up); the object frame has its origin at the object
 Units: SI, angles in radians (α_o in the units of its patch's chart).
 """
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 import threading
@@ -562,93 +562,12 @@ class FeasibilityChecker:
         were checked at the planning resolution already); warm_start: a Problem 1 result of a
         nearby configuration.
         """
-        hand, cfg = self.hand, self.config
-        k = hand.num_fingers
-        q = np.asarray(state.joint_positions, dtype=float)
-        eta = np.asarray(state.contact_coordinates, dtype=float)
-        F = np.asarray(state.object_wrench, dtype=float)
-        depth = np.asarray(state.penetration, dtype=float)
-        if (
-            q.shape != (hand.nq,)
-            or eta.shape != (k, 5)
-            or F.shape != (6,)
-            or (depth.shape != (k,))
-        ):
-            return FeasibilityResult(
-                False,
-                'input: shapes',
-                f'θ {q.shape}, η {eta.shape}, F {F.shape}, penetration {depth.shape}',
-            )
-        if not (
-            np.isfinite(q).all()
-            and np.isfinite(eta).all()
-            and np.isfinite(F).all()
-            and np.isfinite(depth).all()
-            and np.isfinite(state.object_pose.homogeneous).all()
-        ):
-            return FeasibilityResult(False, 'input: not finite', 'NaN or infinite values')
-        # Limits (7): joint positions, then the contacts on the object and on the tip cap.
-        tol = cfg.joint_limit_tolerance
-        outside = np.flatnonzero((q < hand.q_lower - tol) | (q > hand.q_upper + tol))
-        if outside.size:
-            j = int(outside[0])
-            return FeasibilityResult(
-                False,
-                f'joint_limit: {hand.joint_names[j]}',
-                f'{q[j]:.4f} rad outside [{hand.q_lower[j]:.4f}, {hand.q_upper[j]:.4f}]',
-            )
-        if not self.is_ball:
-            off = self._off_surface(eta, state.object_patches)
-            if off is not None:
-                return off
-        high = np.flatnonzero(np.abs(eta[:, 0]) > cfg.max_contact_latitude)
-        if self.is_ball and high.size:
-            i = int(high[0])
-            return FeasibilityResult(
-                False,
-                f'contact_limit: {hand.finger_names[i]} latitude',
-                f'|{eta[i, 0]:.4f}| rad > {cfg.max_contact_latitude:.4f} rad',
-            )
-        u, v = eta[:, 3], eta[:, 4]
-        tip_normals = np.column_stack([np.cos(u) * np.cos(v), np.cos(u) * np.sin(v), np.sin(u)])
-        angles = np.arccos(np.clip(np.sum(tip_normals * self._cap_axes, axis=1), -1.0, 1.0))
-        off = np.flatnonzero(angles > cfg.max_tip_contact_angle)
-        if off.size:
-            i = int(off[0])
-            return FeasibilityResult(
-                False,
-                f'contact_limit: {hand.finger_names[i]} tip',
-                f'contact {angles[i]:.3f} rad off the cap axis > {cfg.max_tip_contact_angle:.3f}',
-            )
-        # Closure (8): every finger's tip frame times g_fo(η) must give g_po.
-        if check_closure:
-            try:
-                residuals = self.closure_residuals(state)
-            except InvalidInputError as error:
-                return FeasibilityResult(False, 'closure: η', str(error))
-            for i, (position, rotation) in enumerate(residuals):
-                if position > cfg.closure_tolerance or (
-                    cfg.check_rotation_closure and rotation > cfg.closure_rotation_tolerance
-                ):
-                    return FeasibilityResult(
-                        False,
-                        f'closure: {hand.finger_names[i]}',
-                        f'residual {position * 1e3:.4f} mm, {rotation:.2e} rad (tolerance '
-                        f'{cfg.closure_tolerance * 1e3:.4f} mm, '
-                        f'{cfg.closure_rotation_tolerance:.1e} rad)',
-                    )
-        # Collisions, from the same MJCF.
-        if check_collisions:
-            found = self.scene.collisions(q, state.object_pose)
-            if found:
-                worst = found[0]
-                return FeasibilityResult(
-                    False,
-                    f'collision: {worst}',
-                    f'distance {worst.distance * 1e3:.2f} mm < clearance '
-                    f'{self.scene.clearance * 1e3:.2f} mm',
-                    collisions=tuple(found),
-                )
+        found = self._first_outside_limits([state])
+        if found is not None:
+            return found[1]
+        found = self._closure_and_collisions(state, check_closure, check_collisions)
+        if found is not None:
+            return found
         # Problem 1: eq. (1), (2), (4).
         result = None
         if check_forces:
@@ -668,6 +587,151 @@ class FeasibilityChecker:
                     grasp_forces=result,
                 )
         return FeasibilityResult(True, grasp_forces=result)
+
+    def first_infeasible_sample(
+        self,
+        states: Sequence[GraspState],
+        closure_stride: int = 1,
+        tick: Optional[Callable[[], None]] = None,
+    ) -> Optional[tuple[int, FeasibilityResult]]:
+        """The first of `states` that fails Definition 1 without the grasp forces, as `check`
+        would report it, and its index; None if all pass. The closure (8) is checked on every
+        closure_stride-th state and the last; the limits of all states at once; tick: called
+        before each state's closure and collision check (a planning budget's)."""
+        found = self._first_outside_limits(states)
+        end = found[0] if found is not None else len(states)
+        last = len(states) - 1
+        stride = max(1, closure_stride)
+        for k in range(end):
+            if tick is not None:
+                tick()
+            result = self._closure_and_collisions(
+                states[k], k % stride == 0 or k == last, check_collisions=True
+            )
+            if result is not None:
+                return k, result
+        return found
+
+    def _first_outside_limits(
+        self, states: Sequence[GraspState]
+    ) -> Optional[tuple[int, FeasibilityResult]]:
+        """The first of `states` with bad input (shapes, values not finite) or outside the
+        limits (7) (joints, then the contacts on the object and on the tip cap), with what
+        it violates; None if none is. The states' arrays are checked stacked."""
+        hand, cfg = self.hand, self.config
+        k = hand.num_fingers
+        count = len(states)
+        for i, state in enumerate(states):
+            shapes = (
+                np.shape(state.joint_positions),
+                np.shape(state.contact_coordinates),
+                np.shape(state.object_wrench),
+                np.shape(state.penetration),
+            )
+            if shapes != ((hand.nq,), (k, 5), (6,), (k,)):
+                count = i
+                q, eta, F, depth = shapes
+                shape_error = FeasibilityResult(
+                    False,
+                    'input: shapes',
+                    f'θ {q}, η {eta}, F {F}, penetration {depth}',
+                )
+                break
+        else:
+            shape_error = None
+        if count == 0:
+            return (0, shape_error) if shape_error is not None else None
+        states = states[:count]
+        q = np.array([s.joint_positions for s in states], dtype=float)
+        eta = np.array([s.contact_coordinates for s in states], dtype=float)
+        finite = (
+            np.isfinite(q).all(axis=1)
+            & np.isfinite(eta).all(axis=(1, 2))
+            & np.isfinite(np.array([s.object_wrench for s in states], dtype=float)).all(axis=1)
+            & np.isfinite(np.array([s.penetration for s in states], dtype=float)).all(axis=1)
+            & np.isfinite(np.array([s.object_pose.homogeneous for s in states])).all(axis=(1, 2))
+        )
+        tol = cfg.joint_limit_tolerance
+        with np.errstate(invalid='ignore'):
+            joints = (q < hand.q_lower - tol) | (q > hand.q_upper + tol)
+            latitude = np.abs(eta[:, :, 0]) > cfg.max_contact_latitude
+            u, v = eta[:, :, 3], eta[:, :, 4]
+            tip_normals = np.stack([np.cos(u) * np.cos(v), np.cos(u) * np.sin(v), np.sin(u)], -1)
+            angles = np.arccos(np.clip(np.vecdot(tip_normals, self._cap_axes), -1.0, 1.0))
+            cap = angles > cfg.max_tip_contact_angle
+        bad = ~finite | joints.any(axis=1) | cap.any(axis=1)
+        if self.is_ball:
+            bad |= latitude.any(axis=1)
+        for i in np.flatnonzero(bad).tolist() if self.is_ball else range(count):
+            if not finite[i]:
+                return i, FeasibilityResult(False, 'input: not finite', 'NaN or infinite values')
+            outside = np.flatnonzero(joints[i])
+            if outside.size:
+                j = int(outside[0])
+                return i, FeasibilityResult(
+                    False,
+                    f'joint_limit: {hand.joint_names[j]}',
+                    f'{q[i, j]:.4f} rad outside [{hand.q_lower[j]:.4f}, {hand.q_upper[j]:.4f}]',
+                )
+            if not self.is_ball:
+                off = self._off_surface(eta[i], states[i].object_patches)
+                if off is not None:
+                    return i, off
+            high = np.flatnonzero(latitude[i])
+            if self.is_ball and high.size:
+                f = int(high[0])
+                return i, FeasibilityResult(
+                    False,
+                    f'contact_limit: {hand.finger_names[f]} latitude',
+                    f'|{eta[i, f, 0]:.4f}| rad > {cfg.max_contact_latitude:.4f} rad',
+                )
+            off = np.flatnonzero(cap[i])
+            if off.size:
+                f = int(off[0])
+                return i, FeasibilityResult(
+                    False,
+                    f'contact_limit: {hand.finger_names[f]} tip',
+                    f'contact {angles[i, f]:.3f} rad off the cap axis > '
+                    f'{cfg.max_tip_contact_angle:.3f}',
+                )
+        return (count, shape_error) if shape_error is not None else None
+
+    def _closure_and_collisions(
+        self, state: GraspState, check_closure: bool, check_collisions: bool
+    ) -> Optional[FeasibilityResult]:
+        """What state violates of the closure (8) and the clearance (collisions from the same
+        MJCF), in that order; None if neither (or neither is checked)."""
+        hand, cfg = self.hand, self.config
+        if check_closure:
+            try:
+                residuals = self.closure_residuals(state)
+            except InvalidInputError as error:
+                return FeasibilityResult(False, 'closure: η', str(error))
+            for i, (position, rotation) in enumerate(residuals):
+                if position > cfg.closure_tolerance or (
+                    cfg.check_rotation_closure and rotation > cfg.closure_rotation_tolerance
+                ):
+                    return FeasibilityResult(
+                        False,
+                        f'closure: {hand.finger_names[i]}',
+                        f'residual {position * 1e3:.4f} mm, {rotation:.2e} rad (tolerance '
+                        f'{cfg.closure_tolerance * 1e3:.4f} mm, '
+                        f'{cfg.closure_rotation_tolerance:.1e} rad)',
+                    )
+        if check_collisions:
+            found = self.scene.collisions(
+                np.asarray(state.joint_positions, dtype=float), state.object_pose
+            )
+            if found:
+                worst = found[0]
+                return FeasibilityResult(
+                    False,
+                    f'collision: {worst}',
+                    f'distance {worst.distance * 1e3:.2f} mm < clearance '
+                    f'{self.scene.clearance * 1e3:.2f} mm',
+                    collisions=tuple(found),
+                )
+        return None
 
     def _off_surface(
         self, eta: np.ndarray, object_patches: Optional[tuple]

@@ -389,15 +389,14 @@ class PathTiming:
             stretch *= ratio * SLOW_DOWN_MARGIN
         else:
             raise ValueError(f'joint speeds stay {ratio:.2f} × over the limit')
-        stride = self.config.verify_stride
-        for k, state in enumerate(states):
-            if budget is not None:
-                budget.tick_sampling()
-            result = self.checker.check(
-                state, check_forces=False, check_closure=(k % stride == 0 or k == len(states) - 1)
-            )
-            if not result.feasible:
-                raise ValueError(f'sample {k} of {len(states)} is not feasible: {result}')
+        found = self.checker.first_infeasible_sample(
+            states,
+            self.config.verify_stride,
+            budget.tick_sampling if budget is not None else None,
+        )
+        if found is not None:
+            k, result = found
+            raise ValueError(f'sample {k} of {len(states)} is not feasible: {result}')
         if self.contacts.ball:
             quality = contact_triangle_quality(
                 np.array([s.contact_coordinates[:, 0:2] for s in states]), self.radius
