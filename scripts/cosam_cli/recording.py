@@ -117,12 +117,22 @@ def _stamp(header) -> float:
     return header.stamp.sec + 1e-9 * header.stamp.nanosec
 
 
+def series_times(stamps: np.ndarray, log_times: list) -> np.ndarray:
+    """The times [s] of a topic's messages: their header stamps, or where every stamp is zero
+    (a message without a header, a publisher that leaves it unset) the log times [ns] from the
+    first."""
+    if stamps.size and not np.any(stamps):
+        return 1e-9 * (np.array(log_times, dtype=float) - log_times[0])
+    return stamps
+
+
 class Decoded:
     """Messages of one topic decoded with mcap_ros2; `times` [s] from the header stamps (log
     times, from the first, when the stamps are all zero)."""
 
     def __init__(self, entries: list, notes: list, topic: str):
         self.messages, log_times = [], []
+        self.times = np.zeros(0)
         factory = DecoderFactory()
         decoders = {}
         for schema, log_time, data in entries:
@@ -144,9 +154,7 @@ class Decoded:
         stamps = np.array(
             [_stamp(m.header) if hasattr(m, 'header') else 0.0 for m in self.messages]
         )
-        if stamps.size and not np.any(stamps):
-            stamps = 1e-9 * (np.array(log_times, dtype=float) - log_times[0])
-        self.times = stamps
+        self.times = series_times(stamps, log_times)
 
     def __len__(self) -> int:
         return len(self.messages)
@@ -225,7 +233,14 @@ def contacts_series(decoded: Decoded) -> Optional[Contacts]:
     return Contacts(times, fingers, eta, points, forces, touching)
 
 
-CONTACT_FIELDS = ('finger', 'in_contact', 'contact_coordinates', 'point_world', 'force_contact')
+# The Contact fields the series takes, with their element type and count.
+CONTACT_FIELDS = {
+    'finger': ('u1', 1),
+    'in_contact': ('u1', 1),
+    'contact_coordinates': ('<f8', 5),
+    'point_world': ('<f8', 3),
+    'force_contact': ('<f8', 3),
+}
 CONTACT_ARRAY_SCHEMA = 'cosam_msgs/msg/ContactArray'
 
 
@@ -248,7 +263,9 @@ def contacts_from_bytes(entries: list) -> Optional[Contacts]:
     package's ContactArray, messages of different lengths or layouts (frame id, number of
     contacts), other than three contacts, or a first or last message that reads otherwise than
     mcap_ros2 decodes it."""
-    layout = ContactArrayLayout(CONTACT_FIELDS)
+    if not entries:
+        return None
+    layout = ContactArrayLayout(tuple(CONTACT_FIELDS))
     rows = _equal_rows(entries, CONTACT_ARRAY_SCHEMA) if layout.known else None
     if rows is None:
         return None
@@ -259,10 +276,11 @@ def contacts_from_bytes(entries: list) -> Optional[Contacts]:
         return None
     if len(elements) != 3:
         return None
-    # Everything before the first contact but the stamp (4 + 8 bytes) and the sample number (8
-    # bytes just before the count) is the same in every message: the same layout.
+    # The same frame id and number of contacts in every message: the same layout (the stamp,
+    # the sample number and the alignment padding, which rclpy leaves unset, may differ).
+    length = int(rows[0, 12:16].view('<u4')[0])
     start = 4 + elements[0][0]
-    fixed = np.concatenate([rows[:, 12 : start - 12], rows[:, start - 4 : start]], 1)
+    fixed = np.concatenate([rows[:, 12 : 16 + length], rows[:, start - 4 : start]], 1)
     if np.any(fixed != fixed[0]):
         return None
 
@@ -272,7 +290,10 @@ def contacts_from_bytes(entries: list) -> Optional[Contacts]:
 
     stamps = _stamps(rows, entries)
     per_contact = [
-        [column(pos + o, dtype, n) for o, (dtype, n) in zip(offsets, _CONTACT_DTYPES, strict=True)]
+        [
+            column(pos + o, dtype, n)
+            for o, (dtype, n) in zip(offsets, CONTACT_FIELDS.values(), strict=True)
+        ]
         for pos, offsets in elements
     ]
     finger, flag, eta, point, force = (np.stack(f, axis=1) for f in zip(*per_contact, strict=True))
@@ -290,15 +311,12 @@ def contacts_from_bytes(entries: list) -> Optional[Contacts]:
         reference is None
         or reference.fingers != contacts.fingers
         or not all(
-            np.array_equal(getattr(reference, name), getattr(contacts, name)[ends])
+            np.array_equal(getattr(reference, name), getattr(contacts, name)[ends], equal_nan=True)
             for name in ('times', 'eta', 'points', 'forces', 'in_contact')
         )
     ):
         return None
     return contacts
-
-
-_CONTACT_DTYPES = (('u1', 1), ('u1', 1), ('<f8', 5), ('<f8', 3), ('<f8', 3))  # CONTACT_FIELDS
 
 
 def recorded_models(decoded: Optional[Decoded], notes: list) -> list:
@@ -317,33 +335,26 @@ def recorded_models(decoded: Optional[Decoded], notes: list) -> list:
 
 def pose_series(decoded: Decoded) -> tuple:
     """(times (N,) [s], positions (N, 3) [m], quaternions (N, 4) xyzw)."""
-    positions = np.array(
-        [[m.pose.position.x, m.pose.position.y, m.pose.position.z] for m in decoded.messages]
-    ).reshape(-1, 3)
-    quats = np.array(
-        [
-            [
-                m.pose.orientation.x,
-                m.pose.orientation.y,
-                m.pose.orientation.z,
-                m.pose.orientation.w,
-            ]
-            for m in decoded.messages
-        ]
-    ).reshape(-1, 4)
-    return decoded.times, positions, quats
+    values = np.array([_pose_values(m.pose) for m in decoded.messages]).reshape(-1, 7)
+    return decoded.times, values[:, 0:3], values[:, 3:7]
 
 
 def _pose_values(pose) -> list:
+    """[x, y, z, qx, qy, qz, qw] of a geometry_msgs/Pose (as decoded)."""
     p, o = pose.position, pose.orientation
     return [p.x, p.y, p.z, o.x, o.y, o.z, o.w]
+
+
+def _estimate_values(msg) -> list:
+    """The pose's 7 values and the 36 of the covariance of a PoseWithCovarianceStamped."""
+    return _pose_values(msg.pose.pose) + list(msg.pose.covariance)
 
 
 POSE_STAMPED_SCHEMA = 'geometry_msgs/msg/PoseStamped'
 POSE_WITH_COVARIANCE_SCHEMA = 'geometry_msgs/msg/PoseWithCovarianceStamped'
 
 
-def poses_of(decoded: 'DecodedTopics', topic: str) -> Optional[tuple]:
+def poses_of(decoded: DecodedTopics, topic: str) -> Optional[tuple]:
     """`pose_series` of a PoseStamped topic, read from the bytes where that applies
     (`stamped_doubles_from_bytes`); None without messages."""
     entries = decoded.raw.messages.get(topic)
@@ -358,7 +369,7 @@ def poses_of(decoded: 'DecodedTopics', topic: str) -> Optional[tuple]:
     return pose_series(decoded[topic]) if topic in decoded else None
 
 
-def estimates_of(decoded: 'DecodedTopics', topic: str) -> Optional[tuple]:
+def estimates_of(decoded: DecodedTopics, topic: str) -> Optional[tuple]:
     """(times (N,) [s], positions (N, 3) [m], quaternions (N, 4) xyzw, covariances (N, 6, 6))
     of a PoseWithCovarianceStamped topic (read from the bytes where that applies); None
     without messages."""
@@ -369,16 +380,14 @@ def estimates_of(decoded: 'DecodedTopics', topic: str) -> Optional[tuple]:
         entries,
         POSE_WITH_COVARIANCE_SCHEMA,
         43,
-        lambda m: _pose_values(m.pose.pose) + list(m.pose.covariance),
+        _estimate_values,
     )
     if fast is None:
         if topic not in decoded:
             return None
         messages = decoded[topic]
         times = messages.times
-        values = np.array(
-            [_pose_values(m.pose.pose) + list(m.pose.covariance) for m in messages.messages]
-        ).reshape(-1, 43)
+        values = np.array([_estimate_values(m) for m in messages.messages]).reshape(-1, 43)
     else:
         times, values = fast
     return times, values[:, 0:3], values[:, 3:7], values[:, 7:43].reshape(-1, 6, 6)
@@ -418,6 +427,8 @@ def stamped_doubles_from_bytes(
 def _equal_rows(entries: list, schema_name: str) -> Optional[np.ndarray]:
     """The messages' CDR bytes as rows (N, L) of uint8 when all are of the schema named
     schema_name, little-endian CDR and L bytes long; else None."""
+    if not entries:
+        return None
     schema = entries[0][0]
     if schema is None or schema.name != schema_name:
         return None
@@ -437,10 +448,7 @@ def _stamps(rows: np.ndarray, entries: list) -> np.ndarray:
     """The header stamps [s] of CDR rows (`Decoded.times`: the log times from the first when
     the stamps are all zero)."""
     stamps = rows[:, 4:8].copy().view('<i4')[:, 0] + 1e-9 * rows[:, 8:12].copy().view('<u4')[:, 0]
-    if stamps.size and not np.any(stamps):
-        log_times = np.array([e[1] for e in entries], dtype=float)
-        stamps = 1e-9 * (log_times - log_times[0])
-    return stamps
+    return series_times(stamps, [e[1] for e in entries])
 
 
 def index_at_or_after(series_times: np.ndarray, times: np.ndarray) -> np.ndarray:

@@ -1,6 +1,7 @@
 """Definition 1: the feasibility check, each constraint made to fail on purpose."""
 
 import dataclasses
+import functools
 
 import mujoco
 import numpy as np
@@ -198,31 +199,62 @@ def test_bad_inputs_are_reported_not_raised(checker):
     )
 
 
-def test_a_path_s_first_infeasible_sample_is_the_one_check_finds(checker):
+def egg_checker_and_grasp() -> tuple:
+    """A checker of the egg (another shape than the ball) in scene_obstacle and its grasp of
+    models.SHAPE_GRASPS at the §5 start."""
+    obj, eta, patches = models.SHAPE_GRASPS['egg']
+    model = models.MODEL.with_overrides({'object': obj})
+    egg = FeasibilityChecker(
+        models.hand(),
+        CollisionScene('scene_obstacle', object_model=model.object),
+        FeasibilityConfig(model=model),
+    )
+    pose = models.ball_pose(models.SECTION5_BALL_START)
+    q = grasp_configuration(egg.hand, pose, egg.surface, eta, object_patches=np.array(patches))
+    return egg, measured_state(egg, pose, q)
+
+
+@pytest.mark.parametrize('shape', ['ball', 'egg'])
+def test_a_path_s_first_infeasible_sample_is_the_one_check_finds(checker, shape):
     """first_infeasible_sample checks the limits of all samples stacked: it reports the
     sample and the violation that checking each in turn (check, no forces, the closure on every
-    stride-th and the last) reports first, whatever comes first."""
+    stride-th and the last) reports first, whatever comes first, also where one sample
+    violates two constraints."""
+    if shape == 'ball':
+        good = grasp(checker)
+    else:
+        checker, good = egg_checker_and_grasp()
+    assert checker.check(good, check_forces=False).feasible
     hand = checker.hand
-    good = grasp(checker)
     j = hand.joint_names.index('finger2_distal')
 
-    def changed(**values) -> GraspState:
-        return dataclasses.replace(good, **values)
+    def changed(state: GraspState = good, **values) -> GraspState:
+        return dataclasses.replace(state, **values)
 
-    q_limit, q_closure, eta_latitude, q_nan = (good.joint_positions.copy() for _ in range(4))
+    q_limit, q_closure, q_nan = (good.joint_positions.copy() for _ in range(3))
     q_limit[j] = hand.q_upper[j] + 0.01
     q_closure[hand.joint_names.index('finger1_proximal')] += 0.01
-    eta_latitude = good.contact_coordinates.copy()
-    eta_latitude[2, 0] = 1.2  # beyond max_contact_latitude
     q_nan[3] = np.nan
+    eta_off = good.contact_coordinates.copy()
+    if shape == 'ball':
+        eta_off[2, 0] = 1.2  # beyond max_contact_latitude
+    else:
+        eta_off[2, 0] = 2.0  # off the ellipsoid's chart (latitude > 90°)
     bad = {
         'joint_limit': changed(joint_positions=q_limit),
         'closure': changed(joint_positions=q_closure),
-        'contact_limit': changed(contact_coordinates=eta_latitude),
+        'contact_limit': changed(contact_coordinates=eta_off),
         'not finite': changed(joint_positions=q_nan),
         'shapes': changed(penetration=np.zeros(2)),
-        'collision': grasp(checker, center=[0.0, 0.0, 0.14]),
+        'collision': dataclasses.replace(
+            good, object_pose=models.ball_pose([0.0, 0.0, 0.14])
+        ),  # the object in the obstacle (and off the tips: closure fails too)
+        'nan and joint limit': changed(joint_positions=np.where(np.isnan(q_nan), np.nan, q_limit)),
+        'limit and contact': changed(joint_positions=q_limit, contact_coordinates=eta_off),
     }
+    for name, state in bad.items():
+        result = checker.check(state, check_forces=False)
+        assert not result.feasible, name
     stride = 3
 
     def one_by_one(states):
@@ -234,14 +266,16 @@ def test_a_path_s_first_infeasible_sample_is_the_one_check_finds(checker):
         return None
 
     assert checker.first_infeasible_sample([good] * 7, stride) is None
-    ticks, kinds = [], set()
+    kinds = set()
     for first in bad:
         for second in bad:
-            for where in ((2, 5), (6, 3), (3, 3)):
+            for where in ((2, 5), (6, 3), (0, 4)):
                 states = [good] * 8
                 states[where[1]] = bad[second]
                 states[where[0]] = bad[first]
-                found = checker.first_infeasible_sample(states, stride, lambda: ticks.append(1))
+                ticks = []
+                tick = functools.partial(ticks.append, 1)
+                found = checker.first_infeasible_sample(states, stride, tick)
                 expected = one_by_one(states)
                 if expected is None:  # the closure only, on samples it is not checked on
                     assert found is None and {first, second} == {'closure'}
@@ -249,9 +283,11 @@ def test_a_path_s_first_infeasible_sample_is_the_one_check_finds(checker):
                 assert found is not None, (first, second, where)
                 assert found[0] == expected[0], (first, second, where)
                 assert str(found[1]) == str(expected[1]), (first, second, where)
+                # The budget's tick first and before each further sample's closure and
+                # collision check, up to the one found.
+                assert 1 <= len(ticks) <= found[0] + 1, (first, second, where)
                 kinds.add(found[1].kind)
     assert kinds == {'joint_limit', 'closure', 'contact_limit', 'input', 'collision'}
-    assert ticks  # the budget's tick before each closure and collision check
     # The closure is checked on the stride's samples only: an unchecked one passes.
     states = [good] * 5
     states[1] = bad['closure']

@@ -25,15 +25,18 @@ def schema(type_name: str, schema_id: int = 1) -> Schema:
     )
 
 
-def contact_entries(rng: np.random.Generator, frame_id: str = 'world') -> list:
-    """(schema, log time [ns], CDR bytes) of COUNT ContactArrays of three contacts."""
+def contact_entries(
+    rng: np.random.Generator, frame_id: str = 'world', fingers=(1, 2, 3), stamped: bool = True
+) -> list:
+    """(schema, log time [ns], CDR bytes) of COUNT ContactArrays, one contact per finger."""
     s = schema(rec.CONTACT_ARRAY_SCHEMA)
     entries = []
     for k in range(COUNT):
         msg = ContactArray(sample=k)
-        msg.header.stamp.sec, msg.header.stamp.nanosec = k // 500, (k % 500) * 2_000_000
+        if stamped:
+            msg.header.stamp.sec, msg.header.stamp.nanosec = k // 500, (k % 500) * 2_000_000
         msg.header.frame_id = frame_id
-        for finger in (1, 2, 3):
+        for finger in fingers:
             c = Contact(finger=finger, in_contact=bool(rng.random() < 0.8))
             c.contact_coordinates = rng.normal(size=5).tolist()
             c.point_world.x, c.point_world.y, c.point_world.z = rng.normal(size=3)
@@ -74,20 +77,45 @@ def assert_same_contacts(a: rec.Contacts, b: rec.Contacts) -> None:
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
 
 
-def test_contacts_from_bytes_are_the_decoded_contacts():
-    entries = contact_entries(np.random.default_rng(1))
+def with_padding(data: bytes, frame_id: str, fill: int) -> bytes:
+    """The message's bytes with its alignment padding after the frame id set to `fill`."""
+    end = 16 + len(frame_id) + 1  # encapsulation, stamp, length, the string and its NUL
+    padding = -(end - 4) % 8
+    return data[:end] + bytes([fill]) * padding + data[end + padding :]
+
+
+@pytest.mark.parametrize('frame_id', ['', 'w', 'world', 'object_frame'])
+@pytest.mark.parametrize('stamped', [True, False])
+def test_contacts_from_bytes_are_the_decoded_contacts(frame_id, stamped):
+    rng = np.random.default_rng(1)
+    entries = contact_entries(rng, frame_id, stamped=stamped)
+    # Padding bytes as they come (rclpy leaves them unset): they may differ between messages.
+    entries = [(sc, t, with_padding(d, frame_id, i % 256)) for i, (sc, t, d) in enumerate(entries)]
     fast = rec.contacts_from_bytes(entries)
     assert fast is not None and fast.eta.shape == (COUNT, 3, 5)
-    assert_same_contacts(fast, rec.contacts_series(rec.Decoded(entries, [], 'contacts')))
+    expected = rec.contacts_series(rec.Decoded(entries, [], 'contacts'))
+    assert_same_contacts(fast, expected)
     assert np.any(fast.in_contact) and not np.all(fast.in_contact)
+    if not stamped:  # all stamps zero: the log times from the first
+        np.testing.assert_allclose(fast.times, 1e-9 * np.arange(COUNT))
 
 
-@pytest.mark.parametrize('change', ['frame_id', 'two_contacts', 'schema'])
+@pytest.mark.parametrize(
+    'change', ['frame_id', 'same_length_frame_id', 'two_contacts', 'all_two_contacts', 'schema']
+)
 def test_contacts_of_other_layouts_are_decoded(change):
     rng = np.random.default_rng(2)
     entries = contact_entries(rng)
     if change == 'frame_id':  # one message longer: each is decoded on its own
         entries[-1] = contact_entries(rng, frame_id='world_longer')[-1]
+    elif change == 'same_length_frame_id':
+        entries[5] = contact_entries(rng, frame_id='wrldx')[5]
+    elif change == 'all_two_contacts':  # the same layout, but not three contacts
+        entries = contact_entries(rng, fingers=(1, 2))
+        assert rec.contacts_from_bytes(entries) is None
+        topics = decoded_topics('/hand/contacts', entries)
+        assert rec.contacts_of(topics, '/hand/contacts') is None
+        return
     elif change == 'two_contacts':
         msg = ContactArray(sample=99, contacts=[Contact(finger=1), Contact(finger=2)])
         entries.append((entries[0][0], 5000, serialize_message(msg)))
@@ -116,13 +144,14 @@ def test_poses_and_estimates_from_bytes_are_the_decoded_ones():
         )
         is None  # a reference that reads otherwise: left to the decoding
     )
-    t, p, q, covariance = rec.estimates_of(decoded_topics('/e', estimates), '/e')
-    decoded = rec.Decoded(estimates, [], 'e').messages
-    np.testing.assert_array_equal(t, rec.Decoded(estimates, [], 'e').times)
-    np.testing.assert_array_equal(
-        p[-1], [getattr(decoded[-1].pose.pose.position, a) for a in 'xyz']
+    fast = rec.estimates_of(decoded_topics('/e', estimates), '/e')
+    decoded = rec.Decoded(estimates, [], 'e')
+    values = np.array(
+        [rec._pose_values(m.pose.pose) + list(m.pose.covariance) for m in decoded.messages]
     )
-    np.testing.assert_array_equal(covariance[5], np.reshape(decoded[5].pose.covariance, (6, 6)))
+    expected = (decoded.times, values[:, 0:3], values[:, 3:7], values[:, 7:].reshape(-1, 6, 6))
+    for a, b in zip(fast, expected, strict=True):
+        np.testing.assert_array_equal(a, b)
     # One message of another frame id: every message decoded, the same series.
     estimates[3] = (estimates[3][0], 3, serialize_message(PoseWithCovarianceStamped()))
     assert (

@@ -576,6 +576,8 @@ def closure_residual(
     """
     R_o_f, p_o_f = relative_poses(eta, object_radius, tip_radius, gap)
     if R_o_f.ndim == 2:
+        if not isinstance(T_world_tip, pin.SE3):
+            raise InvalidInputError('one contact: one tip pose', T_world_tip)
         return pin.log6(pin.SE3(R_o_f, p_o_f) * T_world_tip.actInv(T_world_object)).vector
     if isinstance(T_world_tip, pin.SE3) or len(T_world_tip) != len(R_o_f):
         raise InvalidInputError(f'one tip pose per contact: {len(R_o_f)} contacts', T_world_tip)

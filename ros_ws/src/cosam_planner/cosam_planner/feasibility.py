@@ -597,13 +597,16 @@ class FeasibilityChecker:
         """The first of `states` that fails Definition 1 without the grasp forces, as `check`
         would report it, and its index; None if all pass. The closure (8) is checked on every
         closure_stride-th state and the last; the limits of all states at once; tick: called
-        before each state's closure and collision check (a planning budget's)."""
+        first and before each further state's closure and collision check (a planning
+        budget's: it raises to stop)."""
+        if tick is not None:
+            tick()
         found = self._first_outside_limits(states)
         end = found[0] if found is not None else len(states)
         last = len(states) - 1
         stride = max(1, closure_stride)
         for k in range(end):
-            if tick is not None:
+            if tick is not None and k > 0:
                 tick()
             result = self._closure_and_collisions(
                 states[k], k % stride == 0 or k == last, check_collisions=True

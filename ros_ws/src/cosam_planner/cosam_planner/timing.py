@@ -186,7 +186,7 @@ def _rolled_along(
     """η (k, 5) rolled from eta by the contact steps (k, 2) [rad]: classical Runge–Kutta steps
     of at most ROLLING_STEP on rolling_contact_rates; radii: the shrunk ball's (k,) [m];
     raises InvalidInputError where a rate is undefined (a chart pole)."""
-    n = max(1, math.ceil(float(np.max(np.abs(steps))) / ROLLING_STEP))
+    n = max(1, math.ceil(float(np.max(np.abs(steps), initial=0.0)) / ROLLING_STEP))
 
     def rate(e: np.ndarray) -> np.ndarray:
         return rolling_contact_rates(e, steps, 0.0, radii, tip_radius)
