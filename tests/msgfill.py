@@ -9,6 +9,8 @@ import re
 
 import numpy as np
 
+from cosam_msgs.msg import GraspConfiguration, GraspPath
+
 _BOUNDED = re.compile(r'^(.*)\[(\d+)\]$')
 _INTS = {
     'int8',
@@ -100,3 +102,29 @@ def messages_equal(a, b) -> bool:
         elif va != vb:
             return False
     return True
+
+
+def random_grasp_path(
+    rng: np.random.Generator, count: int, frame_id: str, patches: list
+) -> GraspPath:
+    """A cosam_msgs/GraspPath of `count` configurations of random values (unit quaternions),
+    the hand's twelve joint names; patches: the object patches of the configurations in turn
+    (empty: none)."""
+    msg = GraspPath(path_id=int(rng.integers(1, 1000)), sample_period=0.002, contacts_free=True)
+    msg.header.frame_id = frame_id
+    msg.start_time.sec, msg.start_time.nanosec = 2, 4_000_000
+    msg.joint_names = [f'finger{i}_joint{j}' for i in range(1, 4) for j in range(4)]
+    for k in range(count):
+        c = GraspConfiguration()
+        p, o = c.object_pose.position, c.object_pose.orientation
+        p.x, p.y, p.z = rng.normal(size=3)
+        q = rng.normal(size=4)
+        o.x, o.y, o.z, o.w = q / np.linalg.norm(q)
+        c.contact_coordinates = rng.normal(size=15).tolist()
+        c.joint_positions = rng.normal(size=12).tolist()
+        w = c.object_wrench
+        w.force.x, w.force.y, w.force.z = rng.normal(size=3)
+        w.torque.x, w.torque.y, w.torque.z = rng.normal(size=3)
+        c.object_patches = patches[k % len(patches)] if patches else []
+        msg.configurations.append(c)
+    return msg

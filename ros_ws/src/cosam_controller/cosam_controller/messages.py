@@ -25,11 +25,11 @@ from cosam_msgs.msg import (
 from cosam_ros.cdr import CdrCursor, CheckedReader
 from cosam_ros.conversions import (
     TactileReadings,
-    nanoseconds,
     sample_from_nanoseconds,
-    se3_from_pose,
+    se3_from_position_quaternion,
     tactile_readings,
 )
+from cosam_ros.grasp_path import PathReading, path_reading
 
 
 @dataclass(frozen=True)
@@ -94,47 +94,44 @@ def grasp_forces_of(output) -> GraspForcesOutput:
     )
 
 
-def desired_path(msg: GraspPath, sample_period_ns: int, joint_names: list) -> DesiredPath:
-    """A GraspPath message as a DesiredPath; InvalidInputError when it does not fit this graph.
+def desired_path(
+    path: PathReading | GraspPath, sample_period_ns: int, joint_names: list
+) -> DesiredPath:
+    """A GraspPath (its message, or its `PathReading` from the bytes) as a DesiredPath;
+    InvalidInputError when it does not fit this graph.
 
     The path must be sampled at this graph's T0 and name the hand's joints; its start time is
     rounded to the nearest control sample. Each configuration's object patches (empty: patch 0
     for every finger) become the path's `object_patches` (None when all are 0).
     """
-    period_ns = int(round(msg.sample_period * 1e9))
+    if isinstance(path, GraspPath):
+        path = path_reading(path)
+    period_ns = int(round(path.sample_period * 1e9))
     if period_ns != sample_period_ns:
         raise InvalidInputError(
-            f'path sampled at {msg.sample_period} s, the graph runs at {sample_period_ns * 1e-9} s'
+            f'path sampled at {path.sample_period} s, the graph runs at '
+            f'{sample_period_ns * 1e-9} s'
         )
-    if not msg.configurations:
+    if not len(path.poses):
         raise InvalidInputError('path has no configurations')
-    if list(msg.joint_names) != list(joint_names):
+    if list(path.joint_names) != list(joint_names):
         raise InvalidInputError('path joint names do not match the hand')
-    start_sample = int(round(nanoseconds(msg.start_time) / sample_period_ns))
-    poses, etas, thetas, wrenches, patches = [], [], [], [], []
-    for c in msg.configurations:
-        poses.append(se3_from_pose(c.object_pose))
-        eta = np.asarray(c.contact_coordinates, dtype=float)
-        theta = np.asarray(c.joint_positions, dtype=float)
+    start_sample = int(round(path.start_ns / sample_period_ns))
+    for eta, theta in zip(path.contact_coordinates, path.joint_positions, strict=True):
         if eta.size != 15 or theta.size != len(joint_names):
             raise InvalidInputError('path configuration has the wrong number of coordinates')
-        etas.append(eta.reshape(3, 5))
-        thetas.append(theta)
-        w = c.object_wrench
-        wrenches.append([w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z])
-        patches.append(list(c.object_patches) or [0] * 3)  # empty: patch 0 each (ball)
-        if len(patches[-1]) != 3:
-            raise InvalidInputError(
-                f'path configuration names {len(patches[-1])} object patches, not 3'
-            )
+    patches = [list(p) or [0] * 3 for p in path.object_patches]  # empty: patch 0 each (ball)
+    if any(len(p) != 3 for p in patches):
+        count = next(len(p) for p in patches if len(p) != 3)
+        raise InvalidInputError(f'path configuration names {count} object patches, not 3')
     return DesiredPath(
-        int(msg.path_id),
+        path.path_id,
         start_sample,
-        poses,
-        np.array(etas),
-        np.array(thetas),
-        np.array(wrenches),
-        contacts_free=bool(msg.contacts_free),
+        [se3_from_position_quaternion(pose[0:3], pose[3:7]) for pose in path.poses],
+        np.array(path.contact_coordinates).reshape(-1, 3, 5),
+        np.array(path.joint_positions),
+        path.wrenches,
+        contacts_free=path.contacts_free,
         object_patches=None if not any(map(any, patches)) else patches,
     )
 

@@ -59,6 +59,7 @@ from cosam_ros.conversions import (
     time_from_sample,
 )
 from cosam_ros.events import publisher_events, subscription_events
+from cosam_ros.grasp_path import GraspPathReader, PathReading
 from cosam_ros.intra_process import IntraProcessBus, IntraProcessPublisher
 from cosam_ros.main import run
 from cosam_ros.model import ModelAgreement, declare_model
@@ -215,7 +216,14 @@ class ControllerNode(Node):
                 topics.INPUT_QOS,
                 reader=BlockOutputReader(msg_type, self.period_ns).read,
             )
-        self.subscribe_input(GraspPath, topics.PATH, self._on_path, topics.LATCHED_QOS)
+        # The path raw: its 1/T0 configurations read as arrays (cosam_ros.grasp_path).
+        self.subscribe_input(
+            GraspPath,
+            topics.PATH,
+            self._on_path,
+            topics.LATCHED_QOS,
+            reader=GraspPathReader().read,
+        )
         # The joint states raw: the positions read straight from the bytes when they name the
         # hand's joints in its order (else the message, for measured_grasp to sort or refuse).
         self.subscribe_input(
@@ -365,7 +373,7 @@ class ControllerNode(Node):
         sample = self._sample_of(msg)
         (self.sync if name in self.UPSTREAM else self.sensors).add(name, sample, msg)
 
-    def _on_path(self, msg: GraspPath) -> None:
+    def _on_path(self, msg: PathReading) -> None:
         try:
             path = desired_path(msg, self.period_ns, self.joint_names)
             patches = len(self.object_surface.patches)
