@@ -121,9 +121,9 @@ def desired_path(
         if eta.size != 15 or theta.size != len(joint_names):
             raise InvalidInputError('path configuration has the wrong number of coordinates')
     patches = [list(p) or [0] * 3 for p in path.object_patches]  # empty: patch 0 each (ball)
-    if any(len(p) != 3 for p in patches):
-        count = next(len(p) for p in patches if len(p) != 3)
-        raise InvalidInputError(f'path configuration names {count} object patches, not 3')
+    for p in patches:
+        if len(p) != 3:
+            raise InvalidInputError(f'path configuration names {len(p)} object patches, not 3')
     return DesiredPath(
         path.path_id,
         start_sample,

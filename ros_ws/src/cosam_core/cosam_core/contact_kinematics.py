@@ -575,15 +575,14 @@ def closure_residual(
     contacts: k tip poses, η (k, 5), r and gap scalars or (k,); the residuals (k, 6).
     """
     R_o_f, p_o_f = relative_poses(eta, object_radius, tip_radius, gap)
-    if R_o_f.ndim == 2:
-        if not isinstance(T_world_tip, pin.SE3):
-            raise InvalidInputError('one contact: one tip pose', T_world_tip)
-        return pin.log6(pin.SE3(R_o_f, p_o_f) * T_world_tip.actInv(T_world_object)).vector
-    if isinstance(T_world_tip, pin.SE3) or len(T_world_tip) != len(R_o_f):
-        raise InvalidInputError(f'one tip pose per contact: {len(R_o_f)} contacts', T_world_tip)
-    return np.array(
+    one = R_o_f.ndim == 2
+    tips = (T_world_tip,) if one and isinstance(T_world_tip, pin.SE3) else T_world_tip
+    if isinstance(tips, pin.SE3) or len(tips) != (1 if one else len(R_o_f)):
+        raise InvalidInputError('one tip pose per contact', T_world_tip)
+    residuals = np.array(
         [
             pin.log6(pin.SE3(R, p) * tip.actInv(T_world_object)).vector
-            for R, p, tip in zip(R_o_f, p_o_f, T_world_tip, strict=True)
+            for R, p, tip in zip(R_o_f.reshape(-1, 3, 3), p_o_f.reshape(-1, 3), tips, strict=True)
         ]
     )
+    return residuals[0] if one else residuals
