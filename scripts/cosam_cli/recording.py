@@ -22,7 +22,7 @@ import zstandard
 
 from cosam_core.exceptions import InvalidInputError
 from cosam_ros import topics
-from cosam_ros.cdr import CDR_LITTLE_ENDIAN, ContactArrayLayout
+from cosam_ros.cdr import CDR_LITTLE_ENDIAN, CdrCursor, ContactArrayLayout
 from cosam_ros.model import parse_model_message
 
 from .graph import CliError
@@ -266,22 +266,20 @@ def contacts_from_bytes(entries: list) -> Optional[Contacts]:
     if not entries:
         return None
     layout = ContactArrayLayout(tuple(CONTACT_FIELDS))
-    rows = _equal_rows(entries, CONTACT_ARRAY_SCHEMA) if layout.known else None
-    if rows is None:
+    equal = _equal_rows(entries, CONTACT_ARRAY_SCHEMA) if layout.known else None
+    if equal is None:
         return None
-    first = entries[0][2]
+    rows, _ = equal
     try:
-        _, _, _, _, elements = layout.parse(first)
+        _, _, _, _, elements = layout.parse(entries[0][2])
     except (ValueError, struct.error):
         return None
     if len(elements) != 3:
         return None
-    # The same frame id and number of contacts in every message: the same layout (the stamp,
-    # the sample number and the alignment padding, which rclpy leaves unset, may differ).
-    length = int(rows[0, 12:16].view('<u4')[0])
+    # The same number of contacts in every message too: the same layout (the sample number and
+    # the alignment padding before it, which rclpy leaves unset, may differ).
     start = 4 + elements[0][0]
-    fixed = np.concatenate([rows[:, 12 : 16 + length], rows[:, start - 4 : start]], 1)
-    if np.any(fixed != fixed[0]):
+    if np.any(rows[:, start - 4 : start] != rows[0, start - 4 : start]):
         return None
 
     def column(offset: int, dtype: str, count: int = 1) -> np.ndarray:
@@ -402,15 +400,12 @@ def stamped_doubles_from_bytes(
     mcap_ros2 decodes it, for the check. None where this does not apply: another schema,
     messages of other lengths or frame ids, or a first or last message that reads otherwise
     than mcap_ros2 decodes it."""
-    rows = _equal_rows(entries, schema_name)
-    if rows is None:
+    equal = _equal_rows(entries, schema_name)
+    if equal is None:
         return None
-    length = int(rows[0, 12:16].view('<u4')[0])
-    start = 4 + 12 + length
-    start += -(start - 4) % 8
-    if rows.shape[1] != start + 8 * count or np.any(
-        rows[:, 12 : 16 + length] != rows[0, 12 : 16 + length]
-    ):
+    rows, header_end = equal
+    start = header_end + -(header_end - 4) % 8  # the float64 aligned in the payload
+    if rows.shape[1] != start + 8 * count:
         return None
     values = rows[:, start:].copy().view('<f8')
     times = _stamps(rows, entries)
@@ -424,9 +419,10 @@ def stamped_doubles_from_bytes(
     return times, values
 
 
-def _equal_rows(entries: list, schema_name: str) -> Optional[np.ndarray]:
-    """The messages' CDR bytes as rows (N, L) of uint8 when all are of the schema named
-    schema_name, little-endian CDR and L bytes long; else None."""
+def _equal_rows(entries: list, schema_name: str) -> Optional[tuple]:
+    """(rows, header end): the messages' CDR bytes as rows (N, L) of uint8 and the offset just
+    after their std_msgs/Header's frame id, when all are of the schema named schema_name,
+    little-endian CDR, L bytes long and of the same frame id; else None."""
     if not entries:
         return None
     schema = entries[0][0]
@@ -438,10 +434,19 @@ def _equal_rows(entries: list, schema_name: str) -> Optional[np.ndarray]:
         for e in entries
     ):
         return None
-    rows = np.frombuffer(b''.join(e[2] for e in entries), dtype=np.uint8).reshape(len(entries), -1)
-    if np.any(rows[:, 0:4] != np.frombuffer(CDR_LITTLE_ENDIAN, dtype=np.uint8)):
+    try:
+        cursor = CdrCursor(entries[0][2])
+        cursor.stamp_ns()
+        cursor.string()
+    except (ValueError, struct.error, UnicodeDecodeError):
         return None
-    return rows
+    header_end = 4 + cursor.pos
+    rows = np.frombuffer(b''.join(e[2] for e in entries), dtype=np.uint8).reshape(len(entries), -1)
+    # The encapsulation, and the frame id with its length (the stamps between them differ).
+    same = np.concatenate([rows[:, 0:4], rows[:, 12:header_end]], axis=1)
+    if np.any(same != same[0]) or bytes(rows[0, 0:4]) != CDR_LITTLE_ENDIAN:
+        return None
+    return rows, header_end
 
 
 def _stamps(rows: np.ndarray, entries: list) -> np.ndarray:
