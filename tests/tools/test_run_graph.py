@@ -86,6 +86,7 @@ FIGURES = (
 SUCCEEDED = 3  # cosam_msgs/ManipulationStatus.SUCCEEDED
 TOLERANCE = 1e-4  # [m] 0.1 mm: the scene's markers against the simulator's geoms
 SCENE_WINDOW = 10_000_000  # [ns] simulated: the inputs a scene array may have been made of
+SCENE_INPUTS = ('/hand/joint_states', '/sim/ground_truth/object_pose', '/hand/contacts')
 SCENE_CONFIG = scenario.NODES[scenario.VIEWER].config  # the parameter file the run script gives it
 
 
@@ -298,15 +299,18 @@ def check_scene(decoded: dict) -> None:
         if a.markers[0].action != Marker.DELETEALL
     )
     assert all(m.header.frame_id == 'world' for a in arrays for m in a.markers)
-    # Every whole array whose inputs are in the recording: the first one can be made before
-    # the recorder's subscriptions are matched (on a loaded machine: at 14 ms, the first
-    # recorded joint state at 54 ms).
+    # Every whole array whose inputs are in the recording: the scene takes the newest sample of
+    # each input, at most SCENE_WINDOW older than its clock, so the recording must hold each
+    # input from SCENE_WINDOW before the array's stamp on. The first array can be made before
+    # the recorder's subscriptions are matched (once: a whole array at 12 ms of contacts from
+    # 10 ms or so, the first recorded at 16 ms).
+    inputs = [decoded[t] for t in SCENE_INPUTS]
+    recorded_from = max(stamp_ns(messages[0]) for messages in inputs)
     checkable = [
         a
         for a in whole
-        if near(decoded['/hand/joint_states'], stamp_ns(a.markers[0]))
-        and near(decoded['/sim/ground_truth/object_pose'], stamp_ns(a.markers[0]))
-        and near(decoded['/hand/contacts'], stamp_ns(a.markers[0]))
+        if stamp_ns(a.markers[0]) - SCENE_WINDOW >= recorded_from
+        and all(near(messages, stamp_ns(a.markers[0])) for messages in inputs)
     ]
     assert len(checkable) >= len(whole) - 1 >= 2, (len(whole), len(checkable))
     for array in checkable:
