@@ -1,12 +1,14 @@
 """One controller node in this process (tier 2): bad measurements are refused by name, the
 sample is not answered, and the node carries on (the node on the camera pose alone,
-object_pose_source camera, and on the object state estimate); a node with the egg as the
+object_pose_source camera, on the object state estimate, and on the estimate another node
+publishes); a node with the egg as the
 model's object measures its grasp on the egg's surface."""
 
 import math
 
 from geometry_msgs.msg import PoseStamped, TwistStamped
 import numpy as np
+import pinocchio as pin
 import pytest
 import rclpy
 from rclpy.serialization import deserialize_message
@@ -18,6 +20,8 @@ from cosam_controller.object_motion_generator import ObjectMotionGeneratorNode
 from cosam_core.exceptions import InvalidInputError
 from cosam_core.model import dump_model
 from cosam_msgs.msg import Contact, ContactArray, GraspConfiguration, GraspPath
+from cosam_ros.cdr import StampedPose
+from cosam_ros.conversions import pose_values, se3_as_sent
 from cosam_sim.simulation import HandSimulation, SimulationConfig
 from graphutil import JOINTS
 import models
@@ -167,6 +171,44 @@ def test_the_estimating_node_keeps_good_camera_frames_and_refuses_bad_ones_by_na
         assert node._frames[3].translation[2] == pytest.approx(0.09)
     finally:
         node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def test_the_other_nodes_take_the_pose_of_the_estimate_and_refuse_a_bad_one_by_name():
+    """object_pose_source estimate in separate processes: object_motion_generator runs the
+    estimator; contact_motion_generator runs none and takes the pose of sample k from
+    /object/pose_estimate (an input of k, no camera frame), computing on the pose the message
+    carries exactly as the estimating node computes on its estimate (se3_as_sent); an
+    estimate in another frame is refused with one line and the sample not answered."""
+    rclpy.init()
+    estimating = ObjectMotionGeneratorNode()
+    node = ContactMotionGeneratorNode()
+    try:
+        assert estimating.estimating and not estimating.follows_estimate
+        assert node.follows_estimate and not node.estimating
+        assert not hasattr(node, 'tracker')
+        assert 'estimate' in node.sensors.store and 'pose' not in node.sensors.store
+        subscribed = {s.topic_name for s in node.subscriptions}
+        assert '/object/pose_estimate' in subscribed and '/object/pose' not in subscribed
+        T = pin.SE3(pin.rpy.rpyToMatrix(0.3, -0.2, 1.1), np.array([0.01, -0.02, 0.09]))
+        values = pose_values(T)
+        estimate = StampedPose(7 * 2_000_000, 'world', values[0:3], values[3:7])
+        sample = inputs()
+        del sample['pose']
+        measured = node.measured_grasp({**sample, 'estimate': estimate})
+        expected = se3_as_sent(T)
+        assert np.array_equal(measured.T_world_object.homogeneous, expected.homogeneous)
+        assert np.allclose(expected.homogeneous, T.homogeneous, atol=1e-15)
+        published = []
+        node.publisher.publish = published.append
+        wrong = StampedPose(estimate.stamp_ns, 'camera', estimate.position, estimate.quaternion)
+        with pytest.raises(InvalidInputError, match="frame 'camera'"):
+            node.measured_grasp({**sample, 'estimate': wrong})
+        node._on_sensors(7, {**sample, 'estimate': wrong})
+        assert published == [] and node.path is None
+    finally:
+        node.destroy_node()
+        estimating.destroy_node()
         rclpy.try_shutdown()
 
 

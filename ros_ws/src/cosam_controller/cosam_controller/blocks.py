@@ -351,9 +351,9 @@ class MeasuredGrasp:
     rates and eq. (9) work on;
     kinematics: the fingertips' forward kinematics of q (poses, Jacobians, g_ext), computed
     once for every block of the sample (`cosam_core.hand_model.fingertip_kinematics`);
-    covariance: (6, 6) of T_world_object when it is an estimate (`ObjectPoseTracker`), else
-    None. The arrays are read-only: the nodes of one process share one grasp
-    (cosam_controller.composed).
+    estimate: the object state estimate (`ObjectPoseTracker`: its pose and covariance (6, 6))
+    when T_world_object is that pose as /object/pose_estimate carries it, else None. The
+    arrays are read-only: the nodes of one process share one grasp (cosam_controller.composed).
     """
 
     q: np.ndarray
@@ -365,7 +365,7 @@ class MeasuredGrasp:
     eta: np.ndarray
     gaps: np.ndarray
     kinematics: Optional[FingertipKinematics] = field(default=None, repr=False)
-    covariance: Optional[np.ndarray] = field(default=None, repr=False)
+    estimate: Optional[PoseEstimate] = field(default=None, repr=False)
     contacts: Optional[TipContacts] = field(default=None, repr=False)
     _rotations: Optional[np.ndarray] = field(default=None, repr=False)
 
@@ -379,11 +379,11 @@ class MeasuredGrasp:
         forces: np.ndarray,
         in_contact: np.ndarray,
         kinematics: Optional[FingertipKinematics] = None,
-        covariance: Optional[np.ndarray] = None,
+        estimate: Optional[PoseEstimate] = None,
         previous: Optional[TipContacts] = None,
     ) -> 'MeasuredGrasp':
-        """Contact geometry from forward kinematics and the object pose (the camera's or the
-        estimate of `ObjectPoseTracker`, with its covariance); forces from the tactile sensors.
+        """Contact geometry from forward kinematics and the object pose (the camera's, or that
+        of the `estimate` of `ObjectPoseTracker`); forces from the tactile sensors.
 
         object_surface: the object's `Surface` (the shared model's `object.surface()`). Each
         tip sphere's contact on it is the inverse of eq. (8)
@@ -426,7 +426,7 @@ class MeasuredGrasp:
             etas,
             gaps,
             kinematics,
-            covariance,
+            estimate,
             contacts=contacts,
         )
 

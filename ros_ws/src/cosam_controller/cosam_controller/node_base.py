@@ -7,7 +7,12 @@ inputs of k are in, before the upstream outputs of k come (in separate processes
 while the upstream blocks compute). The object pose is the object state estimator's
 (`object_pose_source` estimate: blocks.ObjectPoseTracker, stepped once a sample in the
 measured-grasp step; camera frames are fed to it as they arrive, each at its capture sample)
-or the newest camera frame at k (`camera`). A node never mixes samples; when an
+or the newest camera frame at k (`camera`). The estimator runs once a sample: in the composed
+process in the shared measured grasp, in separate processes in object_motion_generator
+(`RUNS_ESTIMATOR`), which publishes it on /object/pose_estimate, and the other nodes take the
+pose of k from there, an input of k like the others; every node computes on the pose as that
+message carries it (`cosam_ros.conversions.se3_as_sent`), so both layouts compute alike bit for
+bit. A node never mixes samples; when an
 input of k is missing it does not answer k (the simulator then holds the last command).
 Without a path it holds the object where it first saw it. The object and the grasp limits
 come from the shared model (`model_file`, cosam_ros.model); a node that hears another with a
@@ -19,7 +24,7 @@ import functools
 import math
 from typing import Optional
 
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -39,13 +44,14 @@ from cosam_core.screws import low_pass_pose
 from cosam_msgs.msg import ContactArray, GraspPath
 from cosam_ros import topics
 from cosam_ros.cdr import (
-    CameraPose,
     CameraPoseReader,
     JointPositions,
     JointPositionsReader,
+    PoseEstimateReader,
+    StampedPose,
     TactileReader,
-    camera_pose,
     joint_state_reading,
+    stamped_pose,
 )
 from cosam_ros.conversions import (
     TactileReadings,
@@ -53,6 +59,7 @@ from cosam_ros.conversions import (
     pose_from_se3,
     sample_from_nanoseconds,
     sample_from_time,
+    se3_as_sent,
     se3_from_pose,
     se3_from_position_quaternion,
     tactile_readings,
@@ -140,6 +147,9 @@ class ControllerNode(Node):
 
     # Upstream block outputs needed for a sample: {name: (message type, topic)}.
     UPSTREAM: dict = {}
+    # In separate processes, the node that steps the object state estimator and publishes it
+    # (object_motion_generator, which uses it in eq. (12)); the others read it.
+    RUNS_ESTIMATOR = False
 
     def __init__(self, name: str, parameters: list, bus: Optional[IntraProcessBus] = None):
         """bus: shared by the nodes of one process (cosam_controller.composed); None: every
@@ -159,10 +169,15 @@ class ControllerNode(Node):
         self.model_agreement = ModelAgreement(self, self.model)
         self.joint_names = list(self.hand.joint_names)
         self.path: Optional[DesiredPath] = None
-        self.estimating = self.params['object_pose_source'] == 'estimate'
+        on_estimate = self.params['object_pose_source'] == 'estimate'
+        # One estimator a sample: the composed process shares the measured grasp.
+        self.estimating = on_estimate and (bus is not None or self.RUNS_ESTIMATOR)
+        self.follows_estimate = on_estimate and not self.estimating
         self._frame_period, self._latency = frame_period, latency
         sensors = {'contacts': None}
-        if self.estimating:
+        if self.follows_estimate:
+            sensors['estimate'] = None  # the estimate of k itself
+        elif self.estimating:
             # The estimate needs no frame at a sample: frames go to the estimator as they come.
             self.tracker = ObjectPoseTracker(
                 self.model,
@@ -191,14 +206,24 @@ class ControllerNode(Node):
         )
         self._vision_filter = self.params['vision_filter_time_constant']
         self._filtered: Optional[tuple] = None  # (stamp [ns], filtered pose) of the newest
-        # The camera frames raw: stamp, frame id and pose read straight from the bytes.
-        self.subscribe_input(
-            PoseStamped,
-            topics.OBJECT_POSE,
-            self._on_pose,
-            topics.INPUT_QOS,
-            reader=CameraPoseReader().read,
-        )
+        if self.follows_estimate:
+            # The estimate's pose raw (its covariance is the estimator's business).
+            self.subscribe_input(
+                PoseWithCovarianceStamped,
+                topics.OBJECT_POSE_ESTIMATE,
+                lambda m: self._add('estimate', m),
+                topics.INPUT_QOS,
+                reader=PoseEstimateReader().read,
+            )
+        else:
+            # The camera frames raw: stamp, frame id and pose read straight from the bytes.
+            self.subscribe_input(
+                PoseStamped,
+                topics.OBJECT_POSE,
+                self._on_pose,
+                topics.INPUT_QOS,
+                reader=CameraPoseReader().read,
+            )
         # The contacts raw: the nine forces and three flags read straight from the bytes.
         self.subscribe_input(
             ContactArray,
@@ -285,14 +310,14 @@ class ControllerNode(Node):
 
     # -- inputs --------------------------------------------------------------------------
 
-    def _on_pose(self, msg: CameraPose | PoseStamped) -> None:
-        """A camera frame: read from its bytes (`CameraPose`), or a PoseStamped."""
+    def _on_pose(self, msg: StampedPose | PoseStamped) -> None:
+        """A camera frame: read from its bytes (`StampedPose`), or a PoseStamped."""
         if self.estimating:
-            self._on_frame(msg if isinstance(msg, CameraPose) else camera_pose(msg))
+            self._on_frame(msg if isinstance(msg, StampedPose) else stamped_pose(msg))
         else:
-            self._on_camera_pose(msg.message if isinstance(msg, CameraPose) else msg)
+            self._on_camera_pose(msg.message if isinstance(msg, StampedPose) else msg)
 
-    def _on_frame(self, frame: CameraPose) -> None:
+    def _on_frame(self, frame: StampedPose) -> None:
         """A camera frame for the estimator, kept under its capture sample until a sample
         takes it; a bad one is refused here with one line. A sample that waited for the
         first frame is computed when it comes."""
@@ -365,7 +390,7 @@ class ControllerNode(Node):
         """The control sample k an input is stamped with (−1: not a sample instant)."""
         if isinstance(msg, BlockOutput):
             return msg.sample
-        if isinstance(msg, (TactileReadings, JointPositions, CameraPose)):
+        if isinstance(msg, (TactileReadings, JointPositions, StampedPose)):
             return sample_from_nanoseconds(msg.stamp_ns, self.period_ns)
         return sample_from_time(msg.header.stamp, self.period_ns)
 
@@ -484,12 +509,21 @@ class ControllerNode(Node):
         forces, in_contact = contact_forces(inputs['contacts'])
         if self.estimating:
             return self._estimated_grasp(inputs, q, forces, in_contact)
-        pose = inputs['pose']
-        if pose.header.frame_id != topics.WORLD_FRAME:
+        if self.follows_estimate:
+            estimate = inputs['estimate']
+            frame_id = estimate.frame_id
+        else:
+            pose = inputs['pose']
+            frame_id = pose.header.frame_id
+        if frame_id != topics.WORLD_FRAME:
             raise InvalidInputError(
-                f'object pose in frame {pose.header.frame_id!r}, expected {topics.WORLD_FRAME!r}'
+                f'object pose in frame {frame_id!r}, expected {topics.WORLD_FRAME!r}'
             )
-        T_world_object = se3_from_pose(pose.pose)
+        T_world_object = (
+            se3_from_position_quaternion(estimate.position, estimate.quaternion)
+            if self.follows_estimate
+            else se3_from_pose(pose.pose)
+        )
         grasp = MeasuredGrasp.from_measurements(
             self.hand,
             q,
@@ -516,12 +550,12 @@ class ControllerNode(Node):
         grasp = MeasuredGrasp.from_measurements(
             self.hand,
             q,
-            estimate.T_world_object,
+            se3_as_sent(estimate.T_world_object),  # the pose the other nodes read
             self.object_surface,
             forces,
             in_contact,
             kinematics=kinematics,
-            covariance=estimate.covariance,
+            estimate=estimate,
             previous=self._last_contacts,
         )
         self._last_contacts = grasp.contacts

@@ -1,6 +1,7 @@
 """Object motion generator node: V_po^d(k) by eq. (12) (see blocks.ObjectMotionGenerator) from
 g_po^m(k), which it also publishes when it is the object state estimate (/object/pose_estimate,
-the node being the one that uses it in eq. (12))."""
+the node being the one that uses it in eq. (12)); in separate processes it is the node that
+runs the estimator, and the other controller nodes take the estimate from that topic."""
 
 from geometry_msgs.msg import PoseWithCovarianceStamped, TwistStamped
 
@@ -29,6 +30,8 @@ PARAMETERS = [
 class ObjectMotionGeneratorNode(ControllerNode):
     """Publishes the desired object twist of every sample on /cosam/object_twist."""
 
+    RUNS_ESTIMATOR = True
+
     def __init__(self, bus=None):
         super().__init__('object_motion_generator', PARAMETERS, bus)
         p = self.params
@@ -51,11 +54,13 @@ class ObjectMotionGeneratorNode(ControllerNode):
 
     def compute(self, k, inputs, grasp, path):
         stamp = sample_stamp(k, self.period_ns)
-        if self.estimate_publisher is not None and grasp.covariance is not None:
+        estimate = grasp.estimate
+        if self.estimate_publisher is not None and estimate is not None:
+            # Before the twist: in separate processes the other nodes wait for it.
             self.publish_after_command(
                 self.estimate_publisher,
                 lambda: self.estimate_writer.serialize(
-                    grasp.T_world_object, grasp.covariance, *stamp
+                    estimate.T_world_object, estimate.covariance, *stamp
                 ),
             )
         twist = self.block.step(k, grasp.T_world_object, path)

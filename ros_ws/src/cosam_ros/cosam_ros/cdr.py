@@ -16,7 +16,7 @@ import importlib
 import struct
 from typing import Optional
 
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 import numpy as np
 from rclpy.serialization import deserialize_message
 
@@ -241,9 +241,10 @@ class CheckedReader:
 
 
 @dataclass(frozen=True)
-class CameraPose:
-    """What a node takes of a geometry_msgs/PoseStamped (a camera frame): its stamp [ns], frame
-    id and the pose's position (3,) [m] and quaternion (4,) (x, y, z, w), unchecked
+class StampedPose:
+    """What a node takes of a geometry_msgs/PoseStamped (a camera frame) or of the pose of a
+    PoseWithCovarianceStamped (the object state estimate): its stamp [ns], frame id and the
+    pose's position (3,) [m] and quaternion (4,) (x, y, z, w), unchecked
     (`cosam_ros.conversions.se3_from_position_quaternion` checks them)."""
 
     stamp_ns: int
@@ -253,7 +254,7 @@ class CameraPose:
 
     def __eq__(self, other) -> bool:
         return (
-            isinstance(other, CameraPose)
+            isinstance(other, StampedPose)
             and (self.stamp_ns, self.frame_id) == (other.stamp_ns, other.frame_id)
             and np.array_equal(self.position, other.position, equal_nan=True)
             and np.array_equal(self.quaternion, other.quaternion, equal_nan=True)
@@ -272,10 +273,11 @@ class CameraPose:
         return msg
 
 
-def camera_pose(msg: PoseStamped) -> CameraPose:
-    """The `CameraPose` of a PoseStamped message."""
-    p, o = msg.pose.position, msg.pose.orientation
-    return CameraPose(
+def stamped_pose(msg: PoseStamped | PoseWithCovarianceStamped) -> StampedPose:
+    """The `StampedPose` of a PoseStamped or PoseWithCovarianceStamped message."""
+    pose = msg.pose.pose if isinstance(msg, PoseWithCovarianceStamped) else msg.pose
+    p, o = pose.position, pose.orientation
+    return StampedPose(
         nanoseconds(msg.header.stamp),
         msg.header.frame_id,
         np.array([p.x, p.y, p.z]),
@@ -284,21 +286,29 @@ def camera_pose(msg: PoseStamped) -> CameraPose:
 
 
 class CameraPoseReader(CheckedReader):
-    """`CameraPose`s straight from the CDR bytes of PoseStamped messages (a raw subscription):
+    """`StampedPose`s straight from the CDR bytes of PoseStamped messages (a raw subscription):
     rclpy's deserialisation builds the message, its header, stamp, pose, point and quaternion in
     Python; every controller node takes one a sample."""
 
     msg_type = PoseStamped
 
-    def _parse(self, data: bytes) -> CameraPose:
+    def _parse(self, data: bytes) -> StampedPose:
+        # A PoseWithCovarianceStamped begins as a PoseStamped does: header, then the pose.
         cursor = CdrCursor(data)
         stamp = cursor.stamp_ns()
         frame_id = cursor.string()
         values = cursor.float64s(7)
-        return CameraPose(stamp, frame_id, values[0:3], values[3:7])
+        return StampedPose(stamp, frame_id, values[0:3], values[3:7])
 
-    def _from_message(self, msg: PoseStamped) -> CameraPose:
-        return camera_pose(msg)
+    def _from_message(self, msg: PoseStamped) -> StampedPose:
+        return stamped_pose(msg)
+
+
+class PoseEstimateReader(CameraPoseReader):
+    """The pose of PoseWithCovarianceStamped messages (the object state estimate) as
+    `StampedPose`s straight from their CDR bytes; the covariance after it is not read."""
+
+    msg_type = PoseWithCovarianceStamped
 
 
 class TactileReader(CheckedReader):

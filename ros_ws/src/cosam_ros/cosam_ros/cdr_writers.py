@@ -24,6 +24,7 @@ from cosam_ros.conversions import (
     contact_message,
     covariance_in_frame_axes,
     pose_stamped,
+    pose_values,
     pose_with_covariance,
 )
 
@@ -234,12 +235,6 @@ class _StampedDoublesWriter(_CheckedWriter):
         return self._checked_bytes(bytes(self._buffer), message)
 
 
-def _pose_values(T: pin.SE3) -> np.ndarray:
-    """A Pose's seven numbers of T: position, then the quaternion (x, y, z, w) of its rotation."""
-    q = pin.Quaternion(T.rotation)
-    return np.concatenate((T.translation, (q.x, q.y, q.z, q.w)))
-
-
 class PoseStampedWriter(_StampedDoublesWriter):
     """The CDR bytes of geometry_msgs/PoseStamped messages of one frame id, for
     `Publisher.publish(bytes)`: the same message as `pose_stamped` (the orientation the
@@ -259,7 +254,7 @@ class PoseStampedWriter(_StampedDoublesWriter):
 
         if not self.exact:
             return message()
-        return self._written(sec, nanosec, message, _pose_values(T))
+        return self._written(sec, nanosec, message, pose_values(T))
 
 
 class PoseWithCovarianceWriter(_StampedDoublesWriter):
@@ -284,7 +279,7 @@ class PoseWithCovarianceWriter(_StampedDoublesWriter):
         if not self.exact:
             return message()
         in_frame_axes = covariance_in_frame_axes(T, covariance).reshape(-1)
-        return self._written(sec, nanosec, message, _pose_values(T), in_frame_axes)
+        return self._written(sec, nanosec, message, pose_values(T), in_frame_axes)
 
 
 class TwistStampedWriter(_StampedDoublesWriter):

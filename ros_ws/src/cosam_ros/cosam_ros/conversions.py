@@ -68,10 +68,25 @@ def array3(v) -> np.ndarray:
     return np.array([v.x, v.y, v.z], dtype=float)
 
 
-def pose_from_se3(T: pin.SE3) -> Pose:
-    """Pinocchio SE3 to a geometry_msgs/Pose."""
+def pose_values(T: pin.SE3) -> np.ndarray:
+    """A Pose's seven numbers of T: position [m], then the quaternion (x, y, z, w) of its
+    rotation."""
     q = pin.Quaternion(T.rotation)
-    return Pose(position=point(T.translation), orientation=Quaternion(x=q.x, y=q.y, z=q.z, w=q.w))
+    return np.concatenate((T.translation, (q.x, q.y, q.z, q.w)))
+
+
+def pose_from_se3(T: pin.SE3) -> Pose:
+    """Pinocchio SE3 to a geometry_msgs/Pose (`pose_values`)."""
+    x, y, z, qx, qy, qz, qw = pose_values(T).tolist()
+    return Pose(position=Point(x=x, y=y, z=z), orientation=Quaternion(x=qx, y=qy, z=qz, w=qw))
+
+
+def se3_as_sent(T: pin.SE3) -> pin.SE3:
+    """T as a node that reads it from a Pose message of T gets it: the pose of its position and
+    quaternion (`pose_values`, `se3_from_position_quaternion`), T to within rounding, and the
+    same bits as the reader's, so that a node computing on T and one on the message agree."""
+    values = pose_values(T)
+    return se3_from_position_quaternion(values[0:3], values[3:7])
 
 
 def se3_from_pose(pose: Pose) -> pin.SE3:
