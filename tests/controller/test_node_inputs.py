@@ -107,6 +107,22 @@ def test_a_good_measurement_is_answered_once(node):
     assert node.path is not None  # holding where it first saw the object
 
 
+def test_the_outputs_of_a_sample_are_sent_again_when_its_tick_comes_again(node):
+    """In lockstep the simulator re-sends the sample it waits for: the node sends the twist of
+    that sample again, the same bytes (for a node that came up or matched after the first
+    copy), and computes nothing; a re-sent older sample sends nothing."""
+    node._on_sensors(7, inputs())
+    node.sensors.last_done = 7  # (as the synchroniser that called _on_sensors(7) left it)
+    node.sensors.add('joint_states', 7, inputs()['joint_states'])
+    assert len(node.published) == 2 and node.published[1] == node.published[0]
+    node._on_sensors(8, inputs())
+    node.sensors.last_done = 8
+    node.sensors.add('joint_states', 7, inputs()['joint_states'])
+    assert len(node.published) == 3
+    twist = deserialize_message(node.published[2], TwistStamped)
+    assert twist.header.stamp.nanosec == 8 * 2_000_000
+
+
 def test_a_path_naming_a_patch_the_object_has_not_is_rejected(node):
     """A GraspPath whose configuration names object patch 5 of the ball (it has one) is
     rejected in one line and not followed; the same path on patch 0 is."""

@@ -106,3 +106,22 @@ def test_a_camera_frame_older_than_the_default_history_is_kept_when_the_key_need
         sync.add('contacts', k, k)
     assert len(done.calls) == frame_period
     assert all(inputs['pose'] == 'frame 0' for _, inputs in done.calls)
+
+
+def test_the_tick_of_the_last_sample_done_coming_again_calls_on_repeat_alone():
+    """A re-sent tick of the last sample done calls on_repeat(k) (the node sends its outputs
+    of k again), never the callback; a re-sent older tick, another input re-sent and a tick
+    before any sample was done call nothing."""
+    done, repeated = Recorder(), []
+    sync = SampleSynchronizer('joint_states', {'contacts': None}, done, on_repeat=repeated.append)
+    sync.add('joint_states', 0, 'joints 0')
+    assert repeated == [] and done.calls == []  # not done yet: waiting, not a repeat
+    sync.add('contacts', 0, 'contacts 0')
+    sync.add('joint_states', 0, 'joints 0 re-sent')
+    sync.add('contacts', 0, 'contacts 0 re-sent')
+    assert repeated == [0] and [k for k, _ in done.calls] == [0]
+    for name in ('joint_states', 'contacts'):
+        sync.add(name, 1, f'{name} 1')
+    sync.add('joint_states', 0, 'joints 0 again')  # older than the last done: ignored
+    sync.add('joint_states', 1, 'joints 1 re-sent')
+    assert repeated == [0, 1] and [k for k, _ in done.calls] == [0, 1]

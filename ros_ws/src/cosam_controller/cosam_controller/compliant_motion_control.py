@@ -102,9 +102,8 @@ class CompliantMotionControlNode(ControllerNode):
         target = self.block.step(
             grasp, twist, rates, forces.forces, forces.efforts, hold=fault is not None
         )
-        self.command_publisher.publish(
-            self.command_writer.serialize(*sample_stamp(k, self.period_ns), target)
-        )
+        command = self.command_writer.serialize(*sample_stamp(k, self.period_ns), target)
+        self.publish_sample_output(self.command_publisher, k, lambda: command)
         if self.bus is not None:
             # The observers' copies of the sample's outputs now, before the status: an observer
             # that has the status of k has everything else of k on its way.
@@ -166,7 +165,7 @@ class CompliantMotionControlNode(ControllerNode):
             status.reason = (
                 f'path done, settling: {1000 * goal_position_error:.2f} mm from the goal'
             )
-        self.status_publisher.publish(status)
+        self.publish_sample_output(self.status_publisher, k, lambda: status)
 
 
 def _length(vector: np.ndarray) -> float:

@@ -200,7 +200,9 @@ class ControllerNode(Node):
             sensors,
             self._on_sensors,
             history=latency + frame_period + INPUT_HISTORY,
+            on_repeat=self._publish_again,
         )
+        self._resend: tuple = (-1, [])  # (k, [(publisher, message)]): the outputs of sample k
         self.sync = SampleSynchronizer(
             'grasp', {n: None for n in self.UPSTREAM}, self._on_sample, history=INPUT_HISTORY
         )
@@ -288,13 +290,31 @@ class ControllerNode(Node):
             )
         return self.bus.publisher(self, msg_type, topic, qos)
 
-    @staticmethod
-    def publish_output(publisher, value: BlockOutput, message) -> None:
+    def publish_output(self, publisher, value: BlockOutput, message) -> None:
         """Publish a block's output: as the value itself to the nodes of this process (the
         bus), and as `message()` on DDS (made only when it goes there)."""
         if isinstance(publisher, IntraProcessPublisher):
             publisher.publish_value(value, message)
         else:
+            self.publish_sample_output(publisher, value.sample, message)
+
+    def publish_sample_output(self, publisher, k: int, message) -> None:
+        """Publish `message()`, an output of sample k that another process waits for, on DDS,
+        and keep `message` to publish again when the tick of sample k comes again: in
+        lockstep the simulator re-sends the sample it waits for, so a node that came up or
+        matched after an output of k was sent still gets it (a reader keys on k: a second
+        copy is ignored)."""
+        if self._resend[0] != k:
+            self._resend = (k, [])
+        self._resend[1].append((publisher, message))
+        publisher.publish(message())
+
+    def _publish_again(self, k: int) -> None:
+        """The tick of sample k, done already, came again: publish its outputs again."""
+        sample, outputs = self._resend
+        if sample != k:
+            return
+        for publisher, message in outputs:
             publisher.publish(message())
 
     def publish_after_command(self, publisher, message) -> None:

@@ -56,13 +56,16 @@ class ObjectMotionGeneratorNode(ControllerNode):
         stamp = sample_stamp(k, self.period_ns)
         estimate = grasp.estimate
         if self.estimate_publisher is not None and estimate is not None:
-            # Before the twist: in separate processes the other nodes wait for it.
-            self.publish_after_command(
-                self.estimate_publisher,
-                lambda: self.estimate_writer.serialize(
+
+            def message():
+                return self.estimate_writer.serialize(
                     estimate.T_world_object, estimate.covariance, *stamp
-                ),
-            )
+                )
+
+            if self.bus is None:  # before the twist: the other nodes wait for it
+                self.publish_sample_output(self.estimate_publisher, k, message)
+            else:  # the nodes of this process share it: for observers only
+                self.publish_after_command(self.estimate_publisher, message)
         twist = self.block.step(k, grasp.T_world_object, path)
         self.publish_output(
             self.publisher,

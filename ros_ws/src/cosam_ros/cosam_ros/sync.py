@@ -30,15 +30,23 @@ class SampleSynchronizer:
 
     tick: the input that exists at every sample (e.g. joint states); others: {name: key}
     with key(k) the sample index under which that input of sample k is stored (None: k);
-    history: how many samples of inputs are kept.
+    history: how many samples of inputs are kept; on_repeat: called with k when the tick of
+    the last sample done comes again (re-sent: in lockstep the simulator re-sends the sample
+    it waits for), None: ignored like other re-sent ticks.
     """
 
     def __init__(
-        self, tick: str, others: dict, callback: Callable[[int, dict], Any], history: int = 200
+        self,
+        tick: str,
+        others: dict,
+        callback: Callable[[int, dict], Any],
+        history: int = 200,
+        on_repeat: Optional[Callable[[int], Any]] = None,
     ):
         self.tick = tick
         self.keys: dict = {name: (key or (lambda k: k)) for name, key in others.items()}
         self.callback = callback
+        self.on_repeat = on_repeat
         self.history = history
         self.store: dict = {tick: {}, **{name: {} for name in others}}
         self.last_done = -1
@@ -58,7 +66,10 @@ class SampleSynchronizer:
         """Store input `name` stamped at sample `sample`; run the callback if that completes
         a sample (the newest complete one; older incomplete ones are dropped)."""
         if sample < 0 or (name == self.tick and sample <= self.last_done):
-            return  # not a sample instant, or a sample done already (re-sent)
+            # Not a sample instant, or a sample done already (re-sent).
+            if sample == self.last_done >= 0 and name == self.tick and self.on_repeat:
+                self.on_repeat(sample)
+            return
         self.store[name].setdefault(sample, msg)
         ticks = self.store[self.tick]
         complete: Optional[int] = None
