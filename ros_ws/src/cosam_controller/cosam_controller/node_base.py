@@ -437,6 +437,10 @@ class ControllerNode(Node):
             f'sample {self.path.start_sample})'
         )
 
+    def on_estimate(self, k: int, estimate) -> None:
+        """Called with the object state estimate of sample k as soon as it is made, before the
+        grasp is measured on it (object_motion_generator publishes it)."""
+
     def on_new_path(self, path: DesiredPath) -> None:
         """Called when a new path replaces the current one (subclasses reset block state)."""
 
@@ -567,6 +571,7 @@ class ControllerNode(Node):
         estimate = self.tracker.step(
             k, kinematics, readings.points, readings.normals, in_contact, self._frames_for(k)
         )
+        self.on_estimate(k, estimate)
         grasp = MeasuredGrasp.from_measurements(
             self.hand,
             q,

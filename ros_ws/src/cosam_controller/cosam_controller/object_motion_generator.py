@@ -52,20 +52,27 @@ class ObjectMotionGeneratorNode(ControllerNode):
         self.twist_writer = TwistStampedWriter(topics.OBJECT_FRAME)
         self.estimate_writer = PoseWithCovarianceWriter(topics.WORLD_FRAME)
 
+    def _estimate_message(self, k: int, estimate):
+        def message():
+            return self.estimate_writer.serialize(
+                estimate.T_world_object, estimate.covariance, *sample_stamp(k, self.period_ns)
+            )
+
+        return message
+
+    def on_estimate(self, k, estimate):
+        if self.bus is None:  # at once: the other nodes' samples wait for it
+            self.publish_sample_output(
+                self.estimate_publisher, k, self._estimate_message(k, estimate)
+            )
+
     def compute(self, k, inputs, grasp, path):
         stamp = sample_stamp(k, self.period_ns)
-        estimate = grasp.estimate
-        if self.estimate_publisher is not None and estimate is not None:
-
-            def message():
-                return self.estimate_writer.serialize(
-                    estimate.T_world_object, estimate.covariance, *stamp
-                )
-
-            if self.bus is None:  # before the twist: the other nodes wait for it
-                self.publish_sample_output(self.estimate_publisher, k, message)
-            else:  # the nodes of this process share it: for observers only
-                self.publish_after_command(self.estimate_publisher, message)
+        if self.bus is not None and grasp.estimate is not None:
+            # The nodes of this process share the estimate: on DDS for observers only.
+            self.publish_after_command(
+                self.estimate_publisher, self._estimate_message(k, grasp.estimate)
+            )
         twist = self.block.step(k, grasp.T_world_object, path)
         self.publish_output(
             self.publisher,
