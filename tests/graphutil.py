@@ -1,8 +1,9 @@
 """Start nodes of the graph as processes and talk to them from a test, on simulated time."""
 
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 import contextlib
 from pathlib import Path
+import struct
 import sys
 import time
 from typing import Optional
@@ -14,6 +15,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 
 from cosam_core.contact_models import cone_margin
 from cosam_core.hand_model import load_hand_model
@@ -152,45 +154,61 @@ def running_nodes(tmp_path: Path, nodes: list, domain_id: int = None) -> Iterato
         yield ctx, procs
 
 
+class SampleTable(Mapping):
+    """Messages of one stamped topic keyed by sample k (the first one of each k), kept as
+    their CDR bytes and deserialised when read: an observer in the test's process that
+    deserialised every message as it came fell behind a fast lockstep graph, and a reliable
+    publisher's keep-last history then dropped messages for it."""
+
+    def __init__(self, msg_type: type):
+        self.msg_type = msg_type
+        self._raw: dict = {}
+        self._read: dict = {}
+
+    def add(self, data: bytes) -> None:
+        sec, nanosec = struct.unpack_from('<iI', data, 4)  # header.stamp, after the CDR header
+        self._raw.setdefault((sec * 10**9 + nanosec) // T0_NS, data)
+
+    def __getitem__(self, k: int):
+        msg = self._read.get(k)
+        if msg is None:
+            msg = self._read[k] = deserialize_message(self._raw[k], self.msg_type)
+        return msg
+
+    def __contains__(self, k) -> bool:
+        return k in self._raw
+
+    def __iter__(self):
+        return iter(self._raw)
+
+    def __len__(self) -> int:
+        return len(self._raw)
+
+
 class GraphObserver:
-    """Records what the graph publishes, keyed by sample k, and the simulator's lockstep
-    status: `lockstep` [(sample k, samples advanced without a command so far)], from
-    /diagnostics (latched: an observer that subscribes late gets the latest)."""
+    """Records what the graph publishes, keyed by sample k (`SampleTable`s), and the
+    simulator's lockstep status: `lockstep` [(sample k, samples advanced without a command so
+    far)], from /diagnostics (latched: an observer that subscribes late gets the latest)."""
 
     def __init__(self, ctx, depth: int = 1000):
         self.ctx = ctx
-        self.truth = {}
-        self.contacts = {}
-        self.forces = {}
-        self.status = {}
+        self.truth = SampleTable(PoseStamped)
+        self.contacts = SampleTable(ContactArray)
+        self.forces = SampleTable(GraspForces)
+        self.status = SampleTable(ManipulationStatus)
         self.lockstep = []
         node = ctx.node
         node.create_subscription(
             DiagnosticArray, topics.DIAGNOSTICS, self._on_diagnostics, topics.LATCHED_MANY_QOS
         )
-        node.create_subscription(
-            PoseStamped,
-            topics.GROUND_TRUTH_OBJECT_POSE,
-            lambda m: self._store(self.truth, m),
-            depth,
-        )
-        node.create_subscription(
-            ContactArray,
-            topics.GROUND_TRUTH_CONTACTS,
-            lambda m: self._store(self.contacts, m),
-            depth,
-        )
-        node.create_subscription(
-            GraspForces, topics.GRASP_FORCES, lambda m: self._store(self.forces, m), depth
-        )
-        node.create_subscription(
-            ManipulationStatus, topics.STATUS, lambda m: self._store(self.status, m), depth
-        )
+        for table, topic in (
+            (self.truth, topics.GROUND_TRUTH_OBJECT_POSE),
+            (self.contacts, topics.GROUND_TRUTH_CONTACTS),
+            (self.forces, topics.GRASP_FORCES),
+            (self.status, topics.STATUS),
+        ):
+            node.create_subscription(table.msg_type, topic, table.add, depth, raw=True)
         self.path_pub = node.create_publisher(GraspPath, topics.PATH, topics.LATCHED_QOS)
-
-    @staticmethod
-    def _store(table, msg):
-        table.setdefault(nanoseconds(msg.header.stamp) // T0_NS, msg)
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
