@@ -121,6 +121,19 @@ def test_the_outputs_of_a_sample_are_sent_again_when_its_tick_comes_again(node):
     assert len(node.published) == 3
     twist = deserialize_message(node.published[2], TwistStamped)
     assert twist.header.stamp.nanosec == 8 * 2_000_000
+    # Sample 9 not answered (a bad measurement): its re-sent tick sends nothing, not 8's twist.
+    node._on_sensors(9, inputs(joint_states=_nan_joint))
+    node.sensors.last_done = 9
+    node.sensors.add('joint_states', 9, inputs()['joint_states'])
+    assert len(node.published) == 3
+
+
+def test_a_node_that_stopped_answering_on_a_model_mismatch_sends_nothing_again(node):
+    node._on_sensors(7, inputs())
+    node.sensors.last_done = 7
+    node.model_agreement.mismatch = 'model mismatch: /planner has object.radius 0.03'
+    node.sensors.add('joint_states', 7, inputs()['joint_states'])
+    assert len(node.published) == 1
 
 
 def test_a_path_naming_a_patch_the_object_has_not_is_rejected(node):

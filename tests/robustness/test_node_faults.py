@@ -87,9 +87,17 @@ def wait_progress(goal, goal_log: Path) -> None:
     [
         ('grasp_force_optimizer', []),
         ('compliant_motion_control', []),
+        # The node that runs the object state estimator for the four: it starts again from
+        # the next camera frame, and the other three follow the new estimate.
+        ('object_motion_generator', []),
         ('controller', ['--composed']),  # the four nodes in one process: all four die
     ],
-    ids=['grasp_force_optimizer', 'compliant_motion_control', 'composed_controller'],
+    ids=[
+        'grasp_force_optimizer',
+        'compliant_motion_control',
+        'object_motion_generator',
+        'composed_controller',
+    ],
 )
 def test_a_controller_node_killed_mid_task_is_restarted_and_the_ball_stays_held(
     tmp_path, node, layout

@@ -11,7 +11,7 @@ from cosam_core.grasp_map import contact_frame
 from cosam_msgs.msg import ContactArray
 from cosam_msgs.srv import ResetGrasp
 from cosam_ros import topics
-from cosam_ros.conversions import array3, nanoseconds
+from cosam_ros.conversions import array3, nanoseconds, time_from_sample
 from graphutil import CONFIG_DIRS, log_text, node_command, running_nodes
 import models
 from msgfill import messages_equal
@@ -33,9 +33,24 @@ def simulator(**overrides) -> tuple:
 class LockstepDriver:
     """Answers every sample k of the simulator with a joint command stamped k."""
 
-    def __init__(self, ctx, targets: list, joint_names: list, samples: int):
+    def __init__(
+        self,
+        ctx,
+        targets: list,
+        joint_names: list,
+        samples: int,
+        others: bool = False,
+        wobble: float = 0.0,
+    ):
+        """others: before each command, also send commands stamped k − 1 and k + 1 with other
+        targets (a node re-sending an old sample's output, one ahead); wobble [rad]: the
+        targets of sample k move by wobble · sin(k / 10), so that a lost command shows."""
         self.ctx = ctx
         self.samples = samples
+        self.others = others
+        self.targets = np.array(targets, dtype=float)
+        self.wobble = wobble
+        self.other = JointState(name=joint_names, position=[t + 0.2 for t in targets])
         self.joint_states = {}
         self.truth_poses = {}
         self.contacts = {}
@@ -79,7 +94,13 @@ class LockstepDriver:
             return
         self.joint_states[k] = msg
         if k < self.samples:
+            if self.others:
+                for other in (k - 1, k + 1) if k else (k + 1,):
+                    self.other.header.stamp = time_from_sample(other, CONTROL_PERIOD_NS)
+                    self.pub.publish(self.other)
             self.command.header.stamp = msg.header.stamp
+            if self.wobble:
+                self.command.position = (self.targets + self.wobble * np.sin(k / 10)).tolist()
             self.pub.publish(self.command)
 
     def run(self, timeout: float = 300.0) -> bool:
@@ -108,9 +129,12 @@ def reset_grasp(ctx, request=None) -> ResetGrasp.Response:
     raise AssertionError(f'no ResetGrasp response in {RESET_TRIES} tries')
 
 
-def run_hold(tmp_path, seconds: float, requests=(), **overrides) -> LockstepDriver:
+def run_hold(
+    tmp_path, seconds: float, requests=(), others: bool = False, wobble: float = 0.0, **overrides
+) -> LockstepDriver:
     """Hold the grasp `seconds` in lockstep after the ResetGrasp `requests` (each answered
-    in turn; the last must succeed: default, the configured grasp); `driver.responses`."""
+    in turn; the last must succeed: default, the configured grasp); `driver.responses`;
+    others, wobble: the driver's (LockstepDriver)."""
     samples = int(round(seconds / 0.002))
     # No lockstep timeout: the simulator waits at sample 0 for the driver, however long the
     # reset and discovery take (it advanced on its own after 5 s under CI load).
@@ -124,7 +148,7 @@ def run_hold(tmp_path, seconds: float, requests=(), **overrides) -> LockstepDriv
             for i in (1, 2, 3)
             for j in ('abduction', 'proximal', 'distal', 'spin')
         ]
-        driver = LockstepDriver(ctx, response.joint_positions, names, samples)
+        driver = LockstepDriver(ctx, response.joint_positions, names, samples, others, wobble)
         driver.responses = responses
         finished = driver.run()
         assert procs['simulator'].poll() is None, log_text(tmp_path, 'simulator')
@@ -165,6 +189,17 @@ def test_lockstep_is_repeatable_bit_for_bit(tmp_path):
         assert list(a.position) == list(b.position)
         assert list(a.velocity) == list(b.velocity)
         assert list(a.effort) == list(b.effort)
+
+
+def test_lockstep_takes_the_command_of_the_sample_it_waits_for_alone(tmp_path):
+    """Commands stamped with the sample before (a node's re-sent output) and after the one
+    the simulator waits for, with other targets, change nothing: the same joint states bit for
+    bit as a run without them (the simulator's own command-loss draw included)."""
+    first = run_hold(tmp_path / 'a', 0.2, wobble=0.002, command_loss=0.1)
+    second = run_hold(tmp_path / 'b', 0.2, others=True, wobble=0.002, command_loss=0.1)
+    for k in range(first.samples + 1):
+        a, b = first.joint_states[k], second.joint_states[k]
+        assert list(a.position) == list(b.position), k
 
 
 def test_bad_parameter_is_refused_at_start(tmp_path):

@@ -4,7 +4,8 @@ Every node ticks on the joint states of sample k, combines them with the tactile
 of the same k, the object pose g_po^m(k) and (per node) the outputs of upstream blocks for k,
 and runs its block once for k. The measured grasp of k is computed as soon as the sensor
 inputs of k are in, before the upstream outputs of k come (in separate processes it then runs
-while the upstream blocks compute). The object pose is the object state estimator's
+while the upstream blocks compute; on the estimate, once object_motion_generator's estimate of
+k is in). The object pose is the object state estimator's
 (`object_pose_source` estimate: blocks.ObjectPoseTracker, stepped once a sample in the
 measured-grasp step; camera frames are fed to it as they arrive, each at its capture sample)
 or the newest camera frame at k (`camera`). The estimator runs once a sample: in the composed
@@ -310,9 +311,10 @@ class ControllerNode(Node):
         publisher.publish(message())
 
     def _publish_again(self, k: int) -> None:
-        """The tick of sample k, done already, came again: publish its outputs again."""
+        """The tick of sample k, done already, came again: publish its outputs again (none
+        when k was not answered, or the node stopped answering on a model mismatch)."""
         sample, outputs = self._resend
-        if sample != k:
+        if sample != k or self.model_agreement.mismatch:
             return
         for publisher, message in outputs:
             publisher.publish(message())

@@ -10,6 +10,7 @@ from cosam_controller.messages import ObjectTwistOutput
 from cosam_controller.node_base import ControllerNode, run_node
 from cosam_ros import topics
 from cosam_ros.cdr_writers import PoseWithCovarianceWriter, TwistStampedWriter, sample_stamp
+from cosam_ros.events import publisher_events
 from cosam_ros.parameters import ParameterSpec
 
 PARAMETERS = [
@@ -41,9 +42,13 @@ class ObjectMotionGeneratorNode(ControllerNode):
         self.publisher = self.output_publisher(
             TwistStamped, topics.OBJECT_TWIST, topics.COMMAND_QOS
         )
+        # On DDS in both layouts: the other nodes' input in separate processes, else observers'.
         self.estimate_publisher = (
             self.create_publisher(
-                PoseWithCovarianceStamped, topics.OBJECT_POSE_ESTIMATE, topics.SENSOR_QOS
+                PoseWithCovarianceStamped,
+                topics.OBJECT_POSE_ESTIMATE,
+                topics.SENSOR_QOS,
+                event_callbacks=publisher_events(self, topics.OBJECT_POSE_ESTIMATE),
             )
             if self.estimating
             else None

@@ -262,8 +262,9 @@ class StampedPose:
 
     @functools.cached_property
     def message(self) -> PoseStamped:
-        """The PoseStamped it was read from, made once (the nodes of one process get the same
-        frame, and the composed process shares what it computes of the same message)."""
+        """As a PoseStamped (that of a camera frame is the message it was read from), made
+        once (the nodes of one process get the same frame, and the composed process shares
+        what it computes of the same message)."""
         msg = PoseStamped()
         msg.header.stamp = time_from_nanoseconds(self.stamp_ns)
         msg.header.frame_id = self.frame_id

@@ -382,12 +382,14 @@ class SimulatorNode(Node):
         `stamp_ns`; in lockstep, the command of the current sample advances it."""
         k = stamp_ns // self.period_ns
         current = k == self.sample and stamp_ns % self.period_ns == 0
+        if self.lockstep and not current:
+            # A copy of an older sample's command (a node sends its outputs again when the
+            # sample it waits for is re-sent) or one ahead of us: not the step we wait for.
+            return
         if not self._command_lost(k):
             self.sim.set_joint_targets(targets)
-        if self.lockstep and current:
+        if self.lockstep:
             self._advance()
-        # else (lockstep): a duplicate of an older sample, or ahead of us: not the step we
-        # wait for
 
     def _command_lost(self, k: int) -> bool:
         """Draw, once per command sample k, whether it is lost (the `command_loss` fault); a
