@@ -7,8 +7,9 @@ the last one while none arrive.
 
 Clock modes:
 - realtime: a wall-clock timer advances T0 per tick whatever the controllers do;
-- lockstep: physics advances T0 only when the command stamped t_k has arrived, so a run is
-  deterministic and as fast as the graph goes. While waiting, the state of sample k is
+- lockstep: physics advances T0 only when the command stamped t_k has arrived, and takes that
+  command alone (one stamped with another sample, e.g. a node's copy of an earlier one, is
+  not applied), so a run is deterministic and as fast as the graph goes. While waiting, the state of sample k is
   re-published every `lockstep_republish_period` (idempotent: consumers key on k), so start-up
   order and a lost message cannot dead-lock the loop; after `lockstep_timeout` without a
   command the simulator advances holding the last command and says so (0: wait forever):
