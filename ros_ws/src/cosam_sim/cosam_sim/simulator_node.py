@@ -9,12 +9,12 @@ Clock modes:
 - realtime: a wall-clock timer advances T0 per tick whatever the controllers do;
 - lockstep: physics advances T0 only when the command stamped t_k has arrived, and takes that
   command alone (one stamped with another sample, e.g. a node's copy of an earlier one, is
-  not applied), so a run is deterministic and as fast as the graph goes. While waiting, the state of sample k is
-  re-published every `lockstep_republish_period` (idempotent: consumers key on k), so start-up
-  order and a lost message cannot dead-lock the loop; after `lockstep_timeout` without a
-  command the simulator advances holding the last command and says so (0: wait forever):
-  a WARN on /diagnostics counts the samples advanced so ('lockstep_timeouts'; OK and 0 at
-  start), so that a run can check its lockstep was exact.
+  not applied), so a run is deterministic and as fast as the graph goes. While waiting, the
+  state of sample k is re-published every `lockstep_republish_period` (idempotent: consumers
+  key on k), so start-up order and a lost message cannot dead-lock the loop; after
+  `lockstep_timeout` without a command the simulator advances holding the last command and
+  says so (0: wait forever): a WARN on /diagnostics counts the samples advanced so
+  ('lockstep_timeouts'; OK and 0 at start), so that a run can check its lockstep was exact.
   With `commands_need_camera` (controllers with object_pose_source camera) a sample whose
   camera frame was lost (`vision_blackout`, `vision_loss`) cannot be answered by the
   controllers: it is stepped through at once, holding the last command, as in real time;
