@@ -537,19 +537,12 @@ class ControllerNode(Node):
             return self._estimated_grasp(inputs, q, forces, in_contact)
         if self.follows_estimate:
             estimate = inputs['estimate']
-            frame_id = estimate.frame_id
+            _check_world_frame(estimate.frame_id)
+            T_world_object = se3_from_position_quaternion(estimate.position, estimate.quaternion)
         else:
             pose = inputs['pose']
-            frame_id = pose.header.frame_id
-        if frame_id != topics.WORLD_FRAME:
-            raise InvalidInputError(
-                f'object pose in frame {frame_id!r}, expected {topics.WORLD_FRAME!r}'
-            )
-        T_world_object = (
-            se3_from_position_quaternion(estimate.position, estimate.quaternion)
-            if self.follows_estimate
-            else se3_from_pose(pose.pose)
-        )
+            _check_world_frame(pose.header.frame_id)
+            T_world_object = se3_from_pose(pose.pose)
         grasp = MeasuredGrasp.from_measurements(
             self.hand,
             q,
@@ -593,6 +586,14 @@ class ControllerNode(Node):
 
     def compute(self, k: int, inputs: dict, grasp: MeasuredGrasp, path: DesiredPath) -> None:
         raise NotImplementedError
+
+
+def _check_world_frame(frame_id: str) -> None:
+    """InvalidInputError unless an object pose's frame id is the world frame."""
+    if frame_id != topics.WORLD_FRAME:
+        raise InvalidInputError(
+            f'object pose in frame {frame_id!r}, expected {topics.WORLD_FRAME!r}'
+        )
 
 
 def run_node(node_class) -> None:
