@@ -2,6 +2,7 @@
 
 from collections.abc import Iterator, Mapping
 import contextlib
+import functools
 from pathlib import Path
 import struct
 import sys
@@ -165,9 +166,14 @@ class SampleTable(Mapping):
         self._raw: dict = {}
         self._read: dict = {}
 
-    def add(self, data: bytes) -> None:
+    def add(self, data: bytes) -> Optional[int]:
+        """Keep `data`; its sample k if it is the first message of k, else None."""
         sec, nanosec = struct.unpack_from('<iI', data, 4)  # header.stamp, after the CDR header
-        self._raw.setdefault((sec * 10**9 + nanosec) // T0_NS, data)
+        k = (sec * 10**9 + nanosec) // T0_NS
+        if k in self._raw:
+            return None
+        self._raw[k] = data
+        return k
 
     def __getitem__(self, k: int):
         msg = self._read.get(k)
@@ -188,7 +194,12 @@ class SampleTable(Mapping):
 class GraphObserver:
     """Records what the graph publishes, keyed by sample k (`SampleTable`s), and the
     simulator's lockstep status: `lockstep` [(sample k, samples advanced without a command so
-    far)], from /diagnostics (latched: an observer that subscribes late gets the latest)."""
+    far)], from /diagnostics (latched: an observer that subscribes late gets the latest).
+
+    Each message costs it O(1): `latest_sample`, checked after every callback while a test
+    waits, is kept as messages come. Computed over the whole tables instead, it slowed the
+    observer below the graph's rate on long runs, and the subscriptions' keep-last history
+    then dropped samples before they were taken."""
 
     def __init__(self, ctx, depth: int = 1000):
         self.ctx = ctx
@@ -197,6 +208,8 @@ class GraphObserver:
         self.forces = SampleTable(GraspForces)
         self.status = SampleTable(ManipulationStatus)
         self.lockstep = []
+        self._latest_common = -1
+        self._complete = (self.status, self.truth, self.contacts)  # what latest_sample needs
         node = ctx.node
         node.create_subscription(
             DiagnosticArray, topics.DIAGNOSTICS, self._on_diagnostics, topics.LATCHED_MANY_QOS
@@ -207,8 +220,15 @@ class GraphObserver:
             (self.forces, topics.GRASP_FORCES),
             (self.status, topics.STATUS),
         ):
-            node.create_subscription(table.msg_type, topic, table.add, depth, raw=True)
+            node.create_subscription(
+                table.msg_type, topic, functools.partial(self._add, table), depth, raw=True
+            )
         self.path_pub = node.create_publisher(GraspPath, topics.PATH, topics.LATCHED_QOS)
+
+    def _add(self, table: SampleTable, data: bytes) -> None:
+        k = table.add(data)
+        if k is not None and k > self._latest_common and all(k in t for t in self._complete):
+            self._latest_common = k
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
@@ -223,8 +243,7 @@ class GraphObserver:
 
     def latest_sample(self) -> int:
         """Newest sample of which status, ground-truth pose and contacts all arrived."""
-        common = set(self.status) & set(self.truth) & set(self.contacts)
-        return max(common) if common else -1
+        return self._latest_common
 
     def wait_for_sample(self, k: int, timeout: float = 600.0) -> bool:
         return self.ctx.spin_until(lambda: self.latest_sample() >= k, timeout)
