@@ -1,6 +1,5 @@
 """The position servos of the hand, read from the one hand description (MJCF)."""
 
-import mujoco
 import numpy as np
 
 from cosam_core.exceptions import InvalidInputError
@@ -12,6 +11,8 @@ def servo_gains(hand: HandModel) -> np.ndarray:
 
     Each joint is driven by the position actuator of the same name.
     """
+    import mujoco  # here: only the node that needs the gains pays its import (about 0.2 s)
+
     model = mujoco.MjModel.from_xml_path(str(hand.mjcf_path))
     gains = []
     for name in hand.joint_names:

@@ -17,7 +17,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-import qpsolvers
 
 from cosam_core.exceptions import InvalidInputError, KinematicsError, SolverError
 from cosam_core.hand_model import HandModel, checked_configuration
@@ -250,6 +249,8 @@ def joint_velocities_for_tip_twists(
     W = np.ones((k, 6)) if weights is None else np.asarray(weights, dtype=float)
     if W.shape != (k, 6) or not np.isfinite(W).all() or np.any(W < 0.0):
         raise InvalidInputError(f'weights must be non-negative with shape ({k}, 6)', W)
+    import qpsolvers  # here: it loads scipy.sparse (about 0.5 s), which grasp IK users skip
+
     lower, upper = velocity_bounds(hand, q, dt)
     pin.computeJointJacobians(hand.model, hand.data, q)
     pin.updateFramePlacements(hand.model, hand.data)

@@ -19,7 +19,6 @@ import warnings
 
 import daqp
 import numpy as np
-import qpsolvers
 
 from cosam_core.grasp_forces.tolerances import SolverTolerances
 
@@ -93,6 +92,10 @@ def _solve_qp(
                 'primal_feasibility_tolerance': tolerances.eps_abs,
                 'dual_feasibility_tolerance': tolerances.eps_abs,
             }
+        # Imported here, not with the module: qpsolvers loads scipy.sparse and every solver
+        # it finds (about 0.5 s), and the default backend (DAQP's own API) needs none of it.
+        import qpsolvers
+
         problem = qpsolvers.Problem(
             P,
             q,
