@@ -182,6 +182,23 @@ def test_run_graph_records_a_goal_from_cosam_goal_and_reads_back(tmp_path):
     check_plots(run_dir / 'recording.mcap', tmp_path / 'plots', env)
 
 
+def test_a_run_stopped_while_its_goal_executes_ends_cleanly(tmp_path):
+    # The §5 goal's path starts about 1 s in; the run stops at 3 s simulated, mid-path: every
+    # node stops on SIGINT without a traceback (the planner's goal, whose feedback publisher
+    # goes with the context, included) and the summary says the goal did not finish.
+    with run_script(
+        tmp_path, '--composed', '--no-record', '--no-plot', '--no-viz', '--duration', '3'
+    ) as (proc, log, _, run_dir):
+        assert wait_for(lambda: proc.poll() is not None, HANG_GUARD), log_text(log)[-4000:]
+        assert proc.returncode == 0, log_text(log)[-4000:]
+    text = log_text(log)
+    assert 'stopped: 3 s simulated' in text and 'Traceback' not in text, text[-4000:]
+    assert 'result: none (stopped before the goal finished)' in text, text[-4000:]
+    assert '[planner]' in text and 'following path 1' in text, text[-4000:]
+    summary = json.loads((run_dir / 'summary.json').read_text())
+    assert summary['result'] is None, summary
+
+
 def check_recording(mcap: Path) -> None:
     """Both readers decode every message of every topic alike, with sensible values."""
     # mcap_ros2: every message of every topic decodes.

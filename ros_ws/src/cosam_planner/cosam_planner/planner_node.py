@@ -103,6 +103,8 @@ _SELF_CLIENT_WAIT = 5.0
 # Executor threads: a running goal, a newer one waiting for it, the action's services and the
 # obstacles at once.
 _THREADS = 4
+# The reason of a goal ended because the planner stops.
+SHUTTING_DOWN = 'planner shutting down'
 
 
 @dataclass
@@ -329,6 +331,14 @@ class PlannerNode(Node):
         with self._planning_lock, self.inputs.goal_statuses():
             try:
                 return self._run(execution)
+            except RuntimeError:
+                # Ctrl-C mid-goal: the context shut down under the goal's feedback or result
+                # (rclpy's RCLError, "publisher is invalid"); the goal ends with the process.
+                if rclpy.ok(context=self.context):
+                    raise
+                return Manipulate.Result(
+                    code=Manipulate.Result.ABORTED, success=False, reason=SHUTTING_DOWN
+                )
             finally:
                 with self._lock:
                     if self._active is execution:
@@ -517,7 +527,7 @@ class PlannerNode(Node):
                     f'controller {self.params["status_timeout"]} s after its end',
                     status,
                 )
-        return self._end(execution, Result.ABORTED, 'planner shutting down')
+        return self._end(execution, Result.ABORTED, SHUTTING_DOWN)
 
     def _replan_if_blocked(
         self, execution: _Execution, goal_pose, request
