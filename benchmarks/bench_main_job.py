@@ -11,7 +11,12 @@ prints:
 - CPU seconds of each child process (from /proc/<pid>/stat, utime + stime, all threads) and
   of the run script itself between ready and done, per lockstep sample (T0 = 2 ms) and in
   total; the children's pids from the run script's `started: NAME (pid N)` lines;
-- the summary's lockstep exactness (summary.json: samples advanced without a command).
+- the summary's lockstep exactness (summary.json: samples advanced without a command);
+- in real time (`--clock realtime`, the simulator paced by the wall clock), from a probe in
+  this process on the run's domain that takes /hand/joint_states and /hand/joint_commands as
+  they come: the share of the samples published between ready and done that got no command of
+  their own (missed), and the sensor-to-command latency (from the joint states of sample k to
+  the command stamped k, both received here, through every controller node).
 
 Only one node graph may run at a time on this machine: each run takes the lock `--lock`
 (flock(2), as flock(1) takes it; do not wrap this script in `flock` on the same file, it would
@@ -19,8 +24,9 @@ wait for itself) and the load average at its start is printed. Numbers from a sh
 are noisy: one run per configuration by default (`--runs N` for more).
 
 Run: `source scripts/env.sh && python benchmarks/bench_main_job.py [--write]`; `--write` fills
-the bench_main_job section of docs/benchmarks.md (`--json FILE` keeps the results,
-`--from-json FILE --write` writes them later).
+the bench_main_job section of docs/benchmarks.md, the lockstep table and the real-time table
+each from the runs of its kind, if any (`--json FILE` keeps the results, `--from-json FILE
+--write` writes them later).
 """
 
 import argparse
@@ -31,6 +37,7 @@ import os
 from pathlib import Path
 import platform
 import re
+import struct
 import subprocess
 import sys
 import tempfile
@@ -43,6 +50,10 @@ RUN = REPO / 'scripts' / 'run'
 DOC = REPO / 'docs' / 'benchmarks.md'
 BEGIN = '<!-- bench_main_job: begin (benchmarks/bench_main_job.py --write replaces this) -->'
 END = '<!-- bench_main_job: end -->'
+BEGIN_REALTIME = (
+    '<!-- bench_main_job realtime: begin (benchmarks/bench_main_job.py --write replaces this) -->'
+)
+END_REALTIME = '<!-- bench_main_job realtime: end -->'
 LOCK = '/tmp/cosam-graph.lock'
 T0 = 0.002  # [s] the simulator's control period (simulator.yaml)
 CLOCK_TICKS = os.sysconf('SC_CLK_TCK')
@@ -57,7 +68,11 @@ CONFIGURATIONS = {
     # The viewer pair: the scene node (on by default in all the above) left out.
     'separate-noviz': ['--no-plot', '--no-viz'],
     'composed-noviz': ['--composed', '--no-plot', '--no-viz'],
+    # In real time: the simulator paced by the wall clock (missed samples and latency).
+    'realtime': ['--clock', 'realtime', '--no-plot'],
+    'composed-realtime': ['--composed', '--clock', 'realtime', '--no-plot'],
 }
+REALTIME = ('realtime', 'composed-realtime')
 DESCRIPTIONS = {
     'default': 'separate, recording, plots',
     'separate': 'separate, recording',
@@ -66,8 +81,12 @@ DESCRIPTIONS = {
     'composed-norec': 'composed, no recording',
     'separate-noviz': 'separate, recording, no scene node',
     'composed-noviz': 'composed, recording, no scene node',
+    'realtime': 'separate, recording, real time',
+    'composed-realtime': 'composed, recording, real time',
 }
 STARTED = re.compile(r'^started: (\S+) \(pid (\d+)\)')
+DOMAIN = re.compile(r'^run: .* on ROS domain (\d+)')
+PROBE_DEPTH = 1000  # messages a probe subscription keeps while its thread catches up
 STOPPING = re.compile(r'^stopping: ')
 
 
@@ -89,13 +108,96 @@ def cpu_seconds(pid: int) -> Optional[tuple]:
     return None if total is None or main is None else (total, main)
 
 
+def stamp_sample(data: bytes) -> int:
+    """Sample k of a serialised stamped message (header.stamp after the CDR header)."""
+    sec, nanosec = struct.unpack_from('<iI', data, 4)
+    return round((sec * 10**9 + nanosec) * 1e-9 / T0)
+
+
+class Probe:
+    """The wall time [s, monotonic] at which each sample's joint states and its command first
+    arrived, taken as CDR bytes on the run's domain (localhost discovery, as the run script's
+    default) by a node of this process spinning in its own thread."""
+
+    def __init__(self, domain_id: int):
+        import rclpy  # here: only the real-time runs need ROS in this process
+        from rclpy.context import Context
+        from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import JointState
+
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        self.states: dict = {}
+        self.commands: dict = {}
+        self._rclpy = rclpy
+        self._shutdown_error = ExternalShutdownException
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node('bench_main_job_probe', context=self.context)
+        qos = QoSProfile(  # best effort: matches any publisher
+            history=HistoryPolicy.KEEP_LAST,
+            depth=PROBE_DEPTH,
+            reliability=ReliabilityPolicy.BEST_EFFORT,
+        )
+        for topic, table in (
+            ('/hand/joint_states', self.states),
+            ('/hand/joint_commands', self.commands),
+        ):
+            self.node.create_subscription(
+                JointState,
+                topic,
+                lambda data, t=table: t.setdefault(stamp_sample(data), time.monotonic()),
+                qos,
+                raw=True,
+            )
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self) -> None:
+        try:
+            while self.context.ok():
+                self.executor.spin_once(timeout_sec=0.05)
+        except self._shutdown_error:
+            pass  # stop() shut the context down under the wait
+
+    def stop(self) -> None:
+        self._rclpy.try_shutdown(context=self.context)
+        self.thread.join(5.0)
+        self.node.destroy_node()
+
+    def figures(self, start: float, end: float) -> dict:
+        """Samples published in [start, end] (wall, monotonic), the share of them without a
+        command, and the latency [ms] of the others (median, p99)."""
+        window = [k for k, t in self.states.items() if start <= t <= end]
+        latencies = sorted(self.commands[k] - self.states[k] for k in window if k in self.commands)
+        if not window:
+            return {'published': 0}
+
+        def percentile(share: float) -> Optional[float]:
+            if not latencies:
+                return None
+            return 1e3 * latencies[min(len(latencies) - 1, int(share * len(latencies)))]
+
+        return {
+            'published': len(window),
+            'missed': 1.0 - len(latencies) / len(window),
+            'latency_median_ms': percentile(0.5),
+            'latency_p99_ms': percentile(0.99),
+        }
+
+
 class Watcher:
     """Reads the run script's merged output line by line; notes the child pids and the wall
-    times of `ready:` and `stopping:`, and the CPU of every process at both."""
+    times of `ready:` and `stopping:`, and the CPU of every process at both; with `probe`, a
+    `Probe` on the run's domain from its first line on."""
 
-    def __init__(self, proc: subprocess.Popen, log: Path):
+    def __init__(self, proc: subprocess.Popen, log: Path, probe: bool = False):
         self.proc = proc
         self.log = log
+        self.probe: Optional[Probe] = None
+        self._want_probe = probe
         self.pids = {'run script': proc.pid}
         self.ready_at = self.done_at = None
         self.cpu_ready: dict = {}
@@ -116,7 +218,10 @@ class Watcher:
                 log.flush()
                 self.lines.append(line)
                 started = STARTED.match(line)
-                if started:
+                domain = DOMAIN.match(line)
+                if domain and self._want_probe and self.probe is None:
+                    self.probe = Probe(int(domain.group(1)))
+                elif started:
                     self.pids[started.group(1)] = int(started.group(2))
                 elif line.startswith('ready:') and self.ready_at is None:
                     self.ready_at = now
@@ -148,13 +253,15 @@ def run_once(name: str, args: list, out_dir: Path, lock: str) -> dict:
             stdin=subprocess.DEVNULL,
             start_new_session=True,
         )
-        watcher = Watcher(proc, out_dir / f'{name}.log')
+        watcher = Watcher(proc, out_dir / f'{name}.log', probe=name in REALTIME)
         try:
             code = proc.wait(timeout=HANG_GUARD)
         except subprocess.TimeoutExpired:
             os.killpg(proc.pid, 9)
             code = proc.wait()
         watcher.thread.join(10.0)
+        if watcher.probe is not None:
+            watcher.probe.stop()
         ended = time.monotonic()
         load_end = os.getloadavg()
     finally:
@@ -177,6 +284,8 @@ def run_once(name: str, args: list, out_dir: Path, lock: str) -> dict:
         result['error'] = f'no ready/stopping line (exit {code}); see {watcher.log}'
         return result
     result['wall'] = watcher.done_at - watcher.ready_at
+    if watcher.probe is not None:
+        result['realtime'] = watcher.probe.figures(watcher.ready_at, watcher.done_at)
     result['after_done'] = ended - watcher.done_at
     sim_end = summary.get('simulated_time')
     sim_ready = summary.get('simulated_time_at_ready') or 0.0
@@ -213,6 +322,41 @@ def result_text(summary: dict) -> str:
     return result.get('code', 'none')
 
 
+def realtime_tables(results: list) -> str:
+    """The real-time runs: wall and simulated time, missed samples, latency; the CPU table."""
+    lines = [
+        '| configuration | wall ready → done | simulated | real-time factor | samples '
+        'published | missed (no command of their own) | latency median / p99 | result | '
+        'load at start |',
+        '| --- | --- | --- | --- | --- | --- | --- | --- | --- |',
+    ]
+    for r in results:
+        if 'error' in r:
+            lines.append(
+                f'| {DESCRIPTIONS[r["name"]]} | failed: {r["error"]} | | | | | | | '
+                f'{r["load"]:.2f} |'
+            )
+            continue
+        sim, rt = r['simulated'], r.get('realtime', {})
+        rtf = sim / r['wall'] if sim else float('nan')
+        command = ' '.join(['scripts/run', *CONFIGURATIONS[r['name']]])
+        if rt.get('published'):
+            missed = f'{100 * rt["missed"]:.1f} %'
+            latency = (
+                '—'
+                if rt['latency_median_ms'] is None
+                else f'{rt["latency_median_ms"]:.2f} / {rt["latency_p99_ms"]:.2f} ms'
+            )
+        else:
+            missed = latency = 'not heard'
+        lines.append(
+            f'| {DESCRIPTIONS[r["name"]]}: `{command}` | {r["wall"]:.1f} s | {sim:.2f} s | '
+            f'{rtf:.3f}× | {rt.get("published", 0)} | {missed} | {latency} | '
+            f'{result_text(r["summary"])} | {r["load"]:.2f} |'
+        )
+    return '\n'.join(lines) + '\n\n' + cpu_table(results)
+
+
 def tables(results: list) -> str:
     lines = [
         '| configuration | wall ready → done | simulated | real-time factor | '
@@ -237,14 +381,18 @@ def tables(results: list) -> str:
             f'{r["after_done"]:.1f} s | {result_text(r["summary"])} | '
             f'{lockstep_text(r["summary"])} | {r["load"]:.2f} |'
         )
+    return '\n'.join(lines) + '\n\n' + cpu_table(results)
+
+
+def cpu_table(results: list) -> str:
+    """CPU per sample of each process in the window from ready to done, per configuration."""
     processes = []
     for r in results:
         for p in r['cpu']:
             if p not in processes:
                 processes.append(p)
     done = [r for r in results if 'error' not in r]
-    lines += [
-        '',
+    lines = [
         '| process: CPU per sample (total, share of the main thread) | '
         + ' | '.join(DESCRIPTIONS[r['name']] for r in done)
         + ' |',
@@ -271,12 +419,17 @@ def tables(results: list) -> str:
     return '\n'.join(lines)
 
 
-def write_doc(text: str) -> None:
+def write_doc(text: str, begin: str = BEGIN, end: str = END) -> None:
+    """Replace the text between the markers `begin` and `end` of docs/benchmarks.md (after the
+    lockstep table for the real-time markers, or at the end, the first time)."""
     doc = DOC.read_text()
-    section = f'{BEGIN}\n{text}\n{END}'
-    if BEGIN in doc and END in doc:
-        head, rest = doc.split(BEGIN, 1)
-        doc = head + section + rest.split(END, 1)[1]
+    section = f'{begin}\n{text}\n{end}'
+    if begin in doc and end in doc:
+        head, rest = doc.split(begin, 1)
+        doc = head + section + rest.split(end, 1)[1]
+    elif begin != BEGIN and END in doc:
+        head, rest = doc.split(END, 1)
+        doc = head + END + '\n\n' + section + rest
     else:
         doc = (
             doc.rstrip('\n')
@@ -361,18 +514,29 @@ def main() -> int:
 
 def report(results: list, when: datetime.datetime, lock: str, write: bool) -> int:
     """Print the tables (and write them into docs/benchmarks.md); the exit status."""
-    runs = sorted({r['name'] for r in results})
-    per = 'one run' if len(results) == len(runs) else f'{len(results) // len(runs)} runs'
-    text = (
-        f'Measured {when:%Y-%m-%d %H:%M} UTC on a {os.cpu_count()}-core '
-        f'{platform.machine()} machine, {per} per configuration, each `scripts/run '
-        f'--scenario paper_s5 ...` (the §5 task, lockstep) under `flock {lock}`; the '
-        'machine shared with other sessions (load average at the start of each run in the '
-        'table).\n\n' + tables(results)
-    )
-    print(text)
-    if write:
-        write_doc(text)
+    for kind, chosen, markers, make in (
+        ('lockstep', [r for r in results if r['name'] not in REALTIME], (BEGIN, END), tables),
+        (
+            'real time',
+            [r for r in results if r['name'] in REALTIME],
+            (BEGIN_REALTIME, END_REALTIME),
+            realtime_tables,
+        ),
+    ):
+        if not chosen:
+            continue
+        runs = sorted({r['name'] for r in chosen})
+        per = 'one run' if len(chosen) == len(runs) else f'{len(chosen) // len(runs)} runs'
+        text = (
+            f'Measured {when:%Y-%m-%d %H:%M} UTC on a {os.cpu_count()}-core '
+            f'{platform.machine()} machine, {per} per configuration, each `scripts/run '
+            f'--scenario paper_s5 ...` (the §5 task, {kind}) under `flock {lock}`; the '
+            'machine shared with other sessions (load average at the start of each run in the '
+            'table).\n\n' + make(chosen)
+        )
+        print(text + '\n')
+        if write:
+            write_doc(text, *markers)
     return 0 if all('error' not in r and r['exit'] == 0 for r in results) else 1
 
 
