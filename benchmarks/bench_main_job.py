@@ -5,8 +5,9 @@ and once as it is by default (with the plots).
 For each configuration it starts the real `scripts/run`, reads its output as it comes, and
 prints:
 
-- wall time from `ready:` to the end of the watch (`stopping:` line: the goal's result), and
-  the whole run (start to exit: start-up, stop, plots and summary included);
+- wall time from `ready:` to the end of the watch (`stopping:` line: the goal's result), from
+  the start to `ready:`, and the whole run (start to exit: start-up, stop, plots and summary
+  included);
 - simulated time from ready to done and the real-time factor (simulated / wall);
 - CPU seconds of each child process (from /proc/<pid>/stat, utime + stime, all threads) and
   of the run script itself between ready and done, per lockstep sample (T0 = 2 ms) and in
@@ -360,24 +361,25 @@ def realtime_tables(results: list) -> str:
 def tables(results: list) -> str:
     lines = [
         '| configuration | wall ready → done | simulated | real-time factor | '
-        'samples / s | whole run (start → exit) | after done (stop, plots, summary) | '
-        'result | lockstep | load at start |',
-        '| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |',
+        'samples / s | whole run (start → exit) | start → ready | after done (stop, plots, '
+        'summary) | result | lockstep | load at start |',
+        '| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |',
     ]
     for r in results:
         if 'error' in r:
             lines.append(
-                f'| {DESCRIPTIONS[r["name"]]} | failed: {r["error"]} | | | | | | | | '
+                f'| {DESCRIPTIONS[r["name"]]} | failed: {r["error"]} | | | | | | | | | '
                 f'{r["load"]:.2f} |'
             )
             continue
+        to_ready = r['wall_total'] - r['wall'] - r['after_done']  # start → ready
         sim = r['simulated']
         rtf = sim / r['wall'] if sim else float('nan')
         command = ' '.join(['scripts/run', *CONFIGURATIONS[r['name']]])
         lines.append(
             f'| {DESCRIPTIONS[r["name"]]}: `{command}` | {r["wall"]:.1f} s | {sim:.2f} s | '
             f'{rtf:.3f}× | '
-            f'{r["samples"] / r["wall"]:.0f} | {r["wall_total"]:.1f} s | '
+            f'{r["samples"] / r["wall"]:.0f} | {r["wall_total"]:.1f} s | {to_ready:.1f} s | '
             f'{r["after_done"]:.1f} s | {result_text(r["summary"])} | '
             f'{lockstep_text(r["summary"])} | {r["load"]:.2f} |'
         )
