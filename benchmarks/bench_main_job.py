@@ -34,6 +34,7 @@ import argparse
 import datetime
 import fcntl
 import json
+import math
 import os
 from pathlib import Path
 import platform
@@ -127,11 +128,12 @@ class Probe:
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import JointState
 
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
         self.states: dict = {}
         self.commands: dict = {}
         self._rclpy = rclpy
         self._shutdown_error = ExternalShutdownException
+        self._stop = threading.Event()
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = rclpy.create_node('bench_main_job_probe', context=self.context)
@@ -158,15 +160,19 @@ class Probe:
 
     def _spin(self) -> None:
         try:
-            while self.context.ok():
+            while not self._stop.is_set():
                 self.executor.spin_once(timeout_sec=0.05)
         except self._shutdown_error:
-            pass  # stop() shut the context down under the wait
+            pass  # the context shut down by a signal
 
     def stop(self) -> None:
-        self._rclpy.try_shutdown(context=self.context)
-        self.thread.join(5.0)
+        """End the spin, then the executor, the node and the context (in this order: the
+        context shut down under a running wait raises in that thread)."""
+        self._stop.set()
+        self.thread.join()
+        self.executor.shutdown()
         self.node.destroy_node()
+        self._rclpy.try_shutdown(context=self.context)
 
     def figures(self, start: float, end: float) -> dict:
         """Samples published in [start, end] (wall, monotonic), the share of them without a
@@ -177,9 +183,10 @@ class Probe:
             return {'published': 0}
 
         def percentile(share: float) -> Optional[float]:
+            """The nearest-rank percentile [ms]."""
             if not latencies:
                 return None
-            return 1e3 * latencies[min(len(latencies) - 1, int(share * len(latencies)))]
+            return 1e3 * latencies[max(0, math.ceil(share * len(latencies)) - 1)]
 
         return {
             'published': len(window),
@@ -260,9 +267,10 @@ def run_once(name: str, args: list, out_dir: Path, lock: str) -> dict:
         except subprocess.TimeoutExpired:
             os.killpg(proc.pid, 9)
             code = proc.wait()
-        watcher.thread.join(10.0)
-        if watcher.probe is not None:
-            watcher.probe.stop()
+        finally:
+            watcher.thread.join(10.0)
+            if watcher.probe is not None:
+                watcher.probe.stop()
         ended = time.monotonic()
         load_end = os.getloadavg()
     finally:
