@@ -193,6 +193,8 @@ def test_a_run_stopped_while_its_goal_executes_ends_cleanly(tmp_path):
         assert proc.returncode == 0, log_text(log)[-4000:]
     text = log_text(log)
     assert 'stopped: 3 s simulated' in text and 'Traceback' not in text, text[-4000:]
+    for noise in ('Goal state not set', 'never retrieved', 'RCLError'):
+        assert noise not in text, text[-4000:]
     assert 'result: none (stopped before the goal finished)' in text, text[-4000:]
     assert '[planner]' in text and 'following path 1' in text, text[-4000:]
     summary = json.loads((run_dir / 'summary.json').read_text())

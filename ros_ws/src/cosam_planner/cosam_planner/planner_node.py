@@ -336,6 +336,11 @@ class PlannerNode(Node):
                 # (rclpy's RCLError, "publisher is invalid"); the goal ends with the process.
                 if rclpy.ok(context=self.context):
                     raise
+                if goal_handle.is_active:
+                    # Ended here, so rclpy does not end it again ('Goal state not set'), whose
+                    # status publish would fail the same way; the local state changes first.
+                    with contextlib.suppress(RuntimeError):
+                        goal_handle.abort()
                 return Manipulate.Result(
                     code=Manipulate.Result.ABORTED, success=False, reason=SHUTTING_DOWN
                 )
