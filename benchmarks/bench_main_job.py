@@ -34,18 +34,18 @@ import argparse
 import datetime
 import fcntl
 import json
-import math
 import os
 from pathlib import Path
 import platform
 import re
-import struct
 import subprocess
 import sys
 import tempfile
 import threading
 import time
 from typing import Optional
+
+import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 RUN = REPO / 'scripts' / 'run'
@@ -110,12 +110,6 @@ def cpu_seconds(pid: int) -> Optional[tuple]:
     return None if total is None or main is None else (total, main)
 
 
-def stamp_sample(data: bytes) -> int:
-    """Sample k of a serialised stamped message (header.stamp after the CDR header)."""
-    sec, nanosec = struct.unpack_from('<iI', data, 4)
-    return round((sec * 10**9 + nanosec) * 1e-9 / T0)
-
-
 class Probe:
     """The wall time [s, monotonic] at which each sample's joint states and its command first
     arrived, taken as CDR bytes on the run's domain (localhost discovery, as the run script's
@@ -127,6 +121,10 @@ class Probe:
         from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import JointState
+
+        from cosam_ros import topics
+        from cosam_ros.cdr import CdrCursor
+        from cosam_ros.conversions import sample_from_nanoseconds
 
         os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
         self.states: dict = {}
@@ -142,16 +140,18 @@ class Probe:
             depth=PROBE_DEPTH,
             reliability=ReliabilityPolicy.BEST_EFFORT,
         )
+        period_ns = round(T0 * 1e9)
+
+        def arrived(table: dict, data: bytes) -> None:
+            k = sample_from_nanoseconds(CdrCursor(data).stamp_ns(), period_ns)
+            table.setdefault(k, time.monotonic())
+
         for topic, table in (
-            ('/hand/joint_states', self.states),
-            ('/hand/joint_commands', self.commands),
+            (topics.JOINT_STATES, self.states),
+            (topics.JOINT_COMMANDS, self.commands),
         ):
             self.node.create_subscription(
-                JointState,
-                topic,
-                lambda data, t=table: t.setdefault(stamp_sample(data), time.monotonic()),
-                qos,
-                raw=True,
+                JointState, topic, lambda data, t=table: arrived(t, data), qos, raw=True
             )
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
@@ -176,23 +176,17 @@ class Probe:
 
     def figures(self, start: float, end: float) -> dict:
         """Samples published in [start, end] (wall, monotonic), the share of them without a
-        command, and the latency [ms] of the others (median, p99)."""
+        command, and the latency [ms] of the others (median, p99: numpy's, as bench_graph.py
+        gives them)."""
         window = [k for k, t in self.states.items() if start <= t <= end]
-        latencies = sorted(self.commands[k] - self.states[k] for k in window if k in self.commands)
+        latencies = [self.commands[k] - self.states[k] for k in window if k in self.commands]
         if not window:
             return {'published': 0}
-
-        def percentile(share: float) -> Optional[float]:
-            """The nearest-rank percentile [ms]."""
-            if not latencies:
-                return None
-            return 1e3 * latencies[max(0, math.ceil(share * len(latencies)) - 1)]
-
         return {
             'published': len(window),
             'missed': 1.0 - len(latencies) / len(window),
-            'latency_median_ms': percentile(0.5),
-            'latency_p99_ms': percentile(0.99),
+            'latency_median_ms': 1e3 * float(np.median(latencies)) if latencies else None,
+            'latency_p99_ms': 1e3 * float(np.percentile(latencies, 99)) if latencies else None,
         }
 
 

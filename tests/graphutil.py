@@ -4,7 +4,6 @@ from collections.abc import Iterator, Mapping
 import contextlib
 import functools
 from pathlib import Path
-import struct
 import sys
 import time
 from typing import Optional
@@ -30,6 +29,7 @@ from cosam_msgs.msg import (
     ManipulationStatus,
 )
 from cosam_ros import topics
+from cosam_ros.cdr import CdrCursor
 from cosam_ros.conversions import (
     array3,
     nanoseconds,
@@ -168,8 +168,7 @@ class SampleTable(Mapping):
 
     def add(self, data: bytes) -> Optional[int]:
         """Keep `data`; its sample k if it is the first message of k, else None."""
-        sec, nanosec = struct.unpack_from('<iI', data, 4)  # header.stamp, after the CDR header
-        k = (sec * 10**9 + nanosec) // T0_NS
+        k = CdrCursor(data).stamp_ns() // T0_NS  # header.stamp, the message's first field
         if k in self._raw:
             return None
         self._raw[k] = data
