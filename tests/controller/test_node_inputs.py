@@ -2,7 +2,8 @@
 sample is not answered, and the node carries on (the node on the camera pose alone,
 object_pose_source camera, on the object state estimate, and on the estimate another node
 publishes); a node with the egg as the
-model's object measures its grasp on the egg's surface."""
+model's object measures its grasp on the egg's surface; after falling behind, the node that
+chooses the sample takes the newest sensors and its followers keep the last five."""
 
 import math
 
@@ -11,6 +12,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 import rclpy
+from rclpy.duration import Duration
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
@@ -20,11 +23,13 @@ from cosam_controller.object_motion_generator import ObjectMotionGeneratorNode
 from cosam_core.exceptions import InvalidInputError
 from cosam_core.model import dump_model
 from cosam_msgs.msg import Contact, ContactArray, GraspConfiguration, GraspPath
+from cosam_ros import topics
 from cosam_ros.cdr import StampedPose
 from cosam_ros.conversions import pose_values, se3_as_sent
 from cosam_sim.simulation import HandSimulation, SimulationConfig
 from graphutil import JOINTS
 import models
+from rosutil import wait_for
 
 pytestmark = pytest.mark.ros
 
@@ -277,4 +282,56 @@ def test_the_contact_motion_generator_node_rolls_contacts_on_an_egg(tmp_path):
         np.testing.assert_allclose(contact_rates_of(published[0]), 0.0, atol=1e-12)
     finally:
         node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def test_the_node_choosing_the_sample_takes_the_newest_sensors_its_followers_the_last_five():
+    """A node that fell behind (five samples came while it computed): the one that chooses
+    which sample is computed (object_motion_generator, stepping the estimator) takes only the
+    newest sensors (NEWEST_INPUT_QOS) and computes sample 5, not the oldest of a backlog; one
+    that follows the estimate (contact_motion_generator) still has samples 1 to 5, so the
+    sensors of the sample the estimate names are there (INPUT_QOS)."""
+    rclpy.init()
+    head = ObjectMotionGeneratorNode()
+    follower = ContactMotionGeneratorNode()
+    peer = rclpy.create_node('sensor_peer')
+    taken = {head: [], follower: []}
+    computed = []
+    for node in (head, follower):
+
+        def recording(name, sample, msg, node=node, add=node.sensors.add):
+            taken[node].append((name, sample))
+            add(name, sample, msg)
+
+        node.sensors.add = recording
+    head.sensors.callback = lambda k, inputs: computed.append(k)
+    try:
+        joints = peer.create_publisher(JointState, '/hand/joint_states', topics.SENSOR_QOS)
+        contacts = peer.create_publisher(ContactArray, '/hand/contacts', topics.SENSOR_QOS)
+        assert wait_for(
+            lambda: joints.get_subscription_count() == 2 == contacts.get_subscription_count(),
+            timeout=30.0,
+        )
+        for k in range(1, 6):
+            state = JointState(name=list(JOINTS), position=[0.0] * 12)
+            state.header.stamp.nanosec = 2_000_000 * k
+            touch = ContactArray(contacts=[Contact(finger=i, in_contact=True) for i in (1, 2, 3)])
+            touch.header.stamp.nanosec = 2_000_000 * k
+            joints.publish(state)
+            contacts.publish(touch)
+        for publisher in (joints, contacts):
+            assert publisher.wait_for_all_acked(Duration(seconds=30.0))
+        executor = SingleThreadedExecutor()
+        for node in (head, follower):
+            executor.add_node(node)
+        for _ in range(40):  # far more than the messages there are
+            executor.spin_once(timeout_sec=0.05)
+        assert sorted(taken[head]) == [('contacts', 5), ('joint_states', 5)]
+        assert computed == [5]
+        for name in ('contacts', 'joint_states'):
+            assert [k for n, k in taken[follower] if n == name] == [1, 2, 3, 4, 5]
+    finally:
+        peer.destroy_node()
+        follower.destroy_node()
+        head.destroy_node()
         rclpy.try_shutdown()

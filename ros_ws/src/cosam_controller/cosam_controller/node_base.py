@@ -207,6 +207,11 @@ class ControllerNode(Node):
         self.sync = SampleSynchronizer(
             'grasp', {n: None for n in self.UPSTREAM}, self._on_sample, history=INPUT_HISTORY
         )
+        # The composed process, or the node stepping the estimator, chooses the samples the
+        # others follow: it takes the newest sensors; a follower keeps a few for the chosen k.
+        sensor_qos = (
+            topics.NEWEST_INPUT_QOS if bus is not None or self.estimating else topics.INPUT_QOS
+        )
         self._vision_filter = self.params['vision_filter_time_constant']
         self._filtered: Optional[tuple] = None  # (stamp [ns], filtered pose) of the newest
         if self.follows_estimate:
@@ -224,7 +229,7 @@ class ControllerNode(Node):
                 PoseStamped,
                 topics.OBJECT_POSE,
                 self._on_pose,
-                topics.INPUT_QOS,
+                sensor_qos,
                 reader=CameraPoseReader().read,
             )
         # The contacts raw: the nine forces and three flags read straight from the bytes.
@@ -232,7 +237,7 @@ class ControllerNode(Node):
             ContactArray,
             topics.CONTACTS,
             lambda m: self._add('contacts', m),
-            topics.INPUT_QOS,
+            sensor_qos,
             reader=TactileReader().read,
         )
         # The upstream blocks' outputs raw: their values read straight from the bytes.
@@ -258,7 +263,7 @@ class ControllerNode(Node):
             JointState,
             topics.JOINT_STATES,
             lambda m: self._add('joint_states', m),
-            topics.INPUT_QOS,
+            sensor_qos,
             reader=functools.partial(joint_state_reading, JointPositionsReader(self.joint_names)),
         )
 

@@ -323,7 +323,7 @@ class SimulatorNode(Node):
             JointState,
             topics.JOINT_COMMANDS,
             self._on_command_data,
-            topics.INPUT_QOS,
+            topics.NEWEST_INPUT_QOS,
             event_callbacks=subscription_events(self, topics.JOINT_COMMANDS),
             raw=True,
         )
