@@ -42,6 +42,7 @@ from cosam_ros import topics
 from cosam_ros.cdr import CheckedReader, ContactArrayLayout
 from cosam_ros.model import model_message, parse_model_message
 from cosam_ros.on_demand import OnDemandGroup, unused
+from cosam_sim.command_timing import CommandTimingReport
 
 from . import goal as goal_tool
 from .record import take_raw
@@ -108,6 +109,25 @@ class LockstepCount:
     @property
     def total(self) -> int:
         return self._earlier + self._last
+
+
+def command_timing_of(values: dict) -> Optional[CommandTimingReport]:
+    """The real-time simulator's command timing from its /diagnostics status values
+    (topics.REALTIME_DIAGNOSTIC), or None if they are not readable."""
+
+    def seconds(key: str) -> Optional[float]:
+        text = values[key]
+        return float(text) if text else None
+
+    try:
+        return CommandTimingReport(
+            int(values[topics.REALTIME_SAMPLES_KEY]),
+            int(values[topics.REALTIME_MISSED_KEY]),
+            seconds(topics.REALTIME_LATENCY_MEDIAN_KEY),
+            seconds(topics.REALTIME_LATENCY_P99_KEY),
+        )
+    except (KeyError, ValueError):
+        return None
 
 
 class ContactSample(NamedTuple):
@@ -208,6 +228,8 @@ class Monitor(Node):
         self.model_publisher.publish(model_message(self.get_fully_qualified_name(), model))
         self.create_subscription(String, topics.MODEL, self._on_model, topics.LATCHED_MANY_QOS)
         self.lockstep = LockstepCount()
+        # The real-time simulator's newest command timing (None: not heard, or lockstep).
+        self.command_timing: Optional[CommandTimingReport] = None
         self.create_subscription(
             DiagnosticArray, topics.DIAGNOSTICS, self._on_diagnostics, topics.LATCHED_MANY_QOS
         )
@@ -250,9 +272,11 @@ class Monitor(Node):
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
+            values = {v.key: v.value for v in status.values}
+            if status.name == topics.REALTIME_DIAGNOSTIC:
+                self.command_timing = command_timing_of(values) or self.command_timing
             if status.name != topics.LOCKSTEP_DIAGNOSTIC:
                 continue
-            values = {v.key: v.value for v in status.values}
             try:
                 self.lockstep.update(int(values[topics.LOCKSTEP_TIMEOUTS_KEY]))
             except (KeyError, ValueError):

@@ -432,6 +432,7 @@ class Run:
             lockstep_timeouts_before_ready=self.timeouts_at_ready
             if self.ready_at is not None
             else lockstep.total,
+            command_timing=monitor.command_timing,
             model_nodes=sorted(n for n, d in monitor.model_differences.items() if not d),
             wall_to_ready=None if self.ready_at is None else self.ready_at - self.started,
             wall_to_done=None if self.done_at is None else self.done_at - self.started,

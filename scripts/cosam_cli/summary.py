@@ -14,6 +14,7 @@ from typing import Optional
 from cosam_core.model import Model
 from cosam_msgs.action import Manipulate
 from cosam_msgs.msg import ManipulationStatus
+from cosam_sim.command_timing import CommandTimingReport
 
 from . import goal as goal_tool
 from .graph import CliError
@@ -50,6 +51,7 @@ class RunReport:
     recorder_summary: str = ''
     lockstep_timeouts: Optional[int] = None  # samples advanced without a command; None:
     lockstep_timeouts_before_ready: int = 0  # no lockstep status heard (not lockstep)
+    command_timing: Optional[CommandTimingReport] = None  # real time; None: not heard
     model_nodes: list = field(default_factory=list)  # nodes heard with the run's model
     wall_to_ready: Optional[float] = None  # [s] wall from the start to ready
     wall_to_done: Optional[float] = None  # [s] wall from the start to the end of
@@ -111,6 +113,7 @@ def summary_record(report: RunReport, status: int) -> dict:
         'contact_samples_missed': report.contact_samples_missed,
         'lockstep_timeouts': report.lockstep_timeouts,  # samples, or null
         'lockstep_timeouts_before_ready': report.lockstep_timeouts_before_ready,
+        'real_time': command_timing_summary(report.command_timing),  # or null
         'model': {
             'file': str(report.model_file),
             'fingerprint': report.model.fingerprint,
@@ -118,6 +121,35 @@ def summary_record(report: RunReport, status: int) -> dict:
             'nodes': list(report.model_nodes),
         },
     }
+
+
+def command_timing_summary(timing: Optional[CommandTimingReport]) -> Optional[dict]:
+    """The real-time simulator's command timing for summary.json (None: not heard)."""
+    if timing is None:
+        return None
+    return {
+        'samples': timing.samples,  # since the first command
+        'samples_missed': timing.missed,  # their own command never came
+        'missed_share': timing.missed_share,  # [-]
+        'latency_median': timing.latency_median,  # [s] publication to command, or null
+        'latency_p99': timing.latency_p99,  # [s], or null
+    }
+
+
+def command_timing_line(timing: Optional[CommandTimingReport]) -> Optional[str]:
+    """How the commands kept up in real time (None: no real-time status heard)."""
+    if timing is None:
+        return None
+    line = (
+        f'real time: {timing.missed} of {samples_text(timing.samples)} since the first command '
+        f'without their own command ({100 * timing.missed_share:.1f} %)'
+    )
+    if timing.latency_median is not None:
+        line += (
+            f'; latency median {1e3 * timing.latency_median:.2f} ms, '
+            f'p99 {1e3 * timing.latency_p99:.2f} ms'
+        )
+    return line
 
 
 def lockstep_line(report: RunReport) -> Optional[str]:
@@ -189,6 +221,9 @@ def summary_lines(report: RunReport, plots: list, notes: list) -> list:
     lockstep = lockstep_line(report)
     if lockstep is not None:
         lines.append(f'  {lockstep}')
+    timing = command_timing_line(report.command_timing)
+    if timing is not None:
+        lines.append(f'  {timing}')
     nodes = [name.lstrip('/') for name in report.model_nodes]
     lines.append(
         f'  model: {report.model_file} (fingerprint {report.model.fingerprint}); '

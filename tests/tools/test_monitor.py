@@ -5,6 +5,7 @@ summary, contact flags read from the CDR bytes exactly as rclpy decodes them."""
 from pathlib import Path
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 import numpy as np
 import pinocchio as pin
@@ -28,6 +29,7 @@ from cosam_core.model import load_model
 from cosam_msgs.msg import Contact, ContactArray, ManipulationStatus
 from cosam_ros import topics
 from cosam_ros.conversions import point, time_from_sample, vector3
+from cosam_sim.command_timing import CommandTimingReport
 import graphutil
 from models import SHAPE_GRASPS
 from rosutil import next_domain_id
@@ -273,5 +275,49 @@ def test_monitor_takes_every_contact_sample_and_the_newest_status_once_a_tick():
     finally:
         executor.shutdown()
         monitor.destroy_node()
+        rclpy.try_shutdown(context=context)
+        peer.close()
+
+
+@pytest.mark.ros
+def test_monitor_keeps_the_real_time_simulators_newest_command_timing():
+    """The simulator's latched real-time status on /diagnostics (published before the monitor
+    exists, as it may be) reaches the monitor; a lockstep status beside it leaves it be."""
+    domain_id = next_domain_id()
+    peer = graphutil.TestContext(domain_id, 'diagnostics_peer')
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    monitor = None
+    executor = rclpy.executors.SingleThreadedExecutor(context=context)
+    try:
+        publisher = peer.node.create_publisher(
+            DiagnosticArray, topics.DIAGNOSTICS, topics.LATCHED_QOS
+        )
+        values = {
+            topics.REALTIME_SAMPLES_KEY: '120',
+            topics.REALTIME_MISSED_KEY: '30',
+            topics.REALTIME_LATENCY_MEDIAN_KEY: '0.004',
+            topics.REALTIME_LATENCY_P99_KEY: '0.009',
+        }
+        lockstep = DiagnosticStatus(
+            name=topics.LOCKSTEP_DIAGNOSTIC,
+            values=[KeyValue(key=topics.LOCKSTEP_TIMEOUTS_KEY, value='0')],
+        )
+        real_time = DiagnosticStatus(
+            name=topics.REALTIME_DIAGNOSTIC,
+            values=[KeyValue(key=k, value=v) for k, v in values.items()],
+        )
+        publisher.publish(DiagnosticArray(status=[lockstep, real_time]))
+        monitor = Monitor(True, False, load_model(), context=context)
+        executor.add_node(monitor)
+        deadline = time.monotonic() + HANG_GUARD
+        while monitor.command_timing is None and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        assert monitor.command_timing == CommandTimingReport(120, 30, 0.004, 0.009)
+        assert monitor.lockstep.heard and monitor.lockstep.total == 0
+    finally:
+        executor.shutdown()
+        if monitor is not None:
+            monitor.destroy_node()
         rclpy.try_shutdown(context=context)
         peer.close()

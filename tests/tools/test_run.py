@@ -22,7 +22,7 @@ import yaml
 
 from cosam_cli.graph import CliError
 from cosam_cli.main import main
-from cosam_cli.monitor import LockstepCount, Watch
+from cosam_cli.monitor import LockstepCount, Watch, command_timing_of
 from cosam_cli.run import EXIT_BAD_MODEL, add_arguments, prepare
 from cosam_cli.scenario import (
     COMPOSED_PROCESS,
@@ -33,10 +33,16 @@ from cosam_cli.scenario import (
     available_scenarios,
     load_scenario,
 )
-from cosam_cli.summary import RunReport, lockstep_line
+from cosam_cli.summary import (
+    RunReport,
+    command_timing_line,
+    command_timing_summary,
+    lockstep_line,
+)
 from cosam_core.model import dump_model, load_model
 from cosam_ros import topics
 from cosam_ros.model import model_message, parse_model_message
+from cosam_sim.command_timing import CommandTimingReport
 import graphutil
 from rosutil import wait_for
 
@@ -263,6 +269,36 @@ def test_samples_without_a_command_are_counted_across_a_restart_and_shown():
     ):
         report.lockstep_timeouts, report.lockstep_timeouts_before_ready = total, before
         assert lockstep_line(report) == line
+
+
+def test_the_real_time_command_timing_is_read_from_diagnostics_and_summarised():
+    values = {
+        topics.REALTIME_SAMPLES_KEY: '6500',
+        topics.REALTIME_MISSED_KEY: '4400',
+        topics.REALTIME_LATENCY_MEDIAN_KEY: '0.00545',
+        topics.REALTIME_LATENCY_P99_KEY: '0.0221',
+    }
+    timing = command_timing_of(values)
+    assert timing == CommandTimingReport(6500, 4400, 0.00545, 0.0221)
+    assert command_timing_of({**values, topics.REALTIME_MISSED_KEY: 'many'}) is None
+    assert command_timing_of({topics.REALTIME_SAMPLES_KEY: '3'}) is None
+    assert command_timing_line(timing) == (
+        'real time: 4400 of 6500 samples since the first command without their own command '
+        '(67.7 %); latency median 5.45 ms, p99 22.10 ms'
+    )
+    assert command_timing_summary(timing) == {
+        'samples': 6500,
+        'samples_missed': 4400,
+        'missed_share': pytest.approx(4400 / 6500),
+        'latency_median': 0.00545,
+        'latency_p99': 0.0221,
+    }
+    unanswered = command_timing_of(
+        {**values, topics.REALTIME_LATENCY_MEDIAN_KEY: '', topics.REALTIME_LATENCY_P99_KEY: ''}
+    )
+    assert unanswered.latency_median is None
+    assert command_timing_line(unanswered).endswith('without their own command (67.7 %)')
+    assert command_timing_line(None) is None and command_timing_summary(None) is None
 
 
 def test_missing_node_is_named(tmp_path):

@@ -37,6 +37,15 @@ RESET_GRASP = '/sim/reset_grasp'
 DIAGNOSTICS = '/diagnostics'
 LOCKSTEP_DIAGNOSTIC = 'simulator: lockstep'  # its DiagnosticStatus name
 LOCKSTEP_TIMEOUTS_KEY = 'lockstep_timeouts'  # its key: samples advanced without a command
+# In real time, how the commands keep up (cosam_sim.command_timing), every
+# realtime_diagnostics_period: samples since the first command, those without their own
+# command, and the latency from a sample's publication to its command (median, p99 [s]; empty
+# before a sample is answered). WARN above realtime_missed_share_warn missed.
+REALTIME_DIAGNOSTIC = 'simulator: real time'
+REALTIME_SAMPLES_KEY = 'samples'
+REALTIME_MISSED_KEY = 'samples_missed'
+REALTIME_LATENCY_MEDIAN_KEY = 'latency_median'
+REALTIME_LATENCY_P99_KEY = 'latency_p99'
 
 # Controller blocks (paper §4, figure 5).
 OBJECT_TWIST = '/cosam/object_twist'

@@ -8,6 +8,9 @@ simulator:
     timestep: 0.001                # physics step [s]; T0 is a multiple of it
     lockstep_timeout: 5.0          # [s, wall]; 0 waits forever
     lockstep_republish_period: 0.5  # [s, wall]
+    realtime_command_history: 50   # [samples] a command may lag its own sample
+    realtime_diagnostics_period: 0.5  # [s, wall] command timing on /diagnostics
+    realtime_missed_share_warn: 0.01  # [-] WARN above this share of samples missed
     vision_rate: 500.0             # [Hz]
     vision_latency: 0.0            # [s]
     vision_blackout: [0.0, 0.0]    # [start s, duration s] without camera frames

@@ -6,7 +6,10 @@ noise). Takes joint position commands (sensor_msgs/JointState, positions by name
 the last one while none arrive.
 
 Clock modes:
-- realtime: a wall-clock timer advances T0 per tick whatever the controllers do;
+- realtime: a wall-clock timer advances T0 per tick whatever the controllers do, applying the
+  newest command; how the commands keep up is on /diagnostics every
+  `realtime_diagnostics_period` (`command_timing`: samples since the first command, those whose
+  own command never came, and the latency from a sample's publication to its command);
 - lockstep: physics advances T0 only when the command stamped t_k has arrived, and takes that
   command alone (one stamped with another sample, e.g. a node's copy of an earlier one, is
   not applied), so a run is deterministic and as fast as the graph goes. While waiting, the
@@ -66,6 +69,7 @@ from cosam_ros.main import run
 from cosam_ros.model import ModelAgreement, declare_model
 from cosam_ros.parameters import ParameterError, ParameterSpec, declare_parameters
 from cosam_ros.sync import vision_sample
+from cosam_sim.command_timing import CommandTiming
 from cosam_sim.simulation import ContactArrays, HandSimulation, SimulationConfig
 
 PARAMETERS = [
@@ -100,6 +104,27 @@ PARAMETERS = [
         'lockstep: re-publish the waiting sample this often [s, wall]',
         0.01,
         60.0,
+    ),
+    ParameterSpec(
+        'realtime_command_history',
+        50,
+        'realtime: samples a command may come after its own and still answer it',
+        1,
+        100000,
+    ),
+    ParameterSpec(
+        'realtime_diagnostics_period',
+        0.5,
+        'realtime: publish the command timing on /diagnostics this often [s, wall]',
+        0.01,
+        60.0,
+    ),
+    ParameterSpec(
+        'realtime_missed_share_warn',
+        0.01,
+        'realtime: the command timing is a WARN above this share of missed samples [-]',
+        0.0,
+        1.0,
     ),
     ParameterSpec('vision_rate', 500.0, 'object pose rate [Hz]; capped at 1/T0', 1.0, 10000.0),
     ParameterSpec('vision_latency', 0.0, 'object pose latency [s] (a multiple of T0)', 0.0, 1.0),
@@ -222,6 +247,9 @@ PARAMETERS = [
 
 
 LOSS_STREAM = 1  # seed stream of the message losses (the noise uses the seed alone)
+# The command latencies' histogram (real time): its bin and the latency its last bin starts at.
+LATENCY_RESOLUTION = 50e-6  # [s]
+MAX_LATENCY = 1.0  # [s]
 
 
 class SimulatorNode(Node):
@@ -336,6 +364,14 @@ class SimulatorNode(Node):
             self._publish_lockstep_diagnostics()
             self.create_timer(p['lockstep_republish_period'], self._on_lockstep_wait)
         else:
+            self.command_timing = CommandTiming(
+                p['realtime_command_history'], LATENCY_RESOLUTION, MAX_LATENCY
+            )
+            self.missed_share_warn = p['realtime_missed_share_warn']
+            self.diagnostics_pub = self.create_publisher(
+                DiagnosticArray, topics.DIAGNOSTICS, topics.LATCHED_QOS
+            )
+            self.create_timer(p['realtime_diagnostics_period'], self._publish_realtime_diagnostics)
             self.create_timer(p['control_period'], self._on_realtime_tick)
         self._publish_state()
         if self.lockstep and self._frame_lost_for(self.sample):
@@ -383,6 +419,8 @@ class SimulatorNode(Node):
         `stamp_ns`; in lockstep, the command of the current sample advances it."""
         k = stamp_ns // self.period_ns
         current = k == self.sample and stamp_ns % self.period_ns == 0
+        if not self.lockstep and stamp_ns % self.period_ns == 0:
+            self.command_timing.command(k, time.monotonic())
         if self.lockstep and not current:
             # A copy of an older sample's command (a node sends its outputs again when the
             # sample it waits for is re-sent) or one ahead of us: not the step we wait for.
@@ -480,6 +518,40 @@ class SimulatorNode(Node):
         msg.header.stamp = time_from_sample(self.sample, self.period_ns)
         self.diagnostics_pub.publish(msg)
 
+    def _publish_realtime_diagnostics(self) -> None:
+        """The real-time loop's DiagnosticStatus: samples since the first command, those whose
+        own command never came (WARN above `realtime_missed_share_warn` of them), and the
+        latency from publishing a sample to its command (median and p99 [s])."""
+        report = self.command_timing.report()
+        share = report.missed_share
+        if report.latency_median is None:
+            message = 'no command yet' if not report.samples else 'no sample answered'
+        else:
+            message = (
+                f'{report.missed} of {report.samples} samples without their command '
+                f'({100 * share:.1f} %), latency median {1e3 * report.latency_median:.2f} ms, '
+                f'p99 {1e3 * report.latency_p99:.2f} ms'
+            )
+        values = {
+            topics.REALTIME_SAMPLES_KEY: report.samples,
+            topics.REALTIME_MISSED_KEY: report.missed,
+            topics.REALTIME_LATENCY_MEDIAN_KEY: report.latency_median,
+            topics.REALTIME_LATENCY_P99_KEY: report.latency_p99,
+        }
+        status = DiagnosticStatus(
+            level=DiagnosticStatus.WARN if share > self.missed_share_warn else DiagnosticStatus.OK,
+            name=topics.REALTIME_DIAGNOSTIC,
+            hardware_id=self.get_name(),
+            message=message,
+            values=[
+                KeyValue(key=key, value='' if value is None else str(value))
+                for key, value in values.items()
+            ],
+        )
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = time_from_sample(self.sample, self.period_ns)
+        self.diagnostics_pub.publish(msg)
+
     # -- publishing ----------------------------------------------------------------------
 
     def _publish_state(self, republish: bool = False) -> None:
@@ -496,6 +568,8 @@ class SimulatorNode(Node):
                 self.pose_pub.publish(self._last_vision)
         else:
             self._publish_vision(stamp)
+            if not self.lockstep:
+                self.command_timing.published(self.sample, time.monotonic())
         # Ground-truth messages are for recorders and tests: made only while subscribed.
         if self.publish_ground_truth and self.truth_pose_pub.get_subscription_count() > 0:
             position, quat = self.sim.object_pose(noisy=False)

@@ -1,0 +1,139 @@
+"""How a real-time loop's commands keep up (cosam_sim.command_timing, tier 1), and the real-time
+simulator's report of it on /diagnostics, the node driven by hand in this process (tier 2)."""
+
+from diagnostic_msgs.msg import DiagnosticStatus
+import numpy as np
+import pytest
+import rclpy
+from rclpy.context import Context
+
+from cosam_ros import topics
+from cosam_sim.command_timing import CommandTiming, CommandTimingReport
+from graphutil import CONFIG_DIRS
+from rosutil import next_domain_id
+
+pytestmark = pytest.mark.ros
+
+RESOLUTION = 1e-4  # [s]
+
+
+def timing(history: int = 4) -> CommandTiming:
+    return CommandTiming(history, RESOLUTION, 1.0)
+
+
+def within_a_bin(reported: float, exact: float) -> bool:
+    """A quantile is the upper edge of its bin: at most one bin above the exact value."""
+    return exact - 1e-12 <= reported <= exact + RESOLUTION + 1e-12
+
+
+def test_samples_count_from_the_first_command_and_each_answered_one_has_its_latency():
+    t = timing()
+    t.published(0, 10.0)  # the controller is not up: not counted
+    t.published(1, 10.002)
+    t.published(2, 10.004)
+    assert t.command(2, 10.0055) == pytest.approx(0.0015)
+    # 0 and 1 left without their command before the first: the loop was not closed yet.
+    report = t.report()
+    assert (report.samples, report.missed) == (1, 0)
+    assert within_a_bin(report.latency_median, 0.0015)
+    assert report.latency_p99 == report.latency_median
+    t.published(3, 10.006)
+    t.published(4, 10.008)
+    assert t.command(4, 10.009) == pytest.approx(0.001)  # 3 is missed: its command never came
+    report = t.report()
+    assert (report.samples, report.missed) == (3, 1)
+    assert report.missed_share == pytest.approx(1 / 3)
+
+
+def test_a_late_command_answers_its_sample_an_older_or_unknown_one_nothing():
+    t = timing(history=4)
+    t.command(0, 0.0)  # closes the loop before any sample: nothing to answer
+    for k in range(1, 4):
+        t.published(k, 0.002 * k)
+    assert t.command(1, 0.0075) == pytest.approx(0.0055)  # late, still pending: answered
+    assert t.command(1, 0.008) is None  # the same again
+    assert t.command(9, 0.008) is None  # never published
+    for k in range(4, 10):
+        t.published(k, 0.002 * k)  # 2, 3, 4, 5 fall out of the history unanswered
+    assert t.command(2, 0.02) is None
+    report = t.report()
+    assert (report.samples, report.missed) == (5, 4)
+    assert report.latency_median == report.latency_p99
+    assert within_a_bin(report.latency_median, 0.0055)
+
+
+def test_median_and_p99_are_nearest_rank_quantiles_within_a_bin():
+    t = timing(history=2)
+    t.command(-1, 0.0)
+    latencies = np.linspace(0.001, 0.1, 200)
+    for k, latency in enumerate(latencies):
+        t.published(k, 1.0 * k)
+        t.command(k, 1.0 * k + latency)
+    report = t.report()
+    assert report.samples == 200 and report.missed == 0
+    for q, value in ((0.5, report.latency_median), (0.99, report.latency_p99)):
+        assert within_a_bin(value, np.sort(latencies)[int(np.ceil(q * 200)) - 1])
+
+
+def test_a_latency_beyond_the_histogram_counts_in_its_last_bin():
+    t = CommandTiming(4, 0.01, 0.1)
+    t.published(0, 0.0)
+    t.command(0, 5.0)
+    assert t.report().latency_median == pytest.approx(0.11)
+
+
+def test_no_command_no_samples_and_no_latency():
+    t = timing()
+    for k in range(10):
+        t.published(k, 0.002 * k)
+    assert t.report() == CommandTimingReport(0, 0, None, None)
+    assert t.report().missed_share == 0.0
+
+
+@pytest.mark.parametrize(
+    'history, resolution, max_latency', [(0, 1e-4, 1.0), (4, 0.0, 1.0), (4, 0.1, 0.1)]
+)
+def test_a_bad_configuration_is_refused(history, resolution, max_latency):
+    with pytest.raises(ValueError):
+        CommandTiming(history, resolution, max_latency)
+
+
+def test_the_realtime_simulator_reports_its_command_timing_on_diagnostics():
+    """The node's own path, driven sample by sample (no timer spun: deterministic): sample 0
+    answered, 1 not, 2 answered; its status says 1 of 3 missed, a WARN above 1 %."""
+    from cosam_sim.simulator_node import SimulatorNode
+
+    args = [
+        '--ros-args',
+        '--params-file',
+        str(CONFIG_DIRS['cosam_sim'] / 'simulator.yaml'),
+        '-p',
+        'clock_mode:=realtime',
+    ]
+    context = Context()
+    rclpy.init(args=args, context=context, domain_id=next_domain_id())
+    node = None
+    try:
+        node = SimulatorNode(context=context)
+        published = []
+        node.diagnostics_pub.publish = published.append
+        targets = node.sim.targets.copy()
+        node._command(0, targets)  # the command of sample 0
+        node._advance()
+        node._advance()
+        node._command(2 * node.period_ns, targets)  # sample 1 got none
+        node._publish_realtime_diagnostics()
+        (status,) = published[-1].status
+        values = {v.key: v.value for v in status.values}
+        assert status.name == topics.REALTIME_DIAGNOSTIC
+        assert status.level == DiagnosticStatus.WARN
+        assert values[topics.REALTIME_SAMPLES_KEY] == '3'
+        assert values[topics.REALTIME_MISSED_KEY] == '1'
+        median = float(values[topics.REALTIME_LATENCY_MEDIAN_KEY])
+        assert 0.0 < median <= float(values[topics.REALTIME_LATENCY_P99_KEY])
+        assert '1 of 3 samples without their command' in status.message
+        assert published[-1].header.stamp.nanosec == 2 * node.period_ns
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)
