@@ -13,11 +13,11 @@ prints:
   of the run script itself between ready and done, per lockstep sample (T0 = 2 ms) and in
   total; the children's pids from the run script's `started: NAME (pid N)` lines;
 - the summary's lockstep exactness (summary.json: samples advanced without a command);
-- in real time (`--clock realtime`, the simulator paced by the wall clock), from a probe in
-  this process on the run's domain that takes /hand/joint_states and /hand/joint_commands as
-  they come: the share of the samples published between ready and done that got no command of
-  their own (missed), and the sensor-to-command latency (from the joint states of sample k to
-  the command stamped k, both received here, through every controller node).
+- in real time (`--clock realtime`, the simulator paced by the wall clock), the simulator's own
+  count as the run's summary has it (summary.json `real_time`, `cosam_sim.command_timing`):
+  the samples published from the loop's first command to the end of the run, the share of them
+  whose own command never came (missed), and the latency from the simulator's publication of a
+  sample to its receipt of the command stamped k, through every controller node (median, p99).
 
 Only one node graph may run at a time on this machine: each run takes the lock `--lock`
 (flock(2), as flock(1) takes it; do not wrap this script in `flock` on the same file, it would
@@ -44,8 +44,6 @@ import tempfile
 import threading
 import time
 from typing import Optional
-
-import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 RUN = REPO / 'scripts' / 'run'
@@ -87,8 +85,6 @@ DESCRIPTIONS = {
     'composed-realtime': 'composed, recording, real time',
 }
 STARTED = re.compile(r'^started: (\S+) \(pid (\d+)\)')
-DOMAIN = re.compile(r'^run: .* on ROS domain (\d+)')
-PROBE_DEPTH = 1000  # messages a probe subscription keeps while its thread catches up
 STOPPING = re.compile(r'^stopping: ')
 
 
@@ -110,96 +106,17 @@ def cpu_seconds(pid: int) -> Optional[tuple]:
     return None if total is None or main is None else (total, main)
 
 
-class Probe:
-    """The wall time [s, monotonic] at which each sample's joint states and its command first
-    arrived, taken as CDR bytes on the run's domain (localhost discovery, as the run script's
-    default) by a node of this process spinning in its own thread."""
-
-    def __init__(self, domain_id: int):
-        import rclpy  # here: only the real-time runs need ROS in this process
-        from rclpy.context import Context
-        from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-        from sensor_msgs.msg import JointState
-
-        from cosam_ros import topics
-        from cosam_ros.cdr import CdrCursor
-        from cosam_ros.conversions import sample_from_nanoseconds
-
-        os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-        self.states: dict = {}
-        self.commands: dict = {}
-        self._rclpy = rclpy
-        self._shutdown_error = ExternalShutdownException
-        self._stop = threading.Event()
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node('bench_main_job_probe', context=self.context)
-        qos = QoSProfile(  # best effort: matches any publisher
-            history=HistoryPolicy.KEEP_LAST,
-            depth=PROBE_DEPTH,
-            reliability=ReliabilityPolicy.BEST_EFFORT,
-        )
-        period_ns = round(T0 * 1e9)
-
-        def arrived(table: dict, data: bytes) -> None:
-            k = sample_from_nanoseconds(CdrCursor(data).stamp_ns(), period_ns)
-            table.setdefault(k, time.monotonic())
-
-        for topic, table in (
-            (topics.JOINT_STATES, self.states),
-            (topics.JOINT_COMMANDS, self.commands),
-        ):
-            self.node.create_subscription(
-                JointState, topic, lambda data, t=table: arrived(t, data), qos, raw=True
-            )
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self._spin, daemon=True)
-        self.thread.start()
-
-    def _spin(self) -> None:
-        try:
-            while not self._stop.is_set():
-                self.executor.spin_once(timeout_sec=0.05)
-        except self._shutdown_error:
-            pass  # the context shut down by a signal
-
-    def stop(self) -> None:
-        """End the spin, then the executor, the node and the context (in this order: the
-        context shut down under a running wait raises in that thread)."""
-        self._stop.set()
-        self.thread.join()
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self._rclpy.try_shutdown(context=self.context)
-
-    def figures(self, start: float, end: float) -> dict:
-        """Samples published in [start, end] (wall, monotonic), the share of them without a
-        command, and the latency [ms] of the others (median, p99: numpy's, as bench_graph.py
-        gives them)."""
-        window = [k for k, t in self.states.items() if start <= t <= end]
-        latencies = [self.commands[k] - self.states[k] for k in window if k in self.commands]
-        if not window:
-            return {'published': 0}
-        return {
-            'published': len(window),
-            'missed': 1.0 - len(latencies) / len(window),
-            'latency_median_ms': 1e3 * float(np.median(latencies)) if latencies else None,
-            'latency_p99_ms': 1e3 * float(np.percentile(latencies, 99)) if latencies else None,
-        }
+def _ms(seconds: Optional[float]) -> Optional[float]:
+    return None if seconds is None else 1e3 * seconds
 
 
 class Watcher:
     """Reads the run script's merged output line by line; notes the child pids and the wall
-    times of `ready:` and `stopping:`, and the CPU of every process at both; with `probe`, a
-    `Probe` on the run's domain from its first line on."""
+    times of `ready:` and `stopping:`, and the CPU of every process at both."""
 
-    def __init__(self, proc: subprocess.Popen, log: Path, probe: bool = False):
+    def __init__(self, proc: subprocess.Popen, log: Path):
         self.proc = proc
         self.log = log
-        self.probe: Optional[Probe] = None
-        self._want_probe = probe
         self.pids = {'run script': proc.pid}
         self.ready_at = self.done_at = None
         self.cpu_ready: dict = {}
@@ -220,10 +137,7 @@ class Watcher:
                 log.flush()
                 self.lines.append(line)
                 started = STARTED.match(line)
-                domain = DOMAIN.match(line)
-                if domain and self._want_probe and self.probe is None:
-                    self.probe = Probe(int(domain.group(1)))
-                elif started:
+                if started:
                     self.pids[started.group(1)] = int(started.group(2))
                 elif line.startswith('ready:') and self.ready_at is None:
                     self.ready_at = now
@@ -255,7 +169,7 @@ def run_once(name: str, args: list, out_dir: Path, lock: str) -> dict:
             stdin=subprocess.DEVNULL,
             start_new_session=True,
         )
-        watcher = Watcher(proc, out_dir / f'{name}.log', probe=name in REALTIME)
+        watcher = Watcher(proc, out_dir / f'{name}.log')
         try:
             code = proc.wait(timeout=HANG_GUARD)
         except subprocess.TimeoutExpired:
@@ -263,8 +177,6 @@ def run_once(name: str, args: list, out_dir: Path, lock: str) -> dict:
             code = proc.wait()
         finally:
             watcher.thread.join(10.0)
-            if watcher.probe is not None:
-                watcher.probe.stop()
         ended = time.monotonic()
         load_end = os.getloadavg()
     finally:
@@ -287,8 +199,15 @@ def run_once(name: str, args: list, out_dir: Path, lock: str) -> dict:
         result['error'] = f'no ready/stopping line (exit {code}); see {watcher.log}'
         return result
     result['wall'] = watcher.done_at - watcher.ready_at
-    if watcher.probe is not None:
-        result['realtime'] = watcher.probe.figures(watcher.ready_at, watcher.done_at)
+    timing = summary.get('real_time')
+    if timing is not None:
+        # The simulator's own count (cosam_sim.command_timing), as the run's summary has it.
+        result['realtime'] = {
+            'published': timing['samples'],
+            'missed': timing['missed_share'],
+            'latency_median_ms': _ms(timing['latency_median']),
+            'latency_p99_ms': _ms(timing['latency_p99']),
+        }
     result['after_done'] = ended - watcher.done_at
     sim_end = summary.get('simulated_time')
     sim_ready = summary.get('simulated_time_at_ready') or 0.0
@@ -328,8 +247,8 @@ def result_text(summary: dict) -> str:
 def realtime_tables(results: list) -> str:
     """The real-time runs: wall and simulated time, missed samples, latency; the CPU table."""
     lines = [
-        '| configuration | wall ready → done | simulated | real-time factor | samples '
-        'published | missed (no command of their own) | latency median / p99 | result | '
+        '| configuration | wall ready → done | simulated | real-time factor | samples from the '
+        'first command | missed (no command of their own) | latency median / p99 | result | '
         'load at start |',
         '| --- | --- | --- | --- | --- | --- | --- | --- | --- |',
     ]
