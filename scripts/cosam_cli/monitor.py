@@ -450,4 +450,7 @@ class Watch:
             parts.append(f'DROPPED at {self.dropped_at:.3f} s')
         if monitor.lockstep.total:
             parts.append(f'LOCKSTEP: {samples_text(monitor.lockstep.total)} without a command')
+        timing = monitor.command_timing
+        if timing is not None and timing.missed:
+            parts.append(f'REAL TIME: {100 * timing.missed_share:.0f}% of samples missed')
         return ' | '.join(parts)

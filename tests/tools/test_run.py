@@ -230,10 +230,11 @@ def test_every_node_gets_the_model_file(tmp_path, composed):
 
 class StubMonitor:
     """What the status line reads of the monitor: simulated time, no messages, the lockstep
-    count."""
+    count, the real-time command timing."""
 
     def __init__(self):
         self.lockstep = LockstepCount()
+        self.command_timing = None
 
     def sim_time(self) -> float:
         return 1.5
@@ -299,6 +300,10 @@ def test_the_real_time_command_timing_is_read_from_diagnostics_and_summarised():
     assert unanswered.latency_median is None
     assert command_timing_line(unanswered).endswith('without their own command (67.7 %)')
     assert command_timing_line(None) is None and command_timing_summary(None) is None
+    monitor, watch = StubMonitor(), Watch(load_model().object)
+    assert 'REAL TIME' not in watch.status_text(monitor)
+    monitor.command_timing = timing
+    assert watch.status_text(monitor).endswith(' | REAL TIME: 68% of samples missed')
 
 
 def test_missing_node_is_named(tmp_path):
