@@ -26,16 +26,16 @@ class RelayController(Node):
             ContactArray,
             topics.CONTACTS,
             lambda m: self.latest.__setitem__('contacts', m),
-            topics.NEWEST_INPUT_QOS,
+            topics.INPUT_QOS,
         )
         self.create_subscription(
             PoseStamped,
             topics.OBJECT_POSE,
             lambda m: self.latest.__setitem__('pose', m),
-            topics.NEWEST_INPUT_QOS,
+            topics.INPUT_QOS,
         )
         self.create_subscription(
-            JointState, topics.JOINT_STATES, self._on_joint_states, topics.NEWEST_INPUT_QOS
+            JointState, topics.JOINT_STATES, self._on_joint_states, topics.INPUT_QOS
         )
         self.publisher = self.create_publisher(
             JointState, topics.JOINT_COMMANDS, topics.COMMAND_QOS

@@ -288,9 +288,11 @@ def test_the_contact_motion_generator_node_rolls_contacts_on_an_egg(tmp_path):
 def test_the_node_choosing_the_sample_takes_the_newest_sensors_its_followers_the_last_five():
     """A node that fell behind (five samples came while it computed): the one that chooses
     which sample is computed (object_motion_generator, stepping the estimator) takes only the
-    newest sensors (NEWEST_INPUT_QOS) and computes sample 5, not the oldest of a backlog; one
-    that follows the estimate (contact_motion_generator) still has samples 1 to 5, so the
-    sensors of the sample the estimate names are there (INPUT_QOS)."""
+    newest joint states and contacts (NEWEST_INPUT_QOS) and computes sample 5, not the oldest
+    of a backlog, but keeps every camera frame for the estimator (in lockstep the frame of k
+    may be taken after k + 1 is out); one that follows the estimate (contact_motion_generator)
+    still has samples 1 to 5, so the sensors of the sample the estimate names are there
+    (INPUT_QOS)."""
     rclpy.init()
     head = ObjectMotionGeneratorNode()
     follower = ContactMotionGeneratorNode()
@@ -306,10 +308,14 @@ def test_the_node_choosing_the_sample_takes_the_newest_sensors_its_followers_the
         node.sensors.add = recording
     head.sensors.callback = lambda k, inputs: computed.append(k)
     try:
-        joints = peer.create_publisher(JointState, '/hand/joint_states', topics.SENSOR_QOS)
-        contacts = peer.create_publisher(ContactArray, '/hand/contacts', topics.SENSOR_QOS)
+        joints = peer.create_publisher(JointState, topics.JOINT_STATES, topics.SENSOR_QOS)
+        contacts = peer.create_publisher(ContactArray, topics.CONTACTS, topics.SENSOR_QOS)
+        camera = peer.create_publisher(PoseStamped, topics.OBJECT_POSE, topics.SENSOR_QOS)
         assert wait_for(
-            lambda: joints.get_subscription_count() == 2 == contacts.get_subscription_count(),
+            lambda: (
+                joints.get_subscription_count() == 2 == contacts.get_subscription_count()
+                and camera.get_subscription_count() == 1
+            ),
             timeout=30.0,
         )
         for k in range(1, 6):
@@ -319,7 +325,8 @@ def test_the_node_choosing_the_sample_takes_the_newest_sensors_its_followers_the
             touch.header.stamp.nanosec = 2_000_000 * k
             joints.publish(state)
             contacts.publish(touch)
-        for publisher in (joints, contacts):
+            camera.publish(frame(0.09, k))
+        for publisher in (joints, contacts, camera):
             assert publisher.wait_for_all_acked(Duration(seconds=30.0))
         executor = SingleThreadedExecutor()
         for node in (head, follower):
@@ -328,6 +335,7 @@ def test_the_node_choosing_the_sample_takes_the_newest_sensors_its_followers_the
             executor.spin_once(timeout_sec=0.05)
         assert sorted(taken[head]) == [('contacts', 5), ('joint_states', 5)]
         assert computed == [5]
+        assert sorted(head._frames) == [1, 2, 3, 4, 5]
         for name in ('contacts', 'joint_states'):
             assert [k for n, k in taken[follower] if n == name] == [1, 2, 3, 4, 5]
     finally:

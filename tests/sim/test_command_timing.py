@@ -1,6 +1,8 @@
 """How a real-time loop's commands keep up (cosam_sim.command_timing, tier 1), and the real-time
 simulator's report of it on /diagnostics, the node driven by hand in this process (tier 2)."""
 
+import contextlib
+
 from diagnostic_msgs.msg import DiagnosticStatus
 import numpy as np
 import pytest
@@ -82,6 +84,20 @@ def test_a_latency_beyond_the_histogram_counts_in_its_last_bin():
     assert t.report().latency_median == pytest.approx(0.11)
 
 
+def test_a_sample_published_again_is_counted_once():
+    """A reset of the grasp publishes the current sample again: not a new sample."""
+    t = timing()
+    t.published(0, 0.0)
+    t.command(0, 0.001)
+    t.published(0, 0.0015)
+    assert t.command(0, 0.002) is None
+    t.published(1, 0.002)
+    t.published(2, 0.004)
+    t.command(2, 0.005)
+    report = t.report()
+    assert (report.samples, report.missed) == (3, 1)
+
+
 def test_no_command_no_samples_and_no_latency():
     t = timing()
     for k in range(10):
@@ -98,23 +114,31 @@ def test_a_bad_configuration_is_refused(history, resolution, max_latency):
         CommandTiming(history, resolution, max_latency)
 
 
-def test_the_realtime_simulator_reports_its_command_timing_on_diagnostics():
-    """The node's own path, driven sample by sample (no timer spun: deterministic): sample 0
-    answered, 1 not, 2 answered; its status says 1 of 3 missed, a WARN above 1 %."""
+@contextlib.contextmanager
+def realtime_simulator(*parameters: str):
+    """A real-time SimulatorNode in this process, on a private context; never spun."""
     from cosam_sim.simulator_node import SimulatorNode
 
-    args = [
-        '--ros-args',
-        '--params-file',
-        str(CONFIG_DIRS['cosam_sim'] / 'simulator.yaml'),
-        '-p',
-        'clock_mode:=realtime',
-    ]
+    args = ['--ros-args', '--params-file', str(CONFIG_DIRS['cosam_sim'] / 'simulator.yaml')]
+    for parameter in ('clock_mode:=realtime', *parameters):
+        args += ['-p', parameter]
     context = Context()
     rclpy.init(args=args, context=context, domain_id=next_domain_id())
     node = None
     try:
         node = SimulatorNode(context=context)
+        yield node
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def test_the_realtime_simulator_reports_its_command_timing_on_diagnostics():
+    """The node's own path, driven sample by sample (no timer spun: deterministic): sample 0
+    answered, 1 not, 2 answered; its status says 1 of 3 missed, a WARN above 1 %; a reset of
+    the grasp (sample 2 published again) counts nothing."""
+    with realtime_simulator() as node:
         published = []
         node.diagnostics_pub.publish = published.append
         targets = node.sim.targets.copy()
@@ -122,6 +146,8 @@ def test_the_realtime_simulator_reports_its_command_timing_on_diagnostics():
         node._advance()
         node._advance()
         node._command(2 * node.period_ns, targets)  # sample 1 got none
+        node._publish_state()  # as a reset of the grasp does
+        node._command(2 * node.period_ns, targets)  # and a controller's copy of command 2
         node._publish_realtime_diagnostics()
         (status,) = published[-1].status
         values = {v.key: v.value for v in status.values}
@@ -133,7 +159,16 @@ def test_the_realtime_simulator_reports_its_command_timing_on_diagnostics():
         assert 0.0 < median <= float(values[topics.REALTIME_LATENCY_P99_KEY])
         assert '1 of 3 samples without their command' in status.message
         assert published[-1].header.stamp.nanosec == 2 * node.period_ns
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown(context=context)
+
+
+def test_a_command_lost_by_the_fault_leaves_its_sample_missed():
+    """command_loss: the lost commands (seeded draws) are not counted as answers."""
+    with realtime_simulator('command_loss:=0.3', 'seed:=4') as node:
+        targets = node.sim.targets.copy()
+        samples = 40
+        for k in range(samples):
+            node._command(k * node.period_ns, targets)
+            node._advance()
+        report = node.command_timing.report()
+        assert 0 < node.lost_commands < samples
+        assert report.samples - report.missed == samples - node.lost_commands

@@ -208,7 +208,9 @@ class ControllerNode(Node):
             'grasp', {n: None for n in self.UPSTREAM}, self._on_sample, history=INPUT_HISTORY
         )
         # The composed process, or the node stepping the estimator, chooses the samples the
-        # others follow: it takes the newest sensors; a follower keeps a few for the chosen k.
+        # others follow: it takes the newest joint states and contacts; a follower keeps a few
+        # for the chosen k. Camera frames are kept a few deep by all: in lockstep the frame
+        # published with sample k may be taken after the command of k, once k + 1 is out.
         sensor_qos = (
             topics.NEWEST_INPUT_QOS if bus is not None or self.estimating else topics.INPUT_QOS
         )
@@ -229,7 +231,7 @@ class ControllerNode(Node):
                 PoseStamped,
                 topics.OBJECT_POSE,
                 self._on_pose,
-                sensor_qos,
+                topics.INPUT_QOS,
                 reader=CameraPoseReader().read,
             )
         # The contacts raw: the nine forces and three flags read straight from the bytes.

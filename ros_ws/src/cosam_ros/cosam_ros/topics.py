@@ -82,12 +82,13 @@ CLOCK_QOS = _reliable(10)
 LATCHED_QOS = _reliable(1, latched=True)
 # A subscriber of a latched topic with many publishers (/cosam/model): the last sample of each.
 LATCHED_MANY_QOS = _reliable(32, latched=True)
-# The per-sample inputs of the node that chooses which sample is computed (the composed
-# controller, object_motion_generator with the estimator, the simulator's commands): reliable,
-# the newest sample only. In real time a node that falls behind works on the newest sample,
-# not on a backlog that adds its age to the command; in lockstep one sample is in flight.
+# The joint states and contacts of the node that chooses which sample is computed (the
+# composed controller, object_motion_generator with the estimator) and the simulator's commands:
+# reliable, the newest sample only. In real time a node that falls behind works on the newest
+# sample, not on a backlog that adds its age to the command; in lockstep the simulator
+# publishes sample k + 1 only after the command of k, which needed both of k.
 NEWEST_INPUT_QOS = _reliable(1)
-# The per-sample inputs of the nodes that follow that choice (the estimate or the upstream
+# The other per-sample inputs (camera frames; the nodes that follow the estimate or the upstream
 # outputs of sample k): the last 5 samples, so that the sensors of the chosen k are still there.
 INPUT_QOS = _reliable(5)
 SENSOR_DATA_QOS = qos_profile_sensor_data  # best effort, for consumers that prefer it

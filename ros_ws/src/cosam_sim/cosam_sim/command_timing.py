@@ -51,13 +51,18 @@ class CommandTiming:
         self.resolution = resolution
         self._bins = np.zeros(int(math.ceil(max_latency / resolution)) + 1, dtype=np.int64)
         self._pending: OrderedDict = OrderedDict()  # sample -> wall time published [s]
+        self._newest = None  # the newest sample published
         self._closed = False  # a command came: samples count from here
         self._samples = 0
         self._missed = 0
         self._answered = 0
 
     def published(self, k: int, t: float) -> None:
-        """Sample k was published at wall time t [s] (samples increase)."""
+        """Sample k was published at wall time t [s]; a sample not newer than the newest one
+        published (the same sample again, e.g. after a reset of the grasp) is ignored."""
+        if self._newest is not None and k <= self._newest:
+            return
+        self._newest = k
         self._pending[k] = t
         while len(self._pending) > self.history:
             self._settle(answered=False)
@@ -90,7 +95,8 @@ class CommandTiming:
 
     def report(self) -> CommandTimingReport:
         """The counts so far and the median and 99th percentile latency (each the upper edge
-        of its histogram bin: within `resolution` above the true value)."""
+        of its histogram bin: within `resolution` above the true value; a latency above
+        `max_latency` is reported as the last bin's upper edge, max_latency + resolution)."""
         return CommandTimingReport(
             self._samples,
             self._missed,

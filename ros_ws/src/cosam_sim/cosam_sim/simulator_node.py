@@ -7,9 +7,11 @@ the last one while none arrive.
 
 Clock modes:
 - realtime: a wall-clock timer advances T0 per tick whatever the controllers do, applying the
-  newest command; how the commands keep up is on /diagnostics every
-  `realtime_diagnostics_period` (`command_timing`: samples since the first command, those whose
-  own command never came, and the latency from a sample's publication to its command);
+  newest command (a command naming some joints only is merged onto the targets; of two that
+  come within a sample only the newer is taken); how the commands keep up is on /diagnostics
+  every `realtime_diagnostics_period` (`command_timing`: samples since the first command, those
+  whose own command never came or was lost by `command_loss`, and the latency from a sample's
+  publication to its command);
 - lockstep: physics advances T0 only when the command stamped t_k has arrived, and takes that
   command alone (one stamped with another sample, e.g. a node's copy of an earlier one, is
   not applied), so a run is deterministic and as fast as the graph goes. While waiting, the
@@ -419,13 +421,13 @@ class SimulatorNode(Node):
         `stamp_ns`; in lockstep, the command of the current sample advances it."""
         k = stamp_ns // self.period_ns
         current = k == self.sample and stamp_ns % self.period_ns == 0
-        if not self.lockstep and stamp_ns % self.period_ns == 0:
-            self.command_timing.command(k, time.monotonic())
         if self.lockstep and not current:
             # A copy of an older sample's command (a node sends its outputs again when the
             # sample it waits for is re-sent) or one ahead of us: not the step we wait for.
             return
         if not self._command_lost(k):
+            if not self.lockstep and stamp_ns % self.period_ns == 0:
+                self.command_timing.command(k, time.monotonic())
             self.sim.set_joint_targets(targets)
         if self.lockstep:
             self._advance()
@@ -524,8 +526,10 @@ class SimulatorNode(Node):
         latency from publishing a sample to its command (median and p99 [s])."""
         report = self.command_timing.report()
         share = report.missed_share
-        if report.latency_median is None:
-            message = 'no command yet' if not report.samples else 'no sample answered'
+        if not report.samples:
+            message = 'no sample answered yet'
+        elif report.latency_median is None:
+            message = f'none of {report.samples} samples answered by its command'
         else:
             message = (
                 f'{report.missed} of {report.samples} samples without their command '
@@ -556,6 +560,8 @@ class SimulatorNode(Node):
 
     def _publish_state(self, republish: bool = False) -> None:
         """Publish the state of the current sample (again, when `republish`)."""
+        if not (republish or self.lockstep):
+            self.command_timing.published(self.sample, time.monotonic())
         sec, nanosec = sample_stamp(self.sample, self.period_ns)
         self.clock_pub.publish(clock_bytes(sec, nanosec))
         q, v, tau = self.sim.joint_state()
@@ -568,8 +574,6 @@ class SimulatorNode(Node):
                 self.pose_pub.publish(self._last_vision)
         else:
             self._publish_vision(stamp)
-            if not self.lockstep:
-                self.command_timing.published(self.sample, time.monotonic())
         # Ground-truth messages are for recorders and tests: made only while subscribed.
         if self.publish_ground_truth and self.truth_pose_pub.get_subscription_count() > 0:
             position, quat = self.sim.object_pose(noisy=False)
