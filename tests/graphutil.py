@@ -357,7 +357,9 @@ def running_graph(
     with contextlib.ExitStack() as stack:
         # The observer subscribes first and the loop starts with the simulator, last: once
         # the controller's status publisher is in the observer's graph. So the observer hears
-        # the loop from its first samples, however slow discovery is.
+        # the status from the first samples, however slow discovery is; the ground truth only
+        # once the simulator has matched the observer's readers (it publishes it only while
+        # subscribed): on a loaded machine that was 710 samples in.
         ctx = TestContext(domain_id)
         stack.callback(ctx.close)
         observer = GraphObserver(ctx)

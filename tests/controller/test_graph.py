@@ -41,15 +41,19 @@ def test_graph_holds_and_tracks_a_screw_along_z(tmp_path):
 
 
 def test_graph_holds_through_a_vision_blackout_and_recovers(tmp_path):
-    # 40 ms without camera frames from t = 0.5 s, the controllers on the camera pose alone:
+    # 40 ms without camera frames from t = 3 s, the controllers on the camera pose alone:
     # no sample can be combined, the controller does not answer them, and the simulator steps
     # through them holding the last joint command (at once: it knows no command can come).
-    blackout = (0.5, 0.04)
+    # It starts 3 s in: the simulator publishes the ground truth only once it has matched the
+    # observer's readers, which took up to 1.4 s of simulated time (710 samples) when the
+    # machine was loaded.
+    blackout = (3.0, 0.04)
     sim = {'vision_blackout': list(blackout), **CAMERA_ONLY_SIM}
     with running_graph(tmp_path, sim=sim, controller=CAMERA_ONLY) as (observer, procs):
         k_blackout = int(blackout[0] / 0.002)
         k_after = k_blackout + int(blackout[1] / 0.002)
         assert observer.wait_for_sample(k_after + 250)
+        assert min(observer.truth) < k_blackout - 1, 'the observer heard no sample before it'
         k0 = observer.latest_sample() + 25
         observer.path_pub.publish(screw_path(observer, k0, [0.0, 0.0, 0.005], 1.0, 0.5))
         k_end = k0 + 750
