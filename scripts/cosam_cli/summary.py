@@ -138,18 +138,7 @@ def command_timing_summary(timing: Optional[CommandTimingReport]) -> Optional[di
 
 def command_timing_line(timing: Optional[CommandTimingReport]) -> Optional[str]:
     """How the commands kept up in real time (None: no real-time status heard)."""
-    if timing is None:
-        return None
-    line = (
-        f'real time: {timing.missed} of {samples_text(timing.samples)} since the first command '
-        f'without their own command ({100 * timing.missed_share:.1f} %)'
-    )
-    if timing.latency_median is not None:
-        line += (
-            f'; latency median {1e3 * timing.latency_median:.2f} ms, '
-            f'p99 {1e3 * timing.latency_p99:.2f} ms'
-        )
-    return line
+    return None if timing is None else f'real time: {timing.describe()}'
 
 
 def lockstep_line(report: RunReport) -> Optional[str]:

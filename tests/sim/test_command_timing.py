@@ -157,7 +157,10 @@ def test_the_realtime_simulator_reports_its_command_timing_on_diagnostics():
         assert values[topics.REALTIME_MISSED_KEY] == '1'
         median = float(values[topics.REALTIME_LATENCY_MEDIAN_KEY])
         assert 0.0 < median <= float(values[topics.REALTIME_LATENCY_P99_KEY])
-        assert '1 of 3 samples without their command' in status.message
+        assert status.message.startswith(
+            '1 of 3 samples since the first command without their own command (33.3 %); '
+            'latency median '
+        )
         assert published[-1].header.stamp.nanosec == 2 * node.period_ns
 
 

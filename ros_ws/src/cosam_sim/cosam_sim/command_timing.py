@@ -31,6 +31,19 @@ class CommandTimingReport:
         """missed / samples [-] (0 before any sample)."""
         return self.missed / self.samples if self.samples else 0.0
 
+    def describe(self) -> str:
+        """One line for a person: the samples missed and, once one was answered, the latency."""
+        text = (
+            f'{self.missed} of {self.samples} sample{"" if self.samples == 1 else "s"} since '
+            f'the first command without their own command ({100 * self.missed_share:.1f} %)'
+        )
+        if self.latency_median is not None:
+            text += (
+                f'; latency median {1e3 * self.latency_median:.2f} ms, '
+                f'p99 {1e3 * self.latency_p99:.2f} ms'
+            )
+        return text
+
 
 class CommandTiming:
     """The answered and missed samples of a real-time loop, and the latencies of its commands.
@@ -53,7 +66,6 @@ class CommandTiming:
         self._pending: OrderedDict = OrderedDict()  # sample -> wall time published [s]
         self._newest = None  # the newest sample published
         self._closed = False  # a command came: samples count from here
-        self._samples = 0
         self._missed = 0
         self._answered = 0
 
@@ -87,7 +99,6 @@ class CommandTiming:
         self._pending.popitem(last=False)
         if not self._closed:
             return
-        self._samples += 1
         if answered:
             self._answered += 1
         else:
@@ -98,7 +109,7 @@ class CommandTiming:
         of its histogram bin: within `resolution` above the true value; a latency above
         `max_latency` is reported as the last bin's upper edge, max_latency + resolution)."""
         return CommandTimingReport(
-            self._samples,
+            self._answered + self._missed,
             self._missed,
             self._quantile(0.5),
             self._quantile(0.99),

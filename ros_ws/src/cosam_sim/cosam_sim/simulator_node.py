@@ -358,11 +358,11 @@ class SimulatorNode(Node):
             raw=True,
         )
         self.create_service(ResetGrasp, topics.RESET_GRASP, self._on_reset)
+        self.diagnostics_pub = self.create_publisher(
+            DiagnosticArray, topics.DIAGNOSTICS, topics.LATCHED_QOS
+        )
         if self.lockstep:
             self.lockstep_timeouts = 0  # samples advanced without their command
-            self.diagnostics_pub = self.create_publisher(
-                DiagnosticArray, topics.DIAGNOSTICS, topics.LATCHED_QOS
-            )
             self._publish_lockstep_diagnostics()
             self.create_timer(p['lockstep_republish_period'], self._on_lockstep_wait)
         else:
@@ -370,9 +370,6 @@ class SimulatorNode(Node):
                 p['realtime_command_history'], LATENCY_RESOLUTION, MAX_LATENCY
             )
             self.missed_share_warn = p['realtime_missed_share_warn']
-            self.diagnostics_pub = self.create_publisher(
-                DiagnosticArray, topics.DIAGNOSTICS, topics.LATCHED_QOS
-            )
             self.create_timer(p['realtime_diagnostics_period'], self._publish_realtime_diagnostics)
             self.create_timer(p['control_period'], self._on_realtime_tick)
         self._publish_state()
@@ -516,9 +513,7 @@ class SimulatorNode(Node):
             ),
             values=[KeyValue(key=topics.LOCKSTEP_TIMEOUTS_KEY, value=str(count))],
         )
-        msg = DiagnosticArray(status=[status])
-        msg.header.stamp = time_from_sample(self.sample, self.period_ns)
-        self.diagnostics_pub.publish(msg)
+        self._publish_diagnostic(status)
 
     def _publish_realtime_diagnostics(self) -> None:
         """The real-time loop's DiagnosticStatus: samples since the first command, those whose
@@ -526,16 +521,6 @@ class SimulatorNode(Node):
         latency from publishing a sample to its command (median and p99 [s])."""
         report = self.command_timing.report()
         share = report.missed_share
-        if not report.samples:
-            message = 'no sample answered yet'
-        elif report.latency_median is None:
-            message = f'none of {report.samples} samples answered by its command'
-        else:
-            message = (
-                f'{report.missed} of {report.samples} samples without their command '
-                f'({100 * share:.1f} %), latency median {1e3 * report.latency_median:.2f} ms, '
-                f'p99 {1e3 * report.latency_p99:.2f} ms'
-            )
         values = {
             topics.REALTIME_SAMPLES_KEY: report.samples,
             topics.REALTIME_MISSED_KEY: report.missed,
@@ -546,12 +531,16 @@ class SimulatorNode(Node):
             level=DiagnosticStatus.WARN if share > self.missed_share_warn else DiagnosticStatus.OK,
             name=topics.REALTIME_DIAGNOSTIC,
             hardware_id=self.get_name(),
-            message=message,
+            message=report.describe() if report.samples else 'no sample answered yet',
             values=[
                 KeyValue(key=key, value='' if value is None else str(value))
                 for key, value in values.items()
             ],
         )
+        self._publish_diagnostic(status)
+
+    def _publish_diagnostic(self, status: DiagnosticStatus) -> None:
+        """`status` on /diagnostics, stamped with the current sample."""
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = time_from_sample(self.sample, self.period_ns)
         self.diagnostics_pub.publish(msg)
