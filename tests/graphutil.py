@@ -37,6 +37,7 @@ from cosam_ros.conversions import (
     se3_from_pose,
     time_from_sample,
 )
+from cosam_sim.diagnostics import lockstep_timeouts_of
 from rosutil import REPO, isolated_env, managed_process, next_domain_id
 
 T0_NS = 2_000_000
@@ -231,14 +232,9 @@ class GraphObserver:
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
-            if status.name == topics.LOCKSTEP_DIAGNOSTIC:
-                values = {v.key: v.value for v in status.values}
-                self.lockstep.append(
-                    (
-                        nanoseconds(msg.header.stamp) // T0_NS,
-                        int(values[topics.LOCKSTEP_TIMEOUTS_KEY]),
-                    )
-                )
+            timeouts = lockstep_timeouts_of(status)
+            if timeouts is not None:
+                self.lockstep.append((nanoseconds(msg.header.stamp) // T0_NS, timeouts))
 
     def latest_sample(self) -> int:
         """Newest sample of which status, ground-truth pose and contacts all arrived."""

@@ -43,6 +43,7 @@ from cosam_ros.cdr import CheckedReader, ContactArrayLayout
 from cosam_ros.model import model_message, parse_model_message
 from cosam_ros.on_demand import OnDemandGroup, unused
 from cosam_sim.command_timing import CommandTimingReport
+from cosam_sim.diagnostics import command_timing_of, lockstep_timeouts_of
 
 from . import goal as goal_tool
 from .record import take_raw
@@ -92,7 +93,7 @@ def samples_text(count: int) -> str:
 
 class LockstepCount:
     """Samples the lockstep simulator advanced without a command, from its /diagnostics
-    status (topics.LOCKSTEP_DIAGNOSTIC). Its count starts again at 0 in a restarted
+    status (cosam_sim.diagnostics). Its count starts again at 0 in a restarted
     simulator: the counts of the earlier processes are kept."""
 
     def __init__(self):
@@ -109,25 +110,6 @@ class LockstepCount:
     @property
     def total(self) -> int:
         return self._earlier + self._last
-
-
-def command_timing_of(values: dict) -> Optional[CommandTimingReport]:
-    """The real-time simulator's command timing from its /diagnostics status values
-    (topics.REALTIME_DIAGNOSTIC), or None if they are not readable."""
-
-    def seconds(key: str) -> Optional[float]:
-        text = values[key]
-        return float(text) if text else None
-
-    try:
-        return CommandTimingReport(
-            int(values[topics.REALTIME_SAMPLES_KEY]),
-            int(values[topics.REALTIME_MISSED_KEY]),
-            seconds(topics.REALTIME_LATENCY_MEDIAN_KEY),
-            seconds(topics.REALTIME_LATENCY_P99_KEY),
-        )
-    except (KeyError, ValueError):
-        return None
 
 
 class ContactSample(NamedTuple):
@@ -272,15 +254,10 @@ class Monitor(Node):
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
-            values = {v.key: v.value for v in status.values}
-            if status.name == topics.REALTIME_DIAGNOSTIC:
-                self.command_timing = command_timing_of(values) or self.command_timing
-            if status.name != topics.LOCKSTEP_DIAGNOSTIC:
-                continue
-            try:
-                self.lockstep.update(int(values[topics.LOCKSTEP_TIMEOUTS_KEY]))
-            except (KeyError, ValueError):
-                continue
+            self.command_timing = command_timing_of(status) or self.command_timing
+            timeouts = lockstep_timeouts_of(status)
+            if timeouts is not None:
+                self.lockstep.update(timeouts)
 
     def model_mismatch(self) -> Optional[str]:
         """Why a node's model is not the run's (its first differing values), or None."""

@@ -9,8 +9,8 @@ import pytest
 import rclpy
 from rclpy.context import Context
 
-from cosam_ros import topics
 from cosam_sim.command_timing import CommandTiming, CommandTimingReport
+from cosam_sim.diagnostics import command_timing_of
 from graphutil import CONFIG_DIRS
 from rosutil import next_domain_id
 
@@ -150,13 +150,10 @@ def test_the_realtime_simulator_reports_its_command_timing_on_diagnostics():
         node._command(2 * node.period_ns, targets)  # and a controller's copy of command 2
         node._publish_realtime_diagnostics()
         (status,) = published[-1].status
-        values = {v.key: v.value for v in status.values}
-        assert status.name == topics.REALTIME_DIAGNOSTIC
+        report = command_timing_of(status)
         assert status.level == DiagnosticStatus.WARN
-        assert values[topics.REALTIME_SAMPLES_KEY] == '3'
-        assert values[topics.REALTIME_MISSED_KEY] == '1'
-        median = float(values[topics.REALTIME_LATENCY_MEDIAN_KEY])
-        assert 0.0 < median <= float(values[topics.REALTIME_LATENCY_P99_KEY])
+        assert (report.samples, report.missed) == (3, 1)
+        assert 0.0 < report.latency_median <= report.latency_p99
         assert status.message.startswith(
             '1 of 3 samples since the first command without their own command (33.3 %); '
             'latency median '

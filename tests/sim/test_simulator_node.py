@@ -12,6 +12,7 @@ from cosam_msgs.msg import ContactArray
 from cosam_msgs.srv import ResetGrasp
 from cosam_ros import topics
 from cosam_ros.conversions import array3, nanoseconds, time_from_sample
+from cosam_sim import diagnostics
 from graphutil import CONFIG_DIRS, log_text, node_command, running_nodes
 import models
 from msgfill import messages_equal
@@ -322,9 +323,8 @@ LOCKSTEP_TIMEOUT = 0.2  # [s] wall: the simulator advances alone this soon witho
 
 def lockstep_timeouts(msg: DiagnosticArray) -> tuple:
     """(level, lockstep_timeouts) of the simulator's lockstep status in `msg`."""
-    (status,) = [s for s in msg.status if s.name == topics.LOCKSTEP_DIAGNOSTIC]
-    values = {v.key: v.value for v in status.values}
-    return status.level, int(values[topics.LOCKSTEP_TIMEOUTS_KEY])
+    (status,) = [s for s in msg.status if s.name == diagnostics.LOCKSTEP]
+    return status.level, diagnostics.lockstep_timeouts_of(status)
 
 
 def test_a_sample_advanced_without_a_command_is_a_lockstep_warning(tmp_path):

@@ -5,7 +5,7 @@ summary, contact flags read from the CDR bytes exactly as rclpy decodes them."""
 from pathlib import Path
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 import numpy as np
 import pinocchio as pin
@@ -30,6 +30,7 @@ from cosam_msgs.msg import Contact, ContactArray, ManipulationStatus
 from cosam_ros import topics
 from cosam_ros.conversions import point, time_from_sample, vector3
 from cosam_sim.command_timing import CommandTimingReport
+from cosam_sim.diagnostics import lockstep_status, realtime_status
 import graphutil
 from models import SHAPE_GRASPS
 from rosutil import next_domain_id
@@ -293,27 +294,16 @@ def test_monitor_keeps_the_real_time_simulators_newest_command_timing():
         publisher = peer.node.create_publisher(
             DiagnosticArray, topics.DIAGNOSTICS, topics.LATCHED_QOS
         )
-        values = {
-            topics.REALTIME_SAMPLES_KEY: '120',
-            topics.REALTIME_MISSED_KEY: '30',
-            topics.REALTIME_LATENCY_MEDIAN_KEY: '0.004',
-            topics.REALTIME_LATENCY_P99_KEY: '0.009',
-        }
-        lockstep = DiagnosticStatus(
-            name=topics.LOCKSTEP_DIAGNOSTIC,
-            values=[KeyValue(key=topics.LOCKSTEP_TIMEOUTS_KEY, value='0')],
-        )
-        real_time = DiagnosticStatus(
-            name=topics.REALTIME_DIAGNOSTIC,
-            values=[KeyValue(key=k, value=v) for k, v in values.items()],
-        )
+        timing = CommandTimingReport(120, 30, 0.004, 0.009)
+        lockstep = lockstep_status(0, 'simulator')
+        real_time = realtime_status(timing, 0.01, 'simulator')
         publisher.publish(DiagnosticArray(status=[lockstep, real_time]))
         monitor = Monitor(True, False, load_model(), context=context)
         executor.add_node(monitor)
         deadline = time.monotonic() + HANG_GUARD
         while monitor.command_timing is None and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
-        assert monitor.command_timing == CommandTimingReport(120, 30, 0.004, 0.009)
+        assert monitor.command_timing == timing
         assert monitor.lockstep.heard and monitor.lockstep.total == 0
     finally:
         executor.shutdown()

@@ -22,7 +22,7 @@ import yaml
 
 from cosam_cli.graph import CliError
 from cosam_cli.main import main
-from cosam_cli.monitor import LockstepCount, Watch, command_timing_of
+from cosam_cli.monitor import LockstepCount, Watch
 from cosam_cli.run import EXIT_BAD_MODEL, add_arguments, prepare
 from cosam_cli.scenario import (
     COMPOSED_PROCESS,
@@ -272,17 +272,8 @@ def test_samples_without_a_command_are_counted_across_a_restart_and_shown():
         assert lockstep_line(report) == line
 
 
-def test_the_real_time_command_timing_is_read_from_diagnostics_and_summarised():
-    values = {
-        topics.REALTIME_SAMPLES_KEY: '6500',
-        topics.REALTIME_MISSED_KEY: '4400',
-        topics.REALTIME_LATENCY_MEDIAN_KEY: '0.00545',
-        topics.REALTIME_LATENCY_P99_KEY: '0.0221',
-    }
-    timing = command_timing_of(values)
-    assert timing == CommandTimingReport(6500, 4400, 0.00545, 0.0221)
-    assert command_timing_of({**values, topics.REALTIME_MISSED_KEY: 'many'}) is None
-    assert command_timing_of({topics.REALTIME_SAMPLES_KEY: '3'}) is None
+def test_the_real_time_command_timing_is_summarised():
+    timing = CommandTimingReport(6500, 4400, 0.00545, 0.0221)
     assert command_timing_line(timing) == (
         'real time: 4400 of 6500 samples since the first command without their own command '
         '(67.7 %); latency median 5.45 ms, p99 22.10 ms'
@@ -294,10 +285,7 @@ def test_the_real_time_command_timing_is_read_from_diagnostics_and_summarised():
         'latency_median': 0.00545,
         'latency_p99': 0.0221,
     }
-    unanswered = command_timing_of(
-        {**values, topics.REALTIME_LATENCY_MEDIAN_KEY: '', topics.REALTIME_LATENCY_P99_KEY: ''}
-    )
-    assert unanswered.latency_median is None
+    unanswered = CommandTimingReport(6500, 4400, None, None)
     assert command_timing_line(unanswered).endswith('without their own command (67.7 %)')
     assert command_timing_line(None) is None and command_timing_summary(None) is None
     monitor, watch = StubMonitor(), Watch(load_model().object)

@@ -32,20 +32,9 @@ OBJECT_POSE_SOURCES = ('estimate', 'camera')
 GROUND_TRUTH_OBJECT_POSE = '/sim/ground_truth/object_pose'
 GROUND_TRUTH_CONTACTS = '/sim/ground_truth/contacts'
 RESET_GRASP = '/sim/reset_grasp'
-# The simulator's lockstep check: a sample advanced without its command is a WARN
-# (diagnostic_msgs/DiagnosticArray, latched: the latest status holds the count so far).
+# The simulator's statuses, latched (diagnostic_msgs/DiagnosticArray): the lockstep's and the
+# real-time loop's, written and read by cosam_sim.diagnostics.
 DIAGNOSTICS = '/diagnostics'
-LOCKSTEP_DIAGNOSTIC = 'simulator: lockstep'  # its DiagnosticStatus name
-LOCKSTEP_TIMEOUTS_KEY = 'lockstep_timeouts'  # its key: samples advanced without a command
-# In real time, how the commands keep up (cosam_sim.command_timing), every
-# realtime_diagnostics_period: samples since the first command, those without their own
-# command, and the latency from a sample's publication to its command (median, p99 [s]; empty
-# before a sample is answered). WARN above realtime_missed_share_warn missed.
-REALTIME_DIAGNOSTIC = 'simulator: real time'
-REALTIME_SAMPLES_KEY = 'samples'
-REALTIME_MISSED_KEY = 'samples_missed'
-REALTIME_LATENCY_MEDIAN_KEY = 'latency_median'
-REALTIME_LATENCY_P99_KEY = 'latency_p99'
 
 # Controller blocks (paper §4, figure 5).
 OBJECT_TWIST = '/cosam/object_twist'

@@ -44,7 +44,7 @@ from collections import deque
 from dataclasses import replace
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 import numpy as np
 import pinocchio as pin
@@ -72,6 +72,7 @@ from cosam_ros.model import ModelAgreement, declare_model
 from cosam_ros.parameters import ParameterError, ParameterSpec, declare_parameters
 from cosam_ros.sync import vision_sample
 from cosam_sim.command_timing import CommandTiming
+from cosam_sim.diagnostics import lockstep_status, realtime_status
 from cosam_sim.simulation import ContactArrays, HandSimulation, SimulationConfig
 
 PARAMETERS = [
@@ -499,45 +500,15 @@ class SimulatorNode(Node):
             self._publish_state(republish=True)
 
     def _publish_lockstep_diagnostics(self) -> None:
-        """The lockstep's DiagnosticStatus: OK while every sample had its command, WARN with
-        the count of those advanced after `lockstep_timeout` without one."""
-        count = self.lockstep_timeouts
-        status = DiagnosticStatus(
-            level=DiagnosticStatus.WARN if count else DiagnosticStatus.OK,
-            name=topics.LOCKSTEP_DIAGNOSTIC,
-            hardware_id=self.get_name(),
-            message=(
-                f'{count} sample(s) advanced without a command so far'
-                if count
-                else 'every sample advanced on its command'
-            ),
-            values=[KeyValue(key=topics.LOCKSTEP_TIMEOUTS_KEY, value=str(count))],
-        )
-        self._publish_diagnostic(status)
+        """The lockstep's status (cosam_sim.diagnostics): the samples advanced after
+        `lockstep_timeout` without a command so far."""
+        self._publish_diagnostic(lockstep_status(self.lockstep_timeouts, self.get_name()))
 
     def _publish_realtime_diagnostics(self) -> None:
-        """The real-time loop's DiagnosticStatus: samples since the first command, those whose
-        own command never came (WARN above `realtime_missed_share_warn` of them), and the
-        latency from publishing a sample to its command (median and p99 [s])."""
-        report = self.command_timing.report()
-        share = report.missed_share
-        values = {
-            topics.REALTIME_SAMPLES_KEY: report.samples,
-            topics.REALTIME_MISSED_KEY: report.missed,
-            topics.REALTIME_LATENCY_MEDIAN_KEY: report.latency_median,
-            topics.REALTIME_LATENCY_P99_KEY: report.latency_p99,
-        }
-        status = DiagnosticStatus(
-            level=DiagnosticStatus.WARN if share > self.missed_share_warn else DiagnosticStatus.OK,
-            name=topics.REALTIME_DIAGNOSTIC,
-            hardware_id=self.get_name(),
-            message=report.describe() if report.samples else 'no sample answered yet',
-            values=[
-                KeyValue(key=key, value='' if value is None else str(value))
-                for key, value in values.items()
-            ],
+        """The real-time loop's status (cosam_sim.diagnostics): how its commands keep up."""
+        self._publish_diagnostic(
+            realtime_status(self.command_timing.report(), self.missed_share_warn, self.get_name())
         )
-        self._publish_diagnostic(status)
 
     def _publish_diagnostic(self, status: DiagnosticStatus) -> None:
         """`status` on /diagnostics, stamped with the current sample."""
