@@ -115,6 +115,31 @@ def parameter_args(node_name: str, overrides: dict) -> list:
     return args
 
 
+@contextlib.contextmanager
+def simulator_in_process(**overrides) -> Iterator:
+    """A SimulatorNode in this process on a private context and domain, with simulator.yaml and
+    `overrides` ({parameter: value}); never spun: the test drives it through its callbacks.
+    More nodes join it with `rclpy.create_node(..., context=node.context)`."""
+    from cosam_sim.simulator_node import SimulatorNode  # (after rclpy.init: it declares)
+
+    args = [
+        '--ros-args',
+        '--params-file',
+        str(CONFIG_DIRS['cosam_sim'] / 'simulator.yaml'),
+        *parameter_args('simulator', overrides),
+    ]
+    context = Context()
+    rclpy.init(args=args, context=context, domain_id=next_domain_id())
+    node = None
+    try:
+        node = SimulatorNode(context=context)
+        yield node
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
 class TestContext:
     """A private rclpy context with one node and an executor, on its own domain."""
 

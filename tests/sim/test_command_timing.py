@@ -1,18 +1,13 @@
 """How a real-time loop's commands keep up (cosam_sim.command_timing, tier 1), and the real-time
 simulator's report of it on /diagnostics, the node driven by hand in this process (tier 2)."""
 
-import contextlib
-
 from diagnostic_msgs.msg import DiagnosticStatus
 import numpy as np
 import pytest
-import rclpy
-from rclpy.context import Context
 
 from cosam_sim.command_timing import CommandTiming, CommandTimingReport
 from cosam_sim.diagnostics import command_timing_of
-from graphutil import CONFIG_DIRS
-from rosutil import next_domain_id
+from graphutil import simulator_in_process
 
 pytestmark = pytest.mark.ros
 
@@ -114,24 +109,9 @@ def test_a_bad_configuration_is_refused(history, resolution, max_latency):
         CommandTiming(history, resolution, max_latency)
 
 
-@contextlib.contextmanager
-def realtime_simulator(*parameters: str):
-    """A real-time SimulatorNode in this process, on a private context; never spun."""
-    from cosam_sim.simulator_node import SimulatorNode
-
-    args = ['--ros-args', '--params-file', str(CONFIG_DIRS['cosam_sim'] / 'simulator.yaml')]
-    for parameter in ('clock_mode:=realtime', *parameters):
-        args += ['-p', parameter]
-    context = Context()
-    rclpy.init(args=args, context=context, domain_id=next_domain_id())
-    node = None
-    try:
-        node = SimulatorNode(context=context)
-        yield node
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown(context=context)
+def realtime_simulator(**overrides):
+    """A real-time SimulatorNode in this process (graphutil.simulator_in_process)."""
+    return simulator_in_process(clock_mode='realtime', **overrides)
 
 
 def test_the_realtime_simulator_reports_its_command_timing_on_diagnostics():
@@ -163,7 +143,7 @@ def test_the_realtime_simulator_reports_its_command_timing_on_diagnostics():
 
 def test_a_command_lost_by_the_fault_leaves_its_sample_missed():
     """command_loss: the lost commands (seeded draws) are not counted as answers."""
-    with realtime_simulator('command_loss:=0.3', 'seed:=4') as node:
+    with realtime_simulator(command_loss=0.3, seed=4) as node:
         targets = node.sim.targets.copy()
         samples = 40
         for k in range(samples):

@@ -17,7 +17,6 @@ import numpy as np
 import pinocchio as pin
 import pytest
 import rclpy
-from rclpy.context import Context
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -27,8 +26,8 @@ from cosam_ros import topics
 from cosam_ros.cdr_writers import ContactArrayWriter
 from cosam_ros.conversions import pose_stamped, time_from_sample
 from cosam_sim.simulation import HandSimulation, SimulationConfig
-from graphutil import CONFIG_DIRS
-from rosutil import next_domain_id, wait_for
+from graphutil import simulator_in_process
+from rosutil import wait_for
 
 pytestmark = pytest.mark.ros
 
@@ -48,10 +47,6 @@ FAULTS = {
 }
 
 
-def _parameter(name: str, value) -> str:
-    return f'{name}:={value!r}' if not isinstance(value, list) else f'{name}:={value}'
-
-
 def _commands(targets: np.ndarray) -> list:
     """Joint targets [rad] of each sample: a motion that makes and breaks contacts."""
     return [targets + 2e-2 * np.sin(0.03 * k) for k in range(SAMPLES)]
@@ -61,58 +56,52 @@ def _node_messages() -> tuple:
     """({topic: [deserialised messages in publishing order]}, the node's writers' `exact`)
     of a SimulatorNode driven in this process through SAMPLES samples, every topic
     subscribed."""
-    from cosam_sim.simulator_node import SimulatorNode
+    with simulator_in_process(**FAULTS) as node:
+        peer = rclpy.create_node('message_test_peer', context=node.context)
+        try:
+            return _drive(node, peer)
+        finally:
+            peer.destroy_node()
 
-    args = ['--ros-args', '--params-file', str(CONFIG_DIRS['cosam_sim'] / 'simulator.yaml')]
-    for name, value in FAULTS.items():
-        args += ['-p', _parameter(name, value)]
-    context = Context()
-    rclpy.init(args=args, context=context, domain_id=next_domain_id())
-    node = peer = None
-    try:
-        node = SimulatorNode(context=context)
-        peer = rclpy.create_node('message_test_peer', context=context)
-        for msg_type, topic in (
-            (PoseStamped, topics.GROUND_TRUTH_OBJECT_POSE),
-            (ContactArray, topics.GROUND_TRUTH_CONTACTS),
-        ):
-            peer.create_subscription(msg_type, topic, lambda msg: None, topics.SENSOR_QOS)
-        assert wait_for(
-            lambda: (
-                node.truth_pose_pub.get_subscription_count() > 0
-                and node.truth_contacts_pub.get_subscription_count() > 0
-            ),
-            10.0,
-        )
-        published = {}
-        for name in dir(node):
-            if not name.endswith('_pub'):
-                continue
-            publisher = getattr(node, name)
 
-            def record(msg, publish=publisher.publish, publisher=publisher):
-                if isinstance(msg, bytes):
-                    msg = deserialize_message(msg, publisher.msg_type)
-                published.setdefault(publisher.topic_name, []).append(msg)
-                publish(msg)
+def _drive(node, peer) -> tuple:
+    """`_node_messages` of `node`, with `peer` on its context."""
+    for msg_type, topic in (
+        (PoseStamped, topics.GROUND_TRUTH_OBJECT_POSE),
+        (ContactArray, topics.GROUND_TRUTH_CONTACTS),
+    ):
+        peer.create_subscription(msg_type, topic, lambda msg: None, topics.SENSOR_QOS)
+    assert wait_for(
+        lambda: (
+            node.truth_pose_pub.get_subscription_count() > 0
+            and node.truth_contacts_pub.get_subscription_count() > 0
+        ),
+        10.0,
+    )
+    published = {}
+    for name in dir(node):
+        if not name.endswith('_pub'):
+            continue
+        publisher = getattr(node, name)
 
-            publisher.publish = record
-        command = JointState(name=list(node.sim.joint_names))
-        for k, targets in enumerate(_commands(node.sim.targets.copy())):
-            assert node.sample == k
-            command.header.stamp = time_from_sample(k, node.period_ns)
-            command.position = targets.tolist()
-            node._on_command_data(serialize_message(command))
-        writers = {
-            name: getattr(node, name).exact
-            for name in ('_contacts_writer', '_joint_writer', '_pose_writer', '_command_reader')
-        }
-        return published, writers
-    finally:
-        for n in (node, peer):
-            if n is not None:
-                n.destroy_node()
-        rclpy.shutdown(context=context)
+        def record(msg, publish=publisher.publish, publisher=publisher):
+            if isinstance(msg, bytes):
+                msg = deserialize_message(msg, publisher.msg_type)
+            published.setdefault(publisher.topic_name, []).append(msg)
+            publish(msg)
+
+        publisher.publish = record
+    command = JointState(name=list(node.sim.joint_names))
+    for k, targets in enumerate(_commands(node.sim.targets.copy())):
+        assert node.sample == k
+        command.header.stamp = time_from_sample(k, node.period_ns)
+        command.position = targets.tolist()
+        node._on_command_data(serialize_message(command))
+    writers = {
+        name: getattr(node, name).exact
+        for name in ('_contacts_writer', '_joint_writer', '_pose_writer', '_command_reader')
+    }
+    return published, writers
 
 
 def _reference_messages() -> dict:

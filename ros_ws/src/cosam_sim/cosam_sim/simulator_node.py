@@ -2,8 +2,8 @@
 
 Publishes, at every control sample k (stamp t_k = k T0), in this order: joint states, tactile
 contacts, the object pose at the vision rate (with optional latency and noise), /clock, and
-the ground truth. Takes joint position commands (sensor_msgs/JointState, positions by name) and holds
-the last one while none arrive.
+the ground truth. Takes joint position commands (sensor_msgs/JointState, positions by name)
+and holds the last one while none arrive.
 
 Clock modes:
 - realtime: a wall-clock timer advances T0 per tick whatever the controllers do, applying the
