@@ -22,11 +22,15 @@ import argparse
 import contextlib
 import fcntl
 import os
+from pathlib import Path
 import subprocess
 import sys
 import time
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'scripts'))
+from cosam_cli.discovery import domain_in_use  # noqa: E402
 
 LOCK = '/tmp/cosam-graph.lock'
 SUBSCRIBER_COUNTS = (0, 1, 3)
@@ -55,8 +59,10 @@ def median_us(samples: list) -> float:
 @contextlib.contextmanager
 def subscribers(count: int, env: dict):
     """`count` subscriber processes of /cosam/status, stopped on exit (also on failure)."""
-    procs = [subprocess.Popen([sys.executable, '-c', SUBSCRIBER], env=env) for _ in range(count)]
+    procs = []
     try:
+        for _ in range(count):
+            procs.append(subprocess.Popen([sys.executable, '-c', SUBSCRIBER], env=env))
         yield procs
     finally:
         for proc in procs:
@@ -69,37 +75,38 @@ def subscribers(count: int, env: dict):
                 proc.wait()
 
 
-def publish_times(node, count: int, gap: float) -> float:
-    """Median time [µs] of publishing one status, `gap` [s] apart (0: back to back)."""
+def publish_times(publisher, count: int, gap: float) -> float:
+    """Median time [µs] of `publisher` publishing one status, `gap` [s] apart (0: back to
+    back)."""
     from cosam_msgs.msg import ManipulationStatus
     from cosam_ros import topics
 
-    publisher = node.create_publisher(ManipulationStatus, topics.STATUS, topics.SENSOR_QOS)
     msg = ManipulationStatus(reason='following the path', state=ManipulationStatus.EXECUTING)
     msg.header.frame_id = topics.WORLD_FRAME
     times = []
-    try:
-        for k in range(count):
-            msg.sample = k
-            start = time.perf_counter()
-            publisher.publish(msg)
-            times.append(time.perf_counter() - start)
-            if gap:
-                time.sleep(gap)
-    finally:
-        node.destroy_publisher(publisher)
+    for k in range(count):
+        msg.sample = k
+        start = time.perf_counter()
+        publisher.publish(msg)
+        times.append(time.perf_counter() - start)
+        if gap:
+            time.sleep(gap)
     return median_us(times)
 
 
-def wait_for_subscribers(node, wanted: int) -> None:
-    """Until `wanted` subscribers of /cosam/status are matched (RuntimeError after the
-    timeout), then SETTLE."""
-    from cosam_ros import topics
-
+def wait_for_subscribers(publisher, procs: list) -> None:
+    """Until `publisher` has matched exactly the subscriber processes `procs` (RuntimeError if
+    one exits, or after the timeout), then SETTLE."""
     deadline = time.monotonic() + MATCH_TIMEOUT
-    while node.count_subscribers(topics.STATUS) < wanted:
+    while publisher.get_subscription_count() != len(procs):
+        failed = [proc.returncode for proc in procs if proc.poll() is not None]
+        if failed:
+            raise RuntimeError(f'a subscriber process exited with {failed[0]}')
         if time.monotonic() > deadline:
-            raise RuntimeError(f'{wanted} subscriber(s) not matched in {MATCH_TIMEOUT:g} s')
+            raise RuntimeError(
+                f'{publisher.get_subscription_count()} subscriber(s) matched in '
+                f'{MATCH_TIMEOUT:g} s, {len(procs)} wanted'
+            )
         time.sleep(0.05)
     time.sleep(SETTLE)
 
@@ -136,6 +143,8 @@ def main() -> int:
     args = parser.parse_args()
     if args.count < 1 or not args.gap > 0.0:
         parser.error('--count must be at least 1 and --gap positive')
+    if domain_in_use(args.domain_id):
+        parser.error(f'ROS domain {args.domain_id} is in use on this host: --domain-id N')
     env = dict(
         os.environ,
         ROS_DOMAIN_ID=str(args.domain_id),
@@ -149,15 +158,23 @@ def main() -> int:
     with open(args.lock, 'w') as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         load = os.getloadavg()[0]
+        from cosam_msgs.msg import ManipulationStatus
+        from cosam_ros import topics
+
         rclpy.init()
         node = rclpy.create_node('bench_machine')
         rows = []
         try:
             for count in SUBSCRIBER_COUNTS:
-                with subscribers(count, env):
-                    wait_for_subscribers(node, count)
-                    warm = publish_times(node, args.count, 0.0)
-                    spaced = publish_times(node, args.count, args.gap)
+                # A publisher a round: it matches only this round's subscribers.
+                publisher = node.create_publisher(
+                    ManipulationStatus, topics.STATUS, topics.SENSOR_QOS
+                )
+                with subscribers(count, env) as procs:
+                    wait_for_subscribers(publisher, procs)
+                    warm = publish_times(publisher, args.count, 0.0)
+                    spaced = publish_times(publisher, args.count, args.gap)
+                node.destroy_publisher(publisher)
                 rows.append((count, warm, spaced))
         finally:
             node.destroy_node()

@@ -120,7 +120,7 @@ def simulator_in_process(**overrides) -> Iterator:
     """A SimulatorNode in this process on a private context and domain, with simulator.yaml and
     `overrides` ({parameter: value}); never spun: the test drives it through its callbacks.
     More nodes join it with `rclpy.create_node(..., context=node.context)`."""
-    from cosam_sim.simulator_node import SimulatorNode  # (after rclpy.init: it declares)
+    from cosam_sim.simulator_node import SimulatorNode  # (MuJoCo only for the tests that use it)
 
     args = [
         '--ros-args',

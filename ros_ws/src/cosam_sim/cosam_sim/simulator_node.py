@@ -1,9 +1,9 @@
 """The simulator node: the hand, ball and sensors of `simulation`, on ROS topics.
 
-Publishes, at every control sample k (stamp t_k = k T0), in this order: joint states, tactile
-contacts, the object pose at the vision rate (with optional latency and noise), /clock, and
-the ground truth. Takes joint position commands (sensor_msgs/JointState, positions by name)
-and holds the last one while none arrive.
+Publishes, at every control sample k (stamp t_k = k T0): /clock, joint states, tactile
+contacts, ground truth, and the object pose at the vision rate (with optional latency and
+noise). Takes joint position commands (sensor_msgs/JointState, positions by name) and holds
+the last one while none arrive.
 
 Clock modes:
 - realtime: a wall-clock timer advances T0 per tick whatever the controllers do, applying the
@@ -519,12 +519,13 @@ class SimulatorNode(Node):
     # -- publishing ----------------------------------------------------------------------
 
     def _publish_state(self, republish: bool = False) -> None:
-        """Publish the state of the current sample (again, when `republish`): the controller's
-        inputs first (joint states, tactile contacts, camera frame), so that it can start on
-        them while /clock and the ground truth, which no controller takes, go out."""
+        """Publish the state of the current sample (again, when `republish`). /clock first: a
+        recorder that logs in simulated time (`cosam record --use-sim-time`) then logs the
+        sample's messages at its time."""
         if not (republish or self.lockstep):
             self.command_timing.published(self.sample, time.monotonic())
         sec, nanosec = sample_stamp(self.sample, self.period_ns)
+        self.clock_pub.publish(clock_bytes(sec, nanosec))
         q, v, tau = self.sim.joint_state()
         self.joint_pub.publish(self._joint_writer.serialize(sec, nanosec, q, v, tau))
         stamp = (sec, nanosec)
@@ -535,7 +536,6 @@ class SimulatorNode(Node):
                 self.pose_pub.publish(self._last_vision)
         else:
             self._publish_vision(stamp)
-        self.clock_pub.publish(clock_bytes(sec, nanosec))
         # Ground-truth messages are for recorders and tests: made only while subscribed.
         if self.publish_ground_truth and self.truth_pose_pub.get_subscription_count() > 0:
             position, quat = self.sim.object_pose(noisy=False)
