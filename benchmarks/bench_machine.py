@@ -27,12 +27,12 @@ import subprocess
 import sys
 import time
 
+from bench_main_job import LOCK  # the graph lock (a sibling script)
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'scripts'))
 from cosam_cli.discovery import domain_in_use  # noqa: E402
 
-LOCK = '/tmp/cosam-graph.lock'
 SUBSCRIBER_COUNTS = (0, 1, 3)
 MATCH_TIMEOUT = 30.0  # [s] wall for the subscribers to be matched
 SETTLE = 1.0  # [s] after matching, before timing
@@ -57,12 +57,13 @@ def median_us(samples: list) -> float:
 
 
 @contextlib.contextmanager
-def subscribers(count: int, env: dict):
-    """`count` subscriber processes of /cosam/status, stopped on exit (also on failure)."""
+def subscribers(count: int):
+    """`count` subscriber processes of /cosam/status (on this process's domain), stopped on
+    exit (also on failure)."""
     procs = []
     try:
         for _ in range(count):
-            procs.append(subprocess.Popen([sys.executable, '-c', SUBSCRIBER], env=env))
+            procs.append(subprocess.Popen([sys.executable, '-c', SUBSCRIBER]))
         yield procs
     finally:
         for proc in procs:
@@ -145,14 +146,8 @@ def main() -> int:
         parser.error('--count must be at least 1 and --gap positive')
     if domain_in_use(args.domain_id):
         parser.error(f'ROS domain {args.domain_id} is in use on this host: --domain-id N')
-    env = dict(
-        os.environ,
-        ROS_DOMAIN_ID=str(args.domain_id),
-        ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-    )
-    os.environ.update(
-        ROS_DOMAIN_ID=env['ROS_DOMAIN_ID'], ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST'
-    )
+    # This process and its subscribers (which inherit it) on their own domain, localhost only.
+    os.environ.update(ROS_DOMAIN_ID=str(args.domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     import rclpy
 
     with open(args.lock, 'w') as lock:
@@ -170,7 +165,7 @@ def main() -> int:
                 publisher = node.create_publisher(
                     ManipulationStatus, topics.STATUS, topics.SENSOR_QOS
                 )
-                with subscribers(count, env) as procs:
+                with subscribers(count) as procs:
                     wait_for_subscribers(publisher, procs)
                     warm = publish_times(publisher, args.count, 0.0)
                     spaced = publish_times(publisher, args.count, args.gap)

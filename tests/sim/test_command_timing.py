@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from cosam_sim.command_timing import CommandTiming, CommandTimingReport
-from cosam_sim.diagnostics import command_timing_of
+from cosam_sim.diagnostics import REALTIME, command_timing_of
 from graphutil import simulator_in_process
 
 pytestmark = pytest.mark.ros
@@ -131,7 +131,7 @@ def test_the_realtime_simulator_reports_its_command_timing_on_diagnostics():
         node._publish_realtime_diagnostics()
         (status,) = published[-1].status
         report = command_timing_of(status)
-        assert status.level == DiagnosticStatus.WARN
+        assert status.name == REALTIME and status.level == DiagnosticStatus.WARN
         assert (report.samples, report.missed) == (3, 1)
         assert 0.0 < report.latency_median <= report.latency_p99
         assert status.message.startswith(
