@@ -366,7 +366,7 @@ def running_graph(
     closes the loop about twice as fast and commands the same joint positions sample for sample
     as four processes (tests/controller/test_composed.py); `composed=False` for the separate
     processes, where the layout is what a test tests."""
-    sim = {'lockstep_timeout': 2.0, **(sim or {})}
+    sim = {'lockstep_timeout': 2.0, 'lockstep_wait_for_ground_truth': True, **(sim or {})}
     controllers = (
         [composed_controller(**(controller or {}))]
         if composed
@@ -377,10 +377,11 @@ def running_graph(
     tmp_path.mkdir(parents=True, exist_ok=True)
     with contextlib.ExitStack() as stack:
         # The observer subscribes first and the loop starts with the simulator, last: once
-        # the controller's status publisher is in the observer's graph. So the observer hears
-        # the status from the first samples, however slow discovery is; the ground truth only
-        # once the simulator has matched the observer's readers (it publishes it only while
-        # subscribed): on a loaded machine that was 710 samples in.
+        # the controller's status publisher is in the observer's graph, and once the
+        # simulator has matched the observer's ground-truth readers (it holds sample 0 until
+        # then, lockstep_wait_for_ground_truth). So the observer hears every sample, however
+        # slow discovery is: without the hold, the ground truth came 495 and 710 samples in
+        # on a loaded machine.
         ctx = TestContext(domain_id)
         stack.callback(ctx.close)
         observer = GraphObserver(ctx)

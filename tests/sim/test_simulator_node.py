@@ -12,8 +12,9 @@ from cosam_msgs.msg import ContactArray
 from cosam_msgs.srv import ResetGrasp
 from cosam_ros import topics
 from cosam_ros.conversions import array3, nanoseconds, time_from_sample
+from cosam_ros.parameters import ParameterError
 from cosam_sim import diagnostics
-from graphutil import CONFIG_DIRS, log_text, node_command, running_nodes
+from graphutil import CONFIG_DIRS, log_text, node_command, running_nodes, simulator_in_process
 import models
 from msgfill import messages_equal
 
@@ -348,3 +349,46 @@ def test_a_sample_advanced_without_a_command_is_a_lockstep_warning(tmp_path):
     warning = next(m for m in heard if lockstep_timeouts(m)[1] >= 1).status[0]
     assert 'advanced without a command' in warning.message
     assert 'advancing, holding the last command' in log_text(tmp_path, 'simulator')
+
+
+HELD_FOR = 5 * LOCKSTEP_TIMEOUT  # [s] wall: unheld, the simulator would be 5 samples in by then
+
+
+def test_a_start_held_for_ground_truth_subscribers_publishes_sample_0_once_subscribed(tmp_path):
+    """With lockstep_wait_for_ground_truth the simulator publishes nothing and does not time
+    out while its ground truth has no subscriber; once both topics have one, the first state,
+    pose and contacts they hear are sample 0's."""
+    simulator_held = simulator(
+        lockstep_timeout=LOCKSTEP_TIMEOUT, lockstep_wait_for_ground_truth=True
+    )
+    with running_nodes(tmp_path, [simulator_held]) as (ctx, procs):
+        heard = {topics.DIAGNOSTICS: [], topics.JOINT_STATES: []}
+        node = ctx.node
+        node.create_subscription(
+            DiagnosticArray, topics.DIAGNOSTICS, heard[topics.DIAGNOSTICS].append, DIAGNOSTICS_QOS
+        )
+        node.create_subscription(
+            JointState, topics.JOINT_STATES, heard[topics.JOINT_STATES].append, topics.SENSOR_QOS
+        )
+        assert ctx.spin_until(lambda: heard[topics.DIAGNOSTICS]), log_text(tmp_path, 'simulator')
+        ctx.spin_until(lambda: False, HELD_FOR)
+        assert heard[topics.JOINT_STATES] == [], 'published before its ground truth was heard'
+        assert [lockstep_timeouts(m)[1] for m in heard[topics.DIAGNOSTICS]] == [0]
+        for msg_type, topic in (
+            (PoseStamped, topics.GROUND_TRUTH_OBJECT_POSE),
+            (ContactArray, topics.GROUND_TRUTH_CONTACTS),
+        ):
+            heard[topic] = []
+            node.create_subscription(msg_type, topic, heard[topic].append, topics.SENSOR_QOS)
+        assert ctx.spin_until(lambda: all(heard.values())), log_text(tmp_path, 'simulator')
+        assert procs['simulator'].poll() is None
+    assert 'ground truth subscribed: starting at sample 0' in log_text(tmp_path, 'simulator')
+    for topic, messages in heard.items():
+        if topic != topics.DIAGNOSTICS:
+            assert nanoseconds(messages[0].header.stamp) == 0, topic
+
+
+def test_a_start_held_for_ground_truth_that_is_not_published_is_refused():
+    with pytest.raises(ParameterError, match='lockstep_wait_for_ground_truth needs'):
+        with simulator_in_process(lockstep_wait_for_ground_truth=True, publish_ground_truth=False):
+            pass

@@ -7,6 +7,7 @@ simulator:
     control_period: 0.002          # T0 [s]
     timestep: 0.001                # physics step [s]; T0 is a multiple of it
     lockstep_timeout: 5.0          # [s, wall]; 0 waits forever
+    lockstep_wait_for_ground_truth: false  # true: sample 0 waits for ground-truth subscribers
     lockstep_republish_period: 0.5  # [s, wall]
     realtime_command_history: 50   # [samples] a command may lag its own sample
     realtime_diagnostics_period: 0.5  # [s, wall] command timing on /diagnostics

@@ -20,6 +20,8 @@ Clock modes:
   `lockstep_timeout` without a command the simulator advances holding the last command and
   says so (0: wait forever): a WARN on /diagnostics counts the samples advanced so
   ('lockstep_timeouts'; OK and 0 at start), so that a run can check its lockstep was exact.
+  With `lockstep_wait_for_ground_truth` nothing is published until both ground-truth topics
+  have a subscriber: a recorder or test started before the simulator hears every sample.
   With `commands_need_camera` (controllers with object_pose_source camera) a sample whose
   camera frame was lost (`vision_blackout`, `vision_loss`) cannot be answered by the
   controllers: it is stepped through at once, holding the last command, as in real time;
@@ -100,6 +102,12 @@ PARAMETERS = [
         'this long without one [s, wall]; 0 waits forever',
         0.0,
         3600.0,
+    ),
+    ParameterSpec(
+        'lockstep_wait_for_ground_truth',
+        False,
+        'lockstep: publish sample 0 only once each ground-truth topic has a subscriber (a '
+        'recorder or test started first then hears the run from its first sample)',
     ),
     ParameterSpec(
         'lockstep_republish_period',
@@ -249,6 +257,7 @@ PARAMETERS = [
 ]
 
 
+START_CHECK_PERIOD = 0.01  # [s, wall] how often a held start checks for its subscribers
 LOSS_STREAM = 1  # seed stream of the message losses (the noise uses the seed alone)
 # The command latencies' histogram (real time): its bin and the latency its last bin starts at.
 LATENCY_RESOLUTION = 50e-6  # [s]
@@ -299,6 +308,11 @@ class SimulatorNode(Node):
         self.lockstep = p['clock_mode'] == 'lockstep'
         self.lockstep_timeout = p['lockstep_timeout']
         self.publish_ground_truth = p['publish_ground_truth']
+        if p['lockstep_wait_for_ground_truth'] and not self.publish_ground_truth:
+            raise ParameterError(
+                'lockstep_wait_for_ground_truth needs publish_ground_truth: the start would '
+                'wait for subscribers of topics that are never published'
+            )
         self.reset_defaults = p
         shared = self.model.object
         config = SimulationConfig(
@@ -373,15 +387,37 @@ class SimulatorNode(Node):
             self.missed_share_warn = p['realtime_missed_share_warn']
             self.create_timer(p['realtime_diagnostics_period'], self._publish_realtime_diagnostics)
             self.create_timer(p['control_period'], self._on_realtime_tick)
-        self._publish_state()
-        if self.lockstep and self._frame_lost_for(self.sample):
-            self._advance()  # no command can answer sample 0 (vision latency, a blackout)
+        self.started = False
+        if self.lockstep and p['lockstep_wait_for_ground_truth']:
+            self._start_timer = self.create_timer(START_CHECK_PERIOD, self._start_when_subscribed)
+        else:
+            self._start()
         self.get_logger().info(
             f'simulating {p["scene"]} in {p["clock_mode"]} mode, T0 = {p["control_period"]} s '
             f'({self.physics_steps} physics steps), vision every {self.vision_every} samples'
         )
 
     # -- stepping ------------------------------------------------------------------------
+
+    def _start(self) -> None:
+        """Publish sample 0; the loop runs from here."""
+        self.started = True
+        self._last_command_wall = time.monotonic()
+        self._publish_state()
+        if self.lockstep and self._frame_lost_for(self.sample):
+            self._advance()  # no command can answer sample 0 (vision latency, a blackout)
+
+    def _start_when_subscribed(self) -> None:
+        """`lockstep_wait_for_ground_truth`: start once both ground-truth publishers have
+        matched a subscriber (DDS matches each endpoint on its own, seconds apart on a loaded
+        machine)."""
+        if all(
+            pub.get_subscription_count() > 0
+            for pub in (self.truth_pose_pub, self.truth_contacts_pub)
+        ):
+            self.destroy_timer(self._start_timer)
+            self.get_logger().info('ground truth subscribed: starting at sample 0')
+            self._start()
 
     def _sample_publisher(self, msg_type: type, topic: str, qos_profile):
         """A publisher of a per-sample topic (one QoS event handler, cosam_ros.events)."""
@@ -418,7 +454,7 @@ class SimulatorNode(Node):
         """Take the joint targets [rad] (the simulator's order) of a command stamped
         `stamp_ns`; in lockstep, the command of the current sample advances it."""
         k = stamp_ns // self.period_ns
-        current = k == self.sample and stamp_ns % self.period_ns == 0
+        current = self.started and k == self.sample and stamp_ns % self.period_ns == 0
         if self.lockstep and not current:
             # A copy of an older sample's command (a node sends its outputs again when the
             # sample it waits for is re-sent) or one ahead of us: not the step we wait for.
@@ -486,6 +522,8 @@ class SimulatorNode(Node):
         self._advance()
 
     def _on_lockstep_wait(self) -> None:
+        if not self.started:
+            return
         waited = time.monotonic() - self._last_command_wall
         if self.lockstep_timeout > 0.0 and waited > self.lockstep_timeout:
             self.get_logger().warn(
@@ -641,7 +679,8 @@ class SimulatorNode(Node):
         response.success = True
         response.message = 'grasp placed'
         response.joint_positions = targets.tolist()
-        self._publish_state()
+        if self.started:
+            self._publish_state()
         return response
 
 
