@@ -21,7 +21,7 @@ Clock modes:
   says so (0: wait forever): a WARN on /diagnostics counts the samples advanced so
   ('lockstep_timeouts'; OK and 0 at start), so that a run can check its lockstep was exact.
   With `lockstep_wait_for_ground_truth` nothing is published until both ground-truth topics
-  have a subscriber: a recorder or test started before the simulator hears every sample.
+  have a matched subscriber: a test or recorder that is their only reader hears every sample.
   With `commands_need_camera` (controllers with object_pose_source camera) a sample whose
   camera frame was lost (`vision_blackout`, `vision_loss`) cannot be answered by the
   controllers: it is stepped through at once, holding the last command, as in real time;
@@ -106,8 +106,8 @@ PARAMETERS = [
     ParameterSpec(
         'lockstep_wait_for_ground_truth',
         False,
-        'lockstep: publish sample 0 only once each ground-truth topic has a subscriber (a '
-        'recorder or test started first then hears the run from its first sample)',
+        'lockstep: publish nothing until each ground-truth topic has a matched subscriber (a '
+        'test or recorder that is its only reader and subscribed first hears every sample)',
     ),
     ParameterSpec(
         'lockstep_republish_period',
