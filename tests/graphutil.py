@@ -377,11 +377,11 @@ def running_graph(
     tmp_path.mkdir(parents=True, exist_ok=True)
     with contextlib.ExitStack() as stack:
         # The observer subscribes first and the loop starts with the simulator, last: once
-        # the controller's status publisher is in the observer's graph, and once the
-        # simulator has matched the observer's ground-truth readers (it holds sample 0 until
-        # then, lockstep_wait_for_ground_truth). So the observer hears every sample, however
-        # slow discovery is: without the hold, the ground truth came 495 and 710 samples in
-        # on a loaded machine.
+        # the controller's status publisher is in the observer's graph (the status then
+        # comes from the first samples on), and once the simulator has matched the observer's
+        # ground-truth readers (it holds sample 0 until then, lockstep_wait_for_ground_truth),
+        # so the observer hears the ground truth of every sample: without the hold it came
+        # 495 and 710 samples in on a loaded machine.
         ctx = TestContext(domain_id)
         stack.callback(ctx.close)
         observer = GraphObserver(ctx)

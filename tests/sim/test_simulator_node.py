@@ -355,9 +355,9 @@ HELD_FOR = 5 * LOCKSTEP_TIMEOUT  # [s] wall: unheld, the simulator would be 5 sa
 
 
 def test_a_start_held_for_ground_truth_subscribers_publishes_sample_0_once_subscribed(tmp_path):
-    """With lockstep_wait_for_ground_truth the simulator publishes nothing and does not time
-    out while its ground truth has no subscriber; once both topics have one, the first state,
-    pose and contacts they hear are sample 0's."""
+    """With lockstep_wait_for_ground_truth the simulator publishes no sample and does not time
+    out while its ground truth has no subscriber; once both topics have one, the first pose and
+    contacts they hear are sample 0's."""
     simulator_held = simulator(
         lockstep_timeout=LOCKSTEP_TIMEOUT, lockstep_wait_for_ground_truth=True
     )
@@ -383,9 +383,8 @@ def test_a_start_held_for_ground_truth_subscribers_publishes_sample_0_once_subsc
         assert ctx.spin_until(lambda: all(heard.values())), log_text(tmp_path, 'simulator')
         assert procs['simulator'].poll() is None
     assert 'ground truth subscribed: starting at sample 0' in log_text(tmp_path, 'simulator')
-    for topic, messages in heard.items():
-        if topic != topics.DIAGNOSTICS:
-            assert nanoseconds(messages[0].header.stamp) == 0, topic
+    for topic in (topics.GROUND_TRUTH_OBJECT_POSE, topics.GROUND_TRUTH_CONTACTS):
+        assert nanoseconds(heard[topic][0].header.stamp) == 0, topic
 
 
 def test_a_start_held_for_ground_truth_that_is_not_published_is_refused():

@@ -20,8 +20,9 @@ Clock modes:
   `lockstep_timeout` without a command the simulator advances holding the last command and
   says so (0: wait forever): a WARN on /diagnostics counts the samples advanced so
   ('lockstep_timeouts'; OK and 0 at start), so that a run can check its lockstep was exact.
-  With `lockstep_wait_for_ground_truth` nothing is published until both ground-truth topics
-  have a matched subscriber: a test or recorder that is their only reader hears every sample.
+  With `lockstep_wait_for_ground_truth` no sample (/clock, sensors, camera, ground truth) is
+  published until both ground-truth topics have a matched subscriber: a test or recorder that
+  is their only reader hears every sample of them.
   With `commands_need_camera` (controllers with object_pose_source camera) a sample whose
   camera frame was lost (`vision_blackout`, `vision_loss`) cannot be answered by the
   controllers: it is stepped through at once, holding the last command, as in real time;
@@ -106,8 +107,8 @@ PARAMETERS = [
     ParameterSpec(
         'lockstep_wait_for_ground_truth',
         False,
-        'lockstep: publish nothing until each ground-truth topic has a matched subscriber (a '
-        'test or recorder that is its only reader and subscribed first hears every sample)',
+        'lockstep: publish no sample until each ground-truth topic has a matched subscriber '
+        '(a test or recorder that is its only reader hears every sample of it)',
     ),
     ParameterSpec(
         'lockstep_republish_period',
@@ -258,6 +259,7 @@ PARAMETERS = [
 
 
 START_CHECK_PERIOD = 0.01  # [s, wall] how often a held start checks for its subscribers
+HOLD_REPORT_PERIOD = 5.0  # [s, wall] how often a held start says what it still waits for
 LOSS_STREAM = 1  # seed stream of the message losses (the noise uses the seed alone)
 # The command latencies' histogram (real time): its bin and the latency its last bin starts at.
 LATENCY_RESOLUTION = 50e-6  # [s]
@@ -308,7 +310,7 @@ class SimulatorNode(Node):
         self.lockstep = p['clock_mode'] == 'lockstep'
         self.lockstep_timeout = p['lockstep_timeout']
         self.publish_ground_truth = p['publish_ground_truth']
-        if p['lockstep_wait_for_ground_truth'] and not self.publish_ground_truth:
+        if self.lockstep and p['lockstep_wait_for_ground_truth'] and not self.publish_ground_truth:
             raise ParameterError(
                 'lockstep_wait_for_ground_truth needs publish_ground_truth: the start would '
                 'wait for subscribers of topics that are never published'
@@ -389,6 +391,10 @@ class SimulatorNode(Node):
             self.create_timer(p['control_period'], self._on_realtime_tick)
         self.started = False
         if self.lockstep and p['lockstep_wait_for_ground_truth']:
+            self.get_logger().info(
+                f'holding sample 0 until {topics.GROUND_TRUTH_OBJECT_POSE} and '
+                f'{topics.GROUND_TRUTH_CONTACTS} have a subscriber'
+            )
             self._start_timer = self.create_timer(START_CHECK_PERIOD, self._start_when_subscribed)
         else:
             self._start()
@@ -411,13 +417,20 @@ class SimulatorNode(Node):
         """`lockstep_wait_for_ground_truth`: start once both ground-truth publishers have
         matched a subscriber (DDS matches each endpoint on its own, seconds apart on a loaded
         machine)."""
-        if all(
-            pub.get_subscription_count() > 0
+        unmatched = [
+            pub.topic_name
             for pub in (self.truth_pose_pub, self.truth_contacts_pub)
-        ):
-            self.destroy_timer(self._start_timer)
-            self.get_logger().info('ground truth subscribed: starting at sample 0')
-            self._start()
+            if pub.get_subscription_count() == 0
+        ]
+        if unmatched:
+            self.get_logger().info(
+                f'holding sample 0: no subscriber yet on {", ".join(unmatched)}',
+                throttle_duration_sec=HOLD_REPORT_PERIOD,
+            )
+            return
+        self.destroy_timer(self._start_timer)
+        self.get_logger().info('ground truth subscribed: starting at sample 0')
+        self._start()
 
     def _sample_publisher(self, msg_type: type, topic: str, qos_profile):
         """A publisher of a per-sample topic (one QoS event handler, cosam_ros.events)."""
