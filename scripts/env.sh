@@ -16,8 +16,12 @@ source "$_cosam_repo/ros_ws/install/local_setup.bash"
 unset _cosam_u
 export PATH="$_cosam_repo/scripts:$PATH"
 # Fast DDS's participant profile of the graph (cosam_ros/config/fastdds_profiles.xml: why),
-# unless one is set.
-_cosam_profile="$_cosam_repo/ros_ws/install/cosam_ros/share/cosam_ros/config/fastdds_profiles.xml"
-export FASTRTPS_DEFAULT_PROFILES_FILE=${FASTRTPS_DEFAULT_PROFILES_FILE:-$_cosam_profile}
+# unless another one is set (this checkout's replaces another checkout's).
+_cosam_profile=share/cosam_ros/config/fastdds_profiles.xml
+case "${FASTRTPS_DEFAULT_PROFILES_FILE:-}" in
+  '' | */"$_cosam_profile")
+    _cosam_profile="$_cosam_repo/ros_ws/install/cosam_ros/$_cosam_profile"
+    export FASTRTPS_DEFAULT_PROFILES_FILE="$_cosam_profile" ;;
+esac
 unset _cosam_profile
 unset _cosam_repo

@@ -1,5 +1,7 @@
 """The graph's Fast DDS participant profile (cosam_ros/config/fastdds_profiles.xml): the
-environment names it, Fast DDS loads it, and it changes the announcement period alone."""
+environment names it, Fast DDS reads it without an XML error, and it holds the announcement
+period alone. That Fast DDS then announces every 0.5 s is not checked here: its effect on
+start-up is measured (docs/benchmarks.md, "Start-up: discovery")."""
 
 import os
 from pathlib import Path
@@ -18,6 +20,7 @@ INSTALLED = REPO / 'ros_ws' / 'install' / 'cosam_ros' / 'share' / 'cosam_ros' / 
 VARIABLE = 'FASTRTPS_DEFAULT_PROFILES_FILE'
 FAST_DDS_ANNOUNCEMENT_PERIOD = 3.0  # [s] Fast DDS's default leaseAnnouncement
 NAMESPACE = {'dds': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
+XML_ERROR = 'XMLPARSER'  # the category of Fast DDS's errors on a profile it cannot read
 # A node comes up on the environment's profile: Fast DDS reports a profile it cannot read on
 # stderr and goes on with its defaults.
 NODE = (
@@ -56,15 +59,20 @@ def seconds(duration: ET.Element) -> float:
     )
 
 
-def test_the_environment_names_the_installed_profile_unless_one_is_set():
+def test_the_environment_names_the_installed_profile_unless_another_one_is_set():
     assert exported_profile() == str(INSTALLED / PROFILE.name)
     assert (INSTALLED / PROFILE.name).read_bytes() == PROFILE.read_bytes()
     assert exported_profile(**{VARIABLE: '/elsewhere/profiles.xml'}) == '/elsewhere/profiles.xml'
+    other_checkout = '/old/ros_ws/install/cosam_ros/share/cosam_ros/config/' + PROFILE.name
+    assert exported_profile(**{VARIABLE: other_checkout}) == str(INSTALLED / PROFILE.name)
 
 
 def test_the_default_participant_profile_shortens_the_announcement_period_alone():
     root = ET.parse(PROFILE).getroot()
-    (participant,) = root.findall('dds:profiles/dds:participant', NAMESPACE)
+    (profiles,) = root
+    assert profiles.tag == f'{{{NAMESPACE["dds"]}}}profiles'
+    (participant,) = profiles
+    assert participant.tag == f'{{{NAMESPACE["dds"]}}}participant'
     assert participant.get('is_default_profile') == 'true'
     # Transports, the discovery range and the lease stay Fast DDS's and ROS's.
     (rtps,) = participant
@@ -75,8 +83,9 @@ def test_the_default_participant_profile_shortens_the_announcement_period_alone(
     assert 0.0 < seconds(announcement) < FAST_DDS_ANNOUNCEMENT_PERIOD
 
 
-def test_fast_dds_loads_the_profile_and_reports_one_it_cannot(tmp_path):
-    assert 'Error' not in node_output(PROFILE)
+def test_fast_dds_reads_the_profile_and_reports_one_it_cannot(tmp_path):
+    assert XML_ERROR not in node_output(PROFILE)
     broken = tmp_path / 'broken.xml'
     broken.write_text(PROFILE.read_text().replace('</leaseAnnouncement>', ''))
-    assert 'Error' in node_output(broken)
+    output = node_output(broken)
+    assert XML_ERROR in output and str(broken) in output

@@ -4,10 +4,11 @@
   FASTRTPS_DEFAULT_PROFILES_FILE here unless it is set already).
 
   A participant announces itself to those it knows every leaseAnnouncement (Fast DDS's
-  default: 3 s). When the first exchange between two starting processes does not complete,
-  they match only at the next announcement: on this 2-core machine one process start in two
-  matched 2-3 s late. Announcing every 0.5 s bounds that wait; the rest stays Fast DDS's
-  default (transports, discovery range from ROS_AUTOMATIC_DISCOVERY_RANGE, a 20 s lease).
+  default: 3 s). With that default, the second process a test graph starts (the simulator)
+  was matched to the test's participant 2.9 s after its start in 8 of 8 runs on a 2-core
+  machine, one announcement period; with 0.5 s, 0.6-1.0 s (docs/benchmarks.md). The rest
+  stays Fast DDS's and ROS 2's: transports, the discovery range (ROS_AUTOMATIC_DISCOVERY_RANGE,
+  ROS_STATIC_PEERS), the 20 s lease.
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
