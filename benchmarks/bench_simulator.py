@@ -87,10 +87,7 @@ def node_sample_cpu(samples: int, domain: int, blocks: int = 5) -> tuple:
         ):
             peer.create_subscription(msg_type, topic, lambda msg: None, topics.SENSOR_QOS)
         deadline = time.monotonic() + 10.0
-        while time.monotonic() < deadline and (
-            node.truth_contacts_pub.get_subscription_count() == 0
-            or node.truth_pose_pub.get_subscription_count() == 0
-        ):
+        while time.monotonic() < deadline and node.unsubscribed_ground_truth():
             time.sleep(0.05)
         command = JointState(name=list(node.sim.joint_names), position=list(node.sim.targets))
 

@@ -71,13 +71,7 @@ def _drive(node, peer) -> tuple:
         (ContactArray, topics.GROUND_TRUTH_CONTACTS),
     ):
         peer.create_subscription(msg_type, topic, lambda msg: None, topics.SENSOR_QOS)
-    assert wait_for(
-        lambda: (
-            node.truth_pose_pub.get_subscription_count() > 0
-            and node.truth_contacts_pub.get_subscription_count() > 0
-        ),
-        10.0,
-    )
+    assert wait_for(lambda: not node.unsubscribed_ground_truth(), 10.0)
     published = {}
     for name in dir(node):
         if not name.endswith('_pub'):

@@ -391,10 +391,6 @@ class SimulatorNode(Node):
             self.create_timer(p['control_period'], self._on_realtime_tick)
         self.started = False
         if self.lockstep and p['lockstep_wait_for_ground_truth']:
-            self.get_logger().info(
-                f'holding sample 0 until {topics.GROUND_TRUTH_OBJECT_POSE} and '
-                f'{topics.GROUND_TRUTH_CONTACTS} have a subscriber'
-            )
             self._start_timer = self.create_timer(START_CHECK_PERIOD, self._start_when_subscribed)
         else:
             self._start()
@@ -413,15 +409,19 @@ class SimulatorNode(Node):
         if self.lockstep and self._frame_lost_for(self.sample):
             self._advance()  # no command can answer sample 0 (vision latency, a blackout)
 
-    def _start_when_subscribed(self) -> None:
-        """`lockstep_wait_for_ground_truth`: start once both ground-truth publishers have
-        matched a subscriber (DDS matches each endpoint on its own, seconds apart on a loaded
-        machine)."""
-        unmatched = [
+    def unsubscribed_ground_truth(self) -> list:
+        """The ground-truth topics no subscriber has matched yet (DDS matches each endpoint on
+        its own, seconds apart on a loaded machine)."""
+        return [
             pub.topic_name
             for pub in (self.truth_pose_pub, self.truth_contacts_pub)
             if pub.get_subscription_count() == 0
         ]
+
+    def _start_when_subscribed(self) -> None:
+        """`lockstep_wait_for_ground_truth`: start once both ground-truth publishers have
+        matched a subscriber."""
+        unmatched = self.unsubscribed_ground_truth()
         if unmatched:
             self.get_logger().info(
                 f'holding sample 0: no subscriber yet on {", ".join(unmatched)}',
